@@ -1,0 +1,4 @@
+"""Discovery shim: LeRobot's `register_third_party_plugins()` imports this package by its
+distribution name; importing it registers every LeRobot type that lerobot-resample defines."""
+
+import lerobot_resample  # noqa: F401

@@ -1,0 +1,182 @@
+"""Meta-World v3 with state observations, as a LeRobot env type `metaworld_state`.
+
+LeRobot's own `metaworld` env renders 480x480 pixels on every step and exposes only the 4-d
+hand state. This one builds the task without a render mode and splits the 39-d observation
+into the robot's part and the rest, so state-only diffusion/ACT policies can train and evaluate.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+METAWORLD_FPS = 80
+METAWORLD_MAX_PATH_LENGTH = 500
+ACTION_DIM = 4
+# Raw Meta-World obs: hand xyz + gripper (4), objects (14), the previous frame of both (18), goal (3).
+ROBOT_STATE_DIM = 4
+RAW_OBS_DIM = 39
+ENV_STATE_DIM = RAW_OBS_DIM - ROBOT_STATE_DIM
+# The seed LeRobot's `metaworld` env gives MT1, so both env types draw the same task variation.
+MT1_SEED = 42
+
+
+def metaworld_task_names() -> list[str]:
+    from lerobot.envs.metaworld import TASK_DESCRIPTIONS
+
+    return sorted(TASK_DESCRIPTIONS)
+
+
+def validate_metaworld_task(task: str | None, flag: str = "--env.task") -> str:
+    names = metaworld_task_names()
+    if task in names:
+        return task
+    close = difflib.get_close_matches(str(task), names, n=3)
+    hint = f" Did you mean {', '.join(close)}?" if close else ""
+    raise ValueError(
+        f"{flag}={task!r} is not a Meta-World v3 task.{hint} "
+        f"Known tasks: {', '.join(names)}."
+    )
+
+
+def scripted_expert(task: str):
+    """Meta-World's scripted expert for `task`; `get_action(raw_obs)` acts on the 39-d obs."""
+    from lerobot.envs.metaworld import TASK_POLICY_MAPPING
+
+    return TASK_POLICY_MAPPING[validate_metaworld_task(task)]()
+
+
+def split_raw_obs(raw_obs: np.ndarray) -> dict[str, np.ndarray]:
+    return {
+        "agent_pos": raw_obs[:ROBOT_STATE_DIM].copy(),
+        "environment_state": raw_obs[ROBOT_STATE_DIM:].copy(),
+    }
+
+
+def join_obs(agent_pos: np.ndarray, environment_state: np.ndarray) -> np.ndarray:
+    """Inverse of `split_raw_obs`, also for batches (last axis)."""
+    return np.concatenate([agent_pos, environment_state], axis=-1)
+
+
+class MetaworldStateEnv(gym.Env):
+    """One Meta-World MT1 task, no rendering, obs `{"agent_pos": (4,), "environment_state": (35,)}`.
+
+    Seeding follows LeRobot's recipe (MT1 seed 42, first train task, seeded random vector,
+    `seed(s)` before each reset): `reset(seed=s)` gives the same start on any instance, any number
+    of times. `terminated` is task success, `truncated` the time limit.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": METAWORLD_FPS}
+    placeholder_frame_size = 64
+
+    def __init__(self, task: str, episode_length: int = METAWORLD_MAX_PATH_LENGTH):
+        import metaworld
+
+        super().__init__()
+        self.task = validate_metaworld_task(task)
+        from lerobot.envs.metaworld import TASK_DESCRIPTIONS
+
+        self.task_description = TASK_DESCRIPTIONS[self.task]
+        self._max_episode_steps = episode_length
+        self.render_mode = "rgb_array"
+
+        mt1 = metaworld.MT1(self.task, seed=MT1_SEED)
+        env = mt1.train_classes[self.task]()
+        env.set_task(mt1.train_tasks[0])
+        env._freeze_rand_vec = False
+        env.seeded_rand_vec = True
+        env.max_path_length = episode_length
+        self._env = env
+
+        self.observation_space = spaces.Dict(
+            {
+                "agent_pos": spaces.Box(-np.inf, np.inf, (ROBOT_STATE_DIM,), np.float64),
+                "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float64),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+
+    @property
+    def sim_env(self):
+        """The underlying Meta-World `SawyerXYZEnv` (MuJoCo model and data, task bookkeeping)."""
+        return self._env
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._env.seed(seed)
+        raw_obs, _ = self._env.reset()
+        return split_raw_obs(raw_obs), {"is_success": False}
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (ACTION_DIM,):
+            raise ValueError(f"Expected an action of shape ({ACTION_DIM},), got {action.shape}.")
+        raw_obs, reward, _, truncated, info = self._env.step(action)
+        is_success = bool(info["success"])
+        info = {key: float(value) for key, value in info.items()}
+        info["is_success"] = is_success
+        return split_raw_obs(raw_obs), float(reward), is_success, bool(truncated), info
+
+    def render(self) -> np.ndarray:
+        # lerobot-eval records videos by default; a black frame keeps state-only eval cheap.
+        size = self.placeholder_frame_size
+        return np.zeros((size, size, 3), dtype=np.uint8)
+
+    def close(self):
+        self._env.close()
+
+
+@EnvConfig.register_subclass("metaworld_state")
+@dataclass
+class MetaworldStateEnvConfig(EnvConfig):
+    """`--env.type=metaworld_state --env.task=pick-place-v3`: Meta-World v3, state observations."""
+
+    task: str | None = "pick-place-v3"
+    fps: int = METAWORLD_FPS
+    episode_length: int = METAWORLD_MAX_PATH_LENGTH
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            "action": PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(ROBOT_STATE_DIM,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(ENV_STATE_DIM,)),
+        }
+    )
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {
+            "action": ACTION,
+            "agent_pos": OBS_STATE,
+            "environment_state": OBS_ENV_STATE,
+        }
+    )
+
+    def __post_init__(self):
+        self.task = validate_metaworld_task(self.task)
+        if self.episode_length <= 0:
+            raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
+
+    @property
+    def gym_kwargs(self) -> dict[str, Any]:
+        return {"task": self.task, "episode_length": self.episode_length}
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False):
+        from gymnasium.vector import AutoresetMode
+
+        def make_one():
+            return MetaworldStateEnv(**self.gym_kwargs)
+
+        if use_async_envs and n_envs > 1:
+            vec = gym.vector.AsyncVectorEnv(
+                [make_one] * n_envs, autoreset_mode=AutoresetMode.SAME_STEP, context="forkserver"
+            )
+        else:
+            vec = gym.vector.SyncVectorEnv([make_one] * n_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+        return {self.task: {0: vec}}
