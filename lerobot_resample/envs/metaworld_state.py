@@ -164,6 +164,10 @@ class MetaworldStateEnvConfig(EnvConfig):
             raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
 
     @property
+    def robot_type(self) -> str:
+        return "sawyer"
+
+    @property
     def gym_kwargs(self) -> dict[str, Any]:
         return {"task": self.task, "episode_length": self.episode_length}
 

@@ -1,0 +1,44 @@
+"""`lerobot-resample <command> [--flags]`: one console script, LeRobot-style draccus flags.
+
+LeRobot's `parser.wrap` parses `sys.argv[1:]`, so the command name is popped before dispatch.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# command -> (module, wrapped entry point, one-line help)
+COMMANDS = {
+    "collect": ("lerobot_resample.collect", "collect_main", "scripted demonstrations -> LeRobotDataset"),
+    "check-env": ("lerobot_resample.check_env", "check_env_main", "verify exact snapshot/restore of an env"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: lerobot-resample <command> [--flag=value ...]", "", "commands:"]
+    lines += [f"  {name:<12} {help_}" for name, (_, _, help_) in COMMANDS.items()]
+    lines += ["", "`lerobot-resample <command> --help` lists a command's flags."]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    if len(sys.argv) < 2 or sys.argv[1] in ("-h", "--help"):
+        print(_usage())
+        sys.exit(0 if len(sys.argv) >= 2 else 2)
+    command = sys.argv.pop(1)
+    if command not in COMMANDS:
+        print(f"lerobot-resample: unknown command {command!r}\n\n{_usage()}", file=sys.stderr)
+        sys.exit(2)
+
+    from lerobot.utils.import_utils import register_third_party_plugins
+    from lerobot.utils.utils import init_logging
+
+    init_logging()
+    register_third_party_plugins()
+    module_name, entry, _ = COMMANDS[command]
+    getattr(importlib.import_module(module_name), entry)()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,194 @@
+"""`lerobot-resample collect`: scripted demonstrations as a LeRobotDataset v3.
+
+Episode attempt `i` runs the env's scripted expert from `reset(seed=seed + i)` with Gaussian
+action noise drawn from `default_rng(seed + i)`, stops at the first success or the time limit,
+and is kept only if it succeeded. Seeds of kept and rejected attempts are recorded in
+`meta/resample_collect.json`.
+"""
+
+
+import logging
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs import parser
+from lerobot.datasets import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
+from tqdm import tqdm
+
+from . import dataset_io
+from .envs import MetaworldStateEnvConfig, make_single_env
+from .envs.experts import make_scripted_expert
+
+SIDECAR = "resample_collect.json"
+
+
+@dataclass
+class CollectDatasetConfig:
+    repo_id: str = "local/metaworld_demos"
+    # Defaults to $HF_LEROBOT_HOME/<repo_id>.
+    root: str | None = None
+    num_episodes: int = 50
+
+
+@dataclass
+class CollectConfig:
+    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    dataset: CollectDatasetConfig = field(default_factory=CollectDatasetConfig)
+    # Std of the Gaussian noise added to each expert action (before clipping to the action space).
+    noise_std: float = 0.1
+    seed: int = 0
+    # Give up after this many attempts; default 5 x num_episodes.
+    max_attempts: int | None = None
+    resume: bool = False
+    overwrite: bool = False
+
+    @property
+    def root(self) -> Path:
+        return dataset_io.resolve_root(self.dataset.repo_id, self.dataset.root)
+
+    def validate(self) -> None:
+        if self.dataset.num_episodes <= 0:
+            raise ValueError(f"--dataset.num_episodes must be positive, got {self.dataset.num_episodes}.")
+        if self.noise_std < 0:
+            raise ValueError(f"--noise_std must be >= 0, got {self.noise_std}.")
+        if self.max_attempts is not None and self.max_attempts < self.dataset.num_episodes:
+            raise ValueError(
+                f"--max_attempts={self.max_attempts} is below --dataset.num_episodes="
+                f"{self.dataset.num_episodes}."
+            )
+        make_scripted_expert(self.env)
+        dataset_io.check_output_root(self.root, resume=self.resume, overwrite=self.overwrite)
+        if self.resume and dataset_io.is_dataset(self.root):
+            previous = dataset_io.read_sidecar(self.root, SIDECAR)
+            if previous is None:
+                raise ValueError(
+                    f"--resume: {self.root} was not written by `collect` (no meta/{SIDECAR})."
+                )
+            for name, now in (("env", _env_record(self.env)), ("noise_std", self.noise_std)):
+                if previous[name] != now:
+                    raise ValueError(
+                        f"--resume: the dataset was collected with {name}={previous[name]}, this run "
+                        f"asks for {now}. Use the same flags, or --overwrite=true."
+                    )
+
+
+@dataclass
+class CollectSummary:
+    root: str
+    attempted: int
+    kept: int
+    frames: int
+    seconds: float
+
+    def __str__(self) -> str:
+        return (
+            f"collect: {self.kept} episodes kept of {self.attempted} attempted, "
+            f"{self.frames} frames, {self.seconds:.1f} s -> {self.root}"
+        )
+
+
+def _env_record(env_cfg: EnvConfig) -> dict:
+    return {"type": env_cfg.type, "task": env_cfg.task, "gym_kwargs": env_cfg.gym_kwargs}
+
+
+def run_expert_episode(env, env_cfg: EnvConfig, expert, seed: int, noise_std: float):
+    """One noisy expert episode; returns its frames and whether it reached success."""
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    task = env.unwrapped.task_description
+    obs, _ = env.reset(seed=seed)
+    frames = []
+    while True:
+        action = np.clip(expert(obs) + rng.normal(0.0, noise_std, size=low.shape), low, high)
+        next_obs, reward, terminated, truncated, info = env.step(action.astype(np.float32))
+        success = bool(info["is_success"])
+        done = terminated or truncated
+        frames.append(dataset_io.make_frame(env_cfg, obs, action, reward, done, success, task))
+        if success or done:
+            return frames, success
+        obs = next_obs
+
+
+def collect(cfg: CollectConfig) -> CollectSummary:
+    cfg.validate()
+    start = time.perf_counter()
+    root = cfg.root
+    stage = dataset_io.prepare_staging(root)
+    resuming = cfg.resume and dataset_io.is_dataset(root)
+    if resuming:
+        shutil.copytree(root, stage)
+        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=stage)
+        record = dataset_io.read_sidecar(root, SIDECAR)
+    else:
+        dataset = LeRobotDataset.create(
+            cfg.dataset.repo_id,
+            fps=cfg.env.fps,
+            features=dataset_io.dataset_features_for_env(cfg.env),
+            root=stage,
+            robot_type=getattr(cfg.env, "robot_type", cfg.env.type),
+            use_videos=False,
+        )
+        record = {
+            "env": _env_record(cfg.env),
+            "noise_std": cfg.noise_std,
+            "seed": cfg.seed,
+            "episodes": [],
+            "rejected_seeds": [],
+        }
+
+    env = make_single_env(cfg.env)
+    expert = make_scripted_expert(cfg.env)
+    max_attempts = cfg.max_attempts or 5 * cfg.dataset.num_episodes
+    kept = len(record["episodes"])
+    attempted = kept + len(record["rejected_seeds"])
+    next_seed = max([e["seed"] for e in record["episodes"]] + record["rejected_seeds"], default=cfg.seed - 1) + 1
+    with tqdm(total=cfg.dataset.num_episodes, initial=kept, desc="collect", unit="episode") as bar:
+        while kept < cfg.dataset.num_episodes and attempted < max_attempts:
+            seed = next_seed
+            next_seed += 1
+            attempted += 1
+            frames, success = run_expert_episode(env, cfg.env, expert, seed, cfg.noise_std)
+            if not success:
+                record["rejected_seeds"].append(seed)
+                bar.set_postfix(attempted=attempted)
+                continue
+            for frame in frames:
+                dataset.add_frame(frame)
+            dataset.save_episode()
+            record["episodes"].append({"episode_index": kept, "seed": seed, "length": len(frames)})
+            kept += 1
+            bar.update(1)
+            bar.set_postfix(attempted=attempted)
+    env.close()
+    dataset.finalize()
+    if kept < cfg.dataset.num_episodes:
+        logging.warning(
+            "Only %d of %d episodes succeeded in %d attempts: lower --noise_std, raise "
+            "--max_attempts, or rerun with --resume=true to add more.",
+            kept, cfg.dataset.num_episodes, attempted,
+        )
+    if kept == 0:
+        shutil.rmtree(stage)
+        raise RuntimeError(f"No successful episode in {attempted} attempts; nothing was written.")
+    dataset_io.write_sidecar(stage, SIDECAR, record)
+    dataset_io.commit_staged(stage, root)
+    frames = sum(e["length"] for e in record["episodes"])
+    return CollectSummary(str(root), attempted, kept, frames, time.perf_counter() - start)
+
+
+@parser.wrap()
+def collect_main(cfg: CollectConfig) -> CollectSummary:
+    try:
+        cfg.validate()
+    except ValueError as err:
+        logging.error(str(err))
+        sys.exit(2)
+    summary = collect(cfg)
+    print(summary)
+    print(f"settings: {asdict(cfg.dataset)}, noise_std={cfg.noise_std}, seed={cfg.seed}")
+    return summary
