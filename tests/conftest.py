@@ -1,0 +1,41 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+# Nothing in the suite may reach the Hub; LeRobot reads these at import time.
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("WANDB_MODE", "disabled")
+
+import pytest  # noqa: E402
+
+VENV_BIN = Path(sys.executable).parent
+
+
+def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run an installed console script (`lerobot-resample`, `lerobot-train`, ...) for real."""
+    return subprocess.run(
+        [str(VENV_BIN / args[0]), *args[1:]],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"},
+    )
+
+
+@pytest.fixture(scope="session")
+def demo_dataset(tmp_path_factory):
+    """A real 6-episode pick-place-v3 LeRobotDataset written by `collect`."""
+    from lerobot_resample.collect import CollectConfig, CollectDatasetConfig, collect
+    from lerobot_resample.envs import MetaworldStateEnvConfig
+
+    root = tmp_path_factory.mktemp("demos") / "pick_place"
+    cfg = CollectConfig(
+        env=MetaworldStateEnvConfig(task="pick-place-v3"),
+        dataset=CollectDatasetConfig(repo_id="local/pick_place", root=str(root), num_episodes=6),
+        noise_std=0.1,
+        seed=0,
+    )
+    summary = collect(cfg)
+    return cfg, summary

@@ -1,0 +1,104 @@
+import json
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from lerobot_resample.collect import SIDECAR, CollectConfig, CollectDatasetConfig, collect
+from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
+
+from .conftest import run_cli
+
+
+def test_collected_dataset_reloads_with_features_seeds_and_only_successes(demo_dataset):
+    cfg, summary = demo_dataset
+    ds = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
+    assert ds.meta.total_episodes == summary.kept == 6
+    assert ds.meta.total_frames == summary.frames == len(ds)
+    assert ds.meta.fps == 80 and ds.meta.robot_type == "sawyer"
+    assert ds.meta.features[OBS_STATE]["shape"] == (4,)
+    assert ds.meta.features[OBS_ENV_STATE]["shape"] == (35,)
+    assert ds.meta.features[ACTION]["shape"] == (4,)
+    assert list(ds.meta.tasks.index) == [MetaworldStateEnv("pick-place-v3").task_description]
+
+    record = json.loads((ds.root / "meta" / SIDECAR).read_text())
+    assert [e["episode_index"] for e in record["episodes"]] == list(range(6))
+    assert summary.attempted == 6 + len(record["rejected_seeds"])
+    episode_index = ds.hf_dataset.data.column("episode_index").to_numpy()
+    success = np.asarray(ds.hf_dataset.data.column("next.success").to_pylist()).reshape(-1)
+    for episode in record["episodes"]:
+        rows = np.flatnonzero(episode_index == episode["episode_index"])
+        assert len(rows) == episode["length"]
+        assert success[rows[-1]] and not success[rows[:-1]].any()  # ends at its first success
+
+    # The recorded seed reproduces the episode's first observation.
+    first_obs, _ = MetaworldStateEnv("pick-place-v3").reset(seed=record["episodes"][2]["seed"])
+    start = ds.meta.episodes["dataset_from_index"][2]
+    np.testing.assert_allclose(ds[start][OBS_ENV_STATE].numpy(), first_obs["environment_state"], rtol=1e-6)
+    assert not (ds.root.parent / f".{ds.root.name}.partial").exists()
+
+
+def _cfg(root, **overrides):
+    dataset = CollectDatasetConfig(repo_id="local/t", root=str(root), num_episodes=overrides.pop("n", 2))
+    return CollectConfig(env=MetaworldStateEnvConfig(task="reach-v3"), dataset=dataset, **overrides)
+
+
+def test_resume_adds_episodes_and_equals_one_uninterrupted_run(tmp_path):
+    collect(_cfg(tmp_path / "a", n=2))
+    summary = collect(_cfg(tmp_path / "a", n=4, resume=True))
+    assert summary.kept == 4
+    collect(_cfg(tmp_path / "b", n=4))
+    a = LeRobotDataset("local/t", root=tmp_path / "a")
+    b = LeRobotDataset("local/t", root=tmp_path / "b")
+    assert a.meta.total_frames == b.meta.total_frames
+    for key in (ACTION, OBS_STATE, OBS_ENV_STATE):
+        np.testing.assert_array_equal(
+            np.stack(a.hf_dataset.data.column(key).to_numpy(zero_copy_only=False)),
+            np.stack(b.hf_dataset.data.column(key).to_numpy(zero_copy_only=False)),
+        )
+
+
+def test_overwrite_replaces_and_a_stale_partial_folder_is_discarded(tmp_path):
+    root = tmp_path / "ds"
+    collect(_cfg(root, n=2))
+    stale = tmp_path / ".ds.partial"
+    stale.mkdir()
+    (stale / "junk").write_text("left by a killed run")
+    collect(_cfg(root, n=1, overwrite=True))
+    assert LeRobotDataset("local/t", root=root).meta.total_episodes == 1
+    assert not stale.exists()
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--env.task=pick-place-v9"], "--env.task='pick-place-v9' is not a Meta-World v3 task"),
+        (["--dataset.num_episodes=0"], "--dataset.num_episodes must be positive"),
+        (["--noise_std=-0.1"], "--noise_std must be >= 0"),
+        (["--env.type=aloha"], "--env.type=aloha has no scripted expert"),
+    ],
+)
+def test_bad_input_is_refused_before_any_work(tmp_path, flags, message):
+    root = tmp_path / "out"
+    result = run_cli(
+        "lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=reach-v3",
+        "--dataset.repo_id=local/x", f"--dataset.root={root}", *flags,
+    )
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert not root.exists() and not any(tmp_path.iterdir())
+
+
+def test_existing_dataset_is_refused_unless_resume_or_overwrite(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    info = (cfg.root / "meta" / "info.json").read_text()
+    result = run_cli(
+        "lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=pick-place-v3",
+        "--dataset.repo_id=local/pick_place", f"--dataset.root={cfg.root}", "--dataset.num_episodes=1",
+    )
+    assert result.returncode == 2
+    assert "already holds a dataset. Pass --resume=true" in result.stderr
+    assert (cfg.root / "meta" / "info.json").read_text() == info
+    with pytest.raises(ValueError, match="collected with noise_std=0.1"):
+        collect(CollectConfig(env=cfg.env, dataset=cfg.dataset, noise_std=0.5, resume=True))

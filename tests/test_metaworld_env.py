@@ -1,0 +1,69 @@
+import numpy as np
+import pytest
+from lerobot.envs.utils import preprocess_observation
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
+
+from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig, make_single_env
+from lerobot_resample.envs.experts import make_scripted_expert
+
+
+def test_observation_splits_the_raw_state_without_duplication():
+    env = MetaworldStateEnv("pick-place-v3")
+    obs, info = env.reset(seed=1)
+    raw = env.sim_env._get_obs()  # the 39-d Meta-World obs of the same state
+    assert obs["agent_pos"].shape == (4,) and obs["environment_state"].shape == (35,)
+    np.testing.assert_array_equal(np.concatenate([obs["agent_pos"], obs["environment_state"]]), raw)
+    assert info == {"is_success": False}
+    batch = preprocess_observation({k: v[None] for k, v in obs.items()})
+    assert batch[OBS_STATE].shape == (1, 4) and batch[OBS_ENV_STATE].shape == (1, 35)
+
+
+def test_seeding_is_reproducible_on_one_instance_and_across_instances():
+    a, b = MetaworldStateEnv("push-v3"), MetaworldStateEnv("push-v3")
+    first, _ = a.reset(seed=7)
+    a.reset(seed=8)
+    again, _ = a.reset(seed=7)
+    other, _ = b.reset(seed=7)
+    different, _ = b.reset(seed=8)
+    for key in first:
+        np.testing.assert_array_equal(first[key], again[key])
+        np.testing.assert_array_equal(first[key], other[key])
+    assert not np.array_equal(first["environment_state"], different["environment_state"])
+
+
+def test_expert_reaches_success_reported_as_termination():
+    cfg = MetaworldStateEnvConfig(task="pick-place-v3")
+    env, expert = make_single_env(cfg), make_scripted_expert(cfg)
+    obs, _ = env.reset(seed=0)
+    for step in range(cfg.episode_length):
+        obs, reward, terminated, truncated, info = env.step(expert(obs))
+        assert "is_success" in info and isinstance(reward, float)
+        if terminated:
+            break
+    assert info["is_success"] and terminated and not truncated
+    assert step < 200
+
+
+def test_time_limit_truncates_and_env_contract_for_lerobot_eval():
+    cfg = MetaworldStateEnvConfig(task="door-open-v3", episode_length=5)
+    vec = cfg.create_envs(n_envs=2)["door-open-v3"][0]
+    assert vec.call("_max_episode_steps") == (5, 5)
+    assert vec.call("task_description")[0].startswith("Open")
+    vec.reset(seed=[0, 1])
+    for _ in range(5):
+        _, _, terminated, truncated, _ = vec.step(np.zeros((2, 4), dtype=np.float32))
+    assert truncated.all() and not terminated.any()
+    assert vec.envs[0].render().shape == (64, 64, 3)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"task": "pick-place-v2"}, r"--env.task='pick-place-v2'.*Did you mean pick-place-v3"),
+        ({"task": "nope"}, "not a Meta-World v3 task"),
+        ({"episode_length": 0}, "--env.episode_length"),
+    ],
+)
+def test_bad_config_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        MetaworldStateEnvConfig(**kwargs)
