@@ -118,8 +118,19 @@ def collect(cfg: CollectConfig) -> CollectSummary:
     cfg.validate()
     start = time.perf_counter()
     root = cfg.root
-    stage = dataset_io.prepare_staging(root)
     resuming = cfg.resume and dataset_io.is_dataset(root)
+    if resuming:
+        done = dataset_io.read_sidecar(root, SIDECAR)
+        if len(done["episodes"]) >= cfg.dataset.num_episodes:
+            logging.info("%s already holds %d episodes: nothing to collect.", root, len(done["episodes"]))
+            return CollectSummary(
+                str(root),
+                len(done["episodes"]) + len(done["rejected_seeds"]),
+                len(done["episodes"]),
+                sum(e["length"] for e in done["episodes"]),
+                time.perf_counter() - start,
+            )
+    stage = dataset_io.prepare_staging(root)
     if resuming:
         shutil.copytree(root, stage)
         dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=stage)

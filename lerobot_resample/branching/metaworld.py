@@ -14,7 +14,6 @@ would detach them from the simulation.
 
 from __future__ import annotations
 
-import copy
 import weakref
 from dataclasses import dataclass
 from typing import Any
@@ -37,27 +36,33 @@ RESET_EDITED_MODEL_FIELDS = (
     "cam_pos",
 )
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
-_PLAIN_SCALARS = (type(None), bool, int, float, complex, str, bytes, np.generic)
+_IMMUTABLE_TYPES = frozenset({type(None), bool, int, float, complex, str, bytes})
+NOT_PLAIN = object()
 
 
-def _is_plain(value: Any) -> bool:
-    if isinstance(value, _PLAIN_SCALARS):
-        return True
+def copy_plain(value: Any) -> Any:
+    """An independent copy of plain data (scalars, numeric arrays, and tuples, lists and dicts of
+    them), or `NOT_PLAIN` for anything else (simulator handles, spaces, RNGs, renderers).
+
+    One pass instead of `_is_plain` + `copy.deepcopy`: snapshots sit on the rollout's hot path.
+    """
+    if type(value) in _IMMUTABLE_TYPES or isinstance(value, np.generic):
+        return value
     if isinstance(value, np.ndarray):
-        return value.dtype != object
+        return value.copy() if value.dtype != object else NOT_PLAIN
     if isinstance(value, (tuple, list)):
-        return all(_is_plain(item) for item in value)
+        items = [copy_plain(item) for item in value]
+        if any(item is NOT_PLAIN for item in items):
+            return NOT_PLAIN
+        return tuple(items) if isinstance(value, tuple) else items
     if isinstance(value, dict):
-        return all(_is_plain(key) and _is_plain(item) for key, item in value.items())
-    return False
-
-
-def _copy_plain(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.copy()
-    if isinstance(value, (tuple, list, dict)):
-        return copy.deepcopy(value)
-    return value
+        items = {key: copy_plain(item) for key, item in value.items()}
+        if any(item is NOT_PLAIN for item in items.values()) or not all(
+            type(key) in _IMMUTABLE_TYPES for key in items
+        ):
+            return NOT_PLAIN
+        return items
+    return NOT_PLAIN
 
 
 def _find_sim_env(unwrapped: gym.Env):
@@ -110,55 +115,65 @@ class MujocoEnvState:
     rng_state: dict | None
 
 
-class _AliasIndex:
-    """Which ndarray attributes of a layer are live views into MuJoCo memory.
+class _AttributeSelector:
+    """Captures the attributes of a layer that belong in a snapshot: plain data that is not a
+    live view into MuJoCo memory.
 
-    Scanning costs milliseconds, so each attribute is classified once per layer object.
+    The decision is cached per (layer, attribute, type): alias scanning costs milliseconds and
+    snapshots sit on the rollout's hot path.
     """
 
     def __init__(self, sim):
         self._mujoco_arrays = _mujoco_arrays(sim)
-        self._aliased: weakref.WeakKeyDictionary[Any, dict[str, bool]] = weakref.WeakKeyDictionary()
+        self._decisions: weakref.WeakKeyDictionary[Any, dict[str, tuple[type, bool]]] = (
+            weakref.WeakKeyDictionary()
+        )
 
-    def is_alias(self, layer, key: str, value: np.ndarray) -> bool:
-        known = self._aliased.setdefault(layer, {})
-        if key not in known:
-            known[key] = any(np.shares_memory(value, array) for array in self._mujoco_arrays)
-        return known[key]
+    def _include(self, key: str, value: Any) -> bool:
+        if key == "env":  # the wrapper chain link: each layer is captured on its own
+            return False
+        if isinstance(value, np.ndarray) and any(np.shares_memory(value, a) for a in self._mujoco_arrays):
+            return False
+        return copy_plain(value) is not NOT_PLAIN
+
+    def capture(self, layer) -> dict[str, Any]:
+        decisions = self._decisions.get(layer)
+        if decisions is None:
+            decisions = self._decisions[layer] = {}
+        attributes = {}
+        for key, value in vars(layer).items():
+            known = decisions.get(key)
+            if known is None or known[0] is not type(value):
+                known = decisions[key] = (type(value), self._include(key, value))
+            if known[1]:
+                copied = copy_plain(value)
+                if copied is not NOT_PLAIN:
+                    attributes[key] = copied
+        return attributes
 
 
 @register_branching_backend("metaworld_state")
 class MujocoGymBackend:
     def __init__(self):
-        self._alias_indices: weakref.WeakKeyDictionary[Any, _AliasIndex] = weakref.WeakKeyDictionary()
+        self._selectors: weakref.WeakKeyDictionary[Any, _AttributeSelector] = weakref.WeakKeyDictionary()
 
-    def _alias_index(self, sim) -> _AliasIndex:
-        if sim not in self._alias_indices:
-            self._alias_indices[sim] = _AliasIndex(sim)
-        return self._alias_indices[sim]
-
-    def _plain_attributes(self, layer, aliases: _AliasIndex) -> dict[str, Any]:
-        attributes = {}
-        for key, value in vars(layer).items():
-            if key == "env" or not _is_plain(value):
-                continue
-            if isinstance(value, np.ndarray) and aliases.is_alias(layer, key, value):
-                continue
-            attributes[key] = _copy_plain(value)
-        return attributes
+    def _selector(self, sim) -> _AttributeSelector:
+        if sim not in self._selectors:
+            self._selectors[sim] = _AttributeSelector(sim)
+        return self._selectors[sim]
 
     def snapshot(self, env: gym.Env) -> MujocoEnvState:
         layers, sim = _layers(env)
         model, data = sim.model, sim.data
         physics = np.empty(mujoco.mj_stateSize(model, PHYSICS_STATE), dtype=np.float64)
         mujoco.mj_getState(model, data, physics, PHYSICS_STATE)
-        aliases = self._alias_index(sim)
+        selector = self._selector(sim)
         rng = getattr(sim, "_np_random", None)
         return MujocoEnvState(
             physics=physics,
             model_fields={name: getattr(model, name).copy() for name in RESET_EDITED_MODEL_FIELDS},
-            attributes=tuple(self._plain_attributes(layer, aliases) for layer in layers),
-            rng_state=copy.deepcopy(rng.bit_generator.state) if isinstance(rng, np.random.Generator) else None,
+            attributes=tuple(selector.capture(layer) for layer in layers),
+            rng_state=rng.bit_generator.state if isinstance(rng, np.random.Generator) else None,
         )
 
     def restore(self, env: gym.Env, state: MujocoEnvState) -> None:
@@ -176,7 +191,6 @@ class MujocoGymBackend:
         # recomputes them from the integration state exactly as the env's own step() ends.
         mujoco.mj_forward(model, data)
         for layer, attributes in zip(layers, state.attributes, strict=True):
-            for key, value in attributes.items():
-                setattr(layer, key, _copy_plain(value))
+            vars(layer).update({key: copy_plain(value) for key, value in attributes.items()})
         if state.rng_state is not None:
-            sim.np_random.bit_generator.state = copy.deepcopy(state.rng_state)
+            sim.np_random.bit_generator.state = state.rng_state
