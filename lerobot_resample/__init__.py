@@ -1,8 +1,9 @@
 """lerobot-resample: RESample recovery-data augmentation for LeRobot policies.
 
-Importing the package registers its LeRobot types (`--env.type=metaworld_state`).
+Importing the package registers its LeRobot types (`--env.type=metaworld_state`,
+`--policy.type=coverage_critic`).
 """
 
-from . import envs  # noqa: F401  (registers the env types with LeRobot's EnvConfig)
+from . import envs, policies  # noqa: F401  (registration happens at import)
 
 __version__ = "0.1.0"

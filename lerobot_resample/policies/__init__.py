@@ -1,0 +1,5 @@
+"""Policy types registered with LeRobot."""
+
+from .coverage_critic import CoverageCriticConfig
+
+__all__ = ["CoverageCriticConfig"]

@@ -1,0 +1,111 @@
+"""Configuration of the conservative coverage function C(s, a) (RESample, paper eq. 3)."""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamWConfig
+
+TERMINAL_VALUES = ("absorbing", "zero")
+
+
+@PreTrainedConfig.register_subclass("coverage_critic")
+@dataclass
+class CoverageCriticConfig(PreTrainedConfig):
+    """`--policy.type=coverage_critic`.
+
+    Trained on demonstration transitions (s, a, s') with
+
+        L = (C(s,a) - y)^2 + alpha * (mean_{ã~π(s)} C(s,ã) - C(s,a)),
+        y = 1 + gamma * mean_{a'~π(s')} C_target(s', a'),
+
+    where the base-policy samples ã, a' come from a cache (`sample_cache`) built once by
+    `lerobot-resample train-critic`. C is bounded to [0, 1/(1-gamma)]; `coverage()` returns the
+    normalised c = (1-gamma) * C in [0, 1].
+    """
+
+    # Steps per scored action: `a` is a chunk a_{t:t+chunk_length}, s' the state chunk_length later.
+    chunk_length: int = 1
+    gamma: float = 0.99
+    alpha: float = 1.0
+    # Polyak rate of the target network, updated after every optimiser step.
+    tau: float = 0.005
+    # M: base-policy action samples per dataset frame, drawn once into the cache.
+    n_policy_samples: int = 8
+    # Bootstrap at the end of a demo (success): "absorbing" uses the maximal value 1/(1-gamma),
+    # "zero" gives y = 1.
+    terminal_value: str = "absorbing"
+    hidden_dims: tuple[int, ...] = (256, 256)
+    # Safetensors file of base-policy samples (frames, M, chunk_length, action_dim) for training.
+    sample_cache: str | None = None
+
+    optimizer_lr: float = 1e-4
+    optimizer_weight_decay: float = 0.0
+    optimizer_grad_clip_norm: float = 10.0
+
+    # The model normalises its inputs itself (buffers from the dataset stats): the cached samples
+    # never pass through a processor, and `augment` scores raw env observations and actions.
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ENV": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+    push_to_hub: bool = False
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.alpha < 0:
+            raise ValueError(f"--policy.alpha must be >= 0, got {self.alpha}.")
+        if not 0 <= self.gamma < 1:
+            raise ValueError(f"--policy.gamma must be in [0, 1), got {self.gamma}.")
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"--policy.tau must be in (0, 1], got {self.tau}.")
+        if self.n_policy_samples < 1:
+            raise ValueError(f"--policy.n_policy_samples (M) must be >= 1, got {self.n_policy_samples}.")
+        if self.chunk_length < 1:
+            raise ValueError(f"--policy.chunk_length must be >= 1, got {self.chunk_length}.")
+        if self.terminal_value not in TERMINAL_VALUES:
+            raise ValueError(
+                f"--policy.terminal_value must be one of {TERMINAL_VALUES}, got {self.terminal_value!r}."
+            )
+        if not self.hidden_dims or min(self.hidden_dims) < 1:
+            raise ValueError(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
+
+    @property
+    def max_value(self) -> float:
+        return 1.0 / (1.0 - self.gamma)
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        if self.image_features:
+            raise ValueError(
+                "coverage_critic scores state observations; image inputs are not supported yet: "
+                f"drop {sorted(self.image_features)} (e.g. with --policy.input_features)."
+            )
+        if not (self.robot_state_feature or self.env_state_feature):
+            raise ValueError("coverage_critic needs observation.state or observation.environment_state.")
+        if self.action_feature is None:
+            raise ValueError("coverage_critic needs an `action` output feature.")
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return [0, self.chunk_length]
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.chunk_length))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

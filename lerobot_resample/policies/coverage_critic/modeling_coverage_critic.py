@@ -1,0 +1,167 @@
+"""The conservative coverage function C(s, a) as a LeRobot policy (RESample, paper eq. 3)."""
+
+import copy
+
+import torch
+from lerobot.configs import FeatureType
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+from torch import Tensor, nn
+
+from .configuration_coverage_critic import CoverageCriticConfig
+
+STD_EPS = 1e-6
+
+
+class _Standardizer(nn.Module):
+    """(x - mean) / std with the statistics stored in the checkpoint."""
+
+    def __init__(self, dim: int, stats: dict | None):
+        super().__init__()
+        mean = torch.zeros(dim) if stats is None else torch.as_tensor(stats["mean"], dtype=torch.float32)
+        std = torch.ones(dim) if stats is None else torch.as_tensor(stats["std"], dtype=torch.float32)
+        self.register_buffer("mean", mean.reshape(dim))
+        self.register_buffer("std", std.reshape(dim))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return (x - self.mean) / (self.std + STD_EPS)
+
+
+def _mlp(in_dim: int, hidden_dims: tuple[int, ...]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden_dims:
+        layers += [nn.Linear(in_dim, width), nn.LayerNorm(width), nn.ReLU()]
+        in_dim = width
+    layers.append(nn.Linear(in_dim, 1))
+    return nn.Sequential(*layers)
+
+
+class CoverageCriticPolicy(PreTrainedPolicy):
+    config_class = CoverageCriticConfig
+    name = "coverage_critic"
+
+    def __init__(self, config: CoverageCriticConfig, dataset_stats: dict | None = None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.observation_keys = sorted(
+            key for key, ft in config.input_features.items() if ft.type in (FeatureType.STATE, FeatureType.ENV)
+        )
+        self.action_dim = config.action_feature.shape[0]
+        stats = dataset_stats or {}
+        self.standardizers = nn.ModuleDict(
+            {
+                key.replace(".", "__"): _Standardizer(config.input_features[key].shape[0], stats.get(key))
+                for key in self.observation_keys
+            }
+        )
+        self.action_standardizer = _Standardizer(self.action_dim, stats.get(ACTION))
+        in_dim = sum(config.input_features[k].shape[0] for k in self.observation_keys)
+        in_dim += config.chunk_length * self.action_dim
+        self.net = _mlp(in_dim, tuple(config.hidden_dims))
+        self.target_net = copy.deepcopy(self.net).requires_grad_(False)
+        self._policy_samples: Tensor | None = None
+
+    # ---- scoring -------------------------------------------------------------------------
+
+    def _features(self, observation: dict[str, Tensor], actions: Tensor) -> Tensor:
+        """observation[k]: (B, D_k) raw; actions: (B, *S, L, A) raw -> (B, *S, in_dim)."""
+        sample_shape = actions.shape[1:-2]
+        obs = torch.cat(
+            [self.standardizers[k.replace(".", "__")](observation[k]) for k in self.observation_keys], dim=-1
+        )
+        obs = obs.reshape(obs.shape[0], *([1] * len(sample_shape)), obs.shape[-1]).expand(
+            obs.shape[0], *sample_shape, obs.shape[-1]
+        )
+        act = self.action_standardizer(actions).flatten(-2)
+        return torch.cat([obs, act], dim=-1)
+
+    def _value(self, net: nn.Module, observation: dict[str, Tensor], actions: Tensor) -> Tensor:
+        """C(s, a) in [0, 1/(1-gamma)], shape (B, *S)."""
+        return torch.sigmoid(net(self._features(observation, actions)).squeeze(-1)) * self.config.max_value
+
+    @torch.no_grad()
+    def coverage(self, observation: dict[str, Tensor], actions: Tensor) -> Tensor:
+        """Normalised coverage c = (1-gamma) C(s, a) in [0, 1] for raw observations and actions.
+
+        observation: `{key: (B, D)}` for the critic's observation keys (extra keys are ignored);
+        actions: (B, L, A), or (B, A) when chunk_length is 1, or (B, K, L, A) for K candidates
+        per state. Returns (B,) or (B, K).
+        """
+        if actions.ndim == 2:
+            actions = actions.unsqueeze(1)
+        device = next(self.parameters()).device
+        observation = {k: observation[k].to(device, torch.float32) for k in self.observation_keys}
+        return self._value(self.net, observation, actions.to(device, torch.float32)) / self.config.max_value
+
+    # ---- training ------------------------------------------------------------------------
+
+    @property
+    def policy_samples(self) -> Tensor:
+        if self._policy_samples is None:
+            from lerobot_resample.sample_cache import load_policy_samples
+
+            if self.config.sample_cache is None:
+                raise ValueError(
+                    "Training coverage_critic needs cached base-policy samples: build them with "
+                    "`lerobot-resample train-critic` (which passes them on), or pass "
+                    "--policy.sample_cache=PATH to a cache it built."
+                )
+            samples = load_policy_samples(self.config.sample_cache)
+            expected = (self.config.n_policy_samples, self.config.chunk_length, self.action_dim)
+            if tuple(samples.shape[1:]) != expected:
+                raise ValueError(
+                    f"--policy.sample_cache holds samples of shape (frames, M, L, A) = {tuple(samples.shape)}, "
+                    f"the critic expects (frames, {', '.join(map(str, expected))}): rebuild the cache "
+                    "or set --policy.n_policy_samples / --policy.chunk_length to match."
+                )
+            self._policy_samples = samples
+        return self._policy_samples
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        cfg = self.config
+        state = {k: batch[k][:, 0] for k in self.observation_keys}
+        next_state = {k: batch[k][:, -1] for k in self.observation_keys}
+        # s' past the end of the demo: the transition reached success.
+        terminal = batch[f"{self.observation_keys[0]}_is_pad"][:, -1]
+        actions = batch[ACTION].reshape(-1, cfg.chunk_length, self.action_dim)
+
+        samples = self.policy_samples
+        index = batch["index"].long().cpu()
+        samples_here = samples[index].to(actions.device)
+        samples_next = samples[(index + cfg.chunk_length).clamp(max=samples.shape[0] - 1)].to(actions.device)
+
+        value = self._value(self.net, state, actions)
+        with torch.no_grad():
+            next_value = self._value(self.target_net, next_state, samples_next).mean(-1)
+            terminal_bootstrap = cfg.max_value if cfg.terminal_value == "absorbing" else 0.0
+            target = 1.0 + cfg.gamma * torch.where(terminal, torch.full_like(next_value, terminal_bootstrap), next_value)
+        policy_value = self._value(self.net, state, samples_here).mean(-1)
+        td_loss = (value - target) ** 2
+        conservative = cfg.alpha * (policy_value - value)
+        loss = td_loss + conservative
+        info = {
+            "td_loss": td_loss.mean().item(),
+            "conservative_gap": (policy_value - value).mean().item() / cfg.max_value,
+            "c_demo": value.mean().item() / cfg.max_value,
+            "c_policy": policy_value.mean().item() / cfg.max_value,
+        }
+        return (loss if reduction == "none" else loss.mean()), info
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """Polyak step of the target network; lerobot-train calls it after every optimiser step."""
+        for target, online in zip(self.target_net.parameters(), self.net.parameters(), strict=True):
+            target.lerp_(online, self.config.tau)
+
+    def get_optim_params(self) -> list[nn.Parameter]:
+        return [p for name, p in self.named_parameters() if not name.startswith("target_net.")]
+
+    def reset(self) -> None:
+        pass
+
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        raise NotImplementedError("coverage_critic scores state-action pairs; it does not act.")
+
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        raise NotImplementedError("coverage_critic scores state-action pairs; it does not act.")
