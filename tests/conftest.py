@@ -39,3 +39,33 @@ def demo_dataset(tmp_path_factory):
     )
     summary = collect(cfg)
     return cfg, summary
+
+
+SMALL_DIFFUSION = [
+    "--policy.type=diffusion",
+    "--policy.down_dims=[32,64,128]",
+    "--policy.horizon=16",
+    "--policy.n_action_steps=8",
+    "--policy.noise_scheduler_type=DDIM",
+    "--policy.num_inference_steps=3",
+    "--policy.device=cpu",
+    "--policy.push_to_hub=false",
+]
+
+
+def lerobot_train(dataset_cfg, output_dir, *flags, steps=6):
+    return run_cli(
+        "lerobot-train", f"--dataset.repo_id={dataset_cfg.repo_id}", f"--dataset.root={dataset_cfg.root}",
+        *flags, "--batch_size=8", f"--steps={steps}", f"--save_freq={steps}", "--log_freq=3",
+        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={output_dir}",
+    )
+
+
+@pytest.fixture(scope="session")
+def tiny_diffusion(demo_dataset, tmp_path_factory):
+    """A diffusion policy trained for a few steps by lerobot-train on the demo dataset."""
+    cfg, _ = demo_dataset
+    out = tmp_path_factory.mktemp("diffusion") / "train"
+    result = lerobot_train(cfg.dataset, out, *SMALL_DIFFUSION)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out / "checkpoints" / "last" / "pretrained_model"

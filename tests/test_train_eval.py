@@ -5,28 +5,9 @@ import json
 
 from .conftest import run_cli
 
-SMALL_DIFFUSION = [
-    "--policy.type=diffusion",
-    "--policy.down_dims=[32,64,128]",
-    "--policy.horizon=16",
-    "--policy.n_action_steps=8",
-    "--policy.noise_scheduler_type=DDIM",
-    "--policy.num_inference_steps=5",
-    "--policy.device=cpu",
-    "--policy.push_to_hub=false",
-]
 
-
-def test_lerobot_train_then_lerobot_eval_on_metaworld_state(demo_dataset, tmp_path):
-    cfg, _ = demo_dataset
-    train_dir = tmp_path / "train"
-    train = run_cli(
-        "lerobot-train", f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.dataset.root}",
-        *SMALL_DIFFUSION, "--batch_size=8", "--steps=6", "--save_freq=6", "--log_freq=3",
-        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={train_dir}",
-    )
-    assert train.returncode == 0, train.stderr[-3000:]
-    checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+def test_lerobot_train_then_lerobot_eval_on_metaworld_state(tiny_diffusion, tmp_path):
+    checkpoint = tiny_diffusion
     train_config = json.loads((checkpoint / "train_config.json").read_text())
     assert train_config["steps"] == 6
     assert {"observation.state", "observation.environment_state"} <= set(train_config["policy"]["input_features"])

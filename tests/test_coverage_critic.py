@@ -1,0 +1,197 @@
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from safetensors.torch import load_file, save_file
+
+from lerobot_resample.policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
+from lerobot_resample.sample_cache import (
+    SAMPLES_KEY,
+    SampleSpec,
+    build_or_load_cache,
+    cache_key,
+    load_policy_samples,
+)
+
+from .conftest import lerobot_train
+
+
+def _config(**overrides) -> CoverageCriticConfig:
+    return CoverageCriticConfig(
+        input_features={
+            "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(2,)),
+            "observation.environment_state": PolicyFeature(type=FeatureType.ENV, shape=(1,)),
+        },
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(1,))},
+        device="cpu",
+        **overrides,
+    )
+
+
+def test_discovered_by_lerobot_in_a_fresh_process():
+    code = textwrap.dedent(
+        """
+        from lerobot.configs.policies import PreTrainedConfig
+        from lerobot.policies.factory import get_policy_class
+        from lerobot.utils.import_utils import register_third_party_plugins
+        register_third_party_plugins()
+        print(PreTrainedConfig.get_choice_class("coverage_critic").__name__, get_policy_class("coverage_critic").__name__)
+        """
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "CoverageCriticConfig CoverageCriticPolicy" in result.stdout
+
+
+def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
+    gamma, alpha = 0.5, 2.0
+    cfg = _config(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,))
+    stats = {
+        "observation.state": {"mean": torch.tensor([1.0, -1.0]), "std": torch.tensor([2.0, 0.5])},
+        "observation.environment_state": {"mean": torch.tensor([0.5]), "std": torch.tensor([1.0])},
+        "action": {"mean": torch.tensor([0.1]), "std": torch.tensor([0.2])},
+    }
+    torch.manual_seed(0)
+    policy = CoverageCriticPolicy(cfg, dataset_stats=stats)
+    policy.target_net[0].weight.data += 0.3  # make target and online nets differ
+    samples = torch.randn(5, 2, 1, 1)  # 5 frames, M=2, L=1, A=1
+    save_file({SAMPLES_KEY: samples}, str(tmp_path / "cache.safetensors"))
+    policy.config.sample_cache = str(tmp_path / "cache.safetensors")
+
+    state = torch.randn(3, 2, 2)  # (B, [s, s'], D)
+    env_state = torch.randn(3, 2, 1)
+    action = torch.randn(3, 1, 1)
+    index = torch.tensor([0, 2, 4])
+    terminal = torch.tensor([False, False, True])
+    batch = {
+        "observation.state": state,
+        "observation.environment_state": env_state,
+        "observation.environment_state_is_pad": torch.stack([torch.zeros(3, dtype=torch.bool), terminal], 1),
+        "observation.state_is_pad": torch.stack([torch.zeros(3, dtype=torch.bool), terminal], 1),
+        "action": action,
+        "index": index,
+    }
+    loss, info = policy.forward(batch)
+
+    def C(net, s, e, a):  # by hand: standardise, concatenate (env_state before state: sorted keys), MLP, bound
+        x = torch.cat([(e - 0.5) / (1.0 + 1e-6), (s - torch.tensor([1.0, -1.0])) / (torch.tensor([2.0, 0.5]) + 1e-6),
+                       (a - 0.1) / (0.2 + 1e-6)])
+        return torch.sigmoid(net(x)).item() / (1 - gamma)
+
+    expected = []
+    for b in range(3):
+        s, e, s2, e2 = state[b, 0], env_state[b, 0], state[b, 1], env_state[b, 1]
+        c_sa = C(policy.net, s, e, action[b, 0])
+        if terminal[b]:
+            y = 1 + gamma * (1 / (1 - gamma))
+        else:
+            nxt = index[b].item() + 1
+            y = 1 + gamma * sum(C(policy.target_net, s2, e2, samples[nxt, m, 0]) for m in range(2)) / 2
+        c_pi = sum(C(policy.net, s, e, samples[index[b], m, 0]) for m in range(2)) / 2
+        expected.append((c_sa - y) ** 2 + alpha * (c_pi - c_sa))
+    assert loss.item() == pytest.approx(sum(expected) / 3, rel=1e-5)
+
+    zero_cfg = _config(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), terminal_value="zero")
+    zero = CoverageCriticPolicy(zero_cfg, dataset_stats=stats)
+    zero.load_state_dict(policy.state_dict())
+    zero.config.sample_cache = policy.config.sample_cache
+    c_last = C(policy.net, state[2, 0], env_state[2, 0], action[2, 0])
+    c_pi_last = sum(C(policy.net, state[2, 0], env_state[2, 0], samples[4, m, 0]) for m in range(2)) / 2
+    per_sample, _ = zero.forward(batch, reduction="none")
+    assert per_sample[2].item() == pytest.approx((c_last - 1) ** 2 + alpha * (c_pi_last - c_last), rel=1e-5)
+
+
+def test_coverage_is_bounded_and_polyak_moves_the_target(tmp_path):
+    policy = CoverageCriticPolicy(_config(tau=0.5, hidden_dims=(8,)))
+    obs = {"observation.state": torch.randn(4, 2) * 100, "observation.environment_state": torch.randn(4, 1)}
+    c = policy.coverage(obs, torch.randn(4, 3, 1, 1) * 100)
+    assert c.shape == (4, 3) and (c >= 0).all() and (c <= 1).all()
+    before = policy.target_net[0].weight.clone()
+    policy.net[0].weight.data += 1.0
+    policy.update()
+    torch.testing.assert_close(policy.target_net[0].weight, before + 0.5)
+
+
+def test_save_load_round_trip_gives_identical_scores(tmp_path):
+    stats = {"observation.state": {"mean": torch.ones(2), "std": 2 * torch.ones(2)}}
+    policy = CoverageCriticPolicy(_config(hidden_dims=(16, 16)), dataset_stats=stats)
+    policy.save_pretrained(tmp_path / "critic")
+    loaded = CoverageCriticPolicy.from_pretrained(tmp_path / "critic")
+    obs = {"observation.state": torch.randn(5, 2), "observation.environment_state": torch.randn(5, 1)}
+    actions = torch.randn(5, 1)
+    assert torch.equal(policy.coverage(obs, actions), loaded.coverage(obs, actions))
+    assert loaded.config.type == "coverage_critic" and loaded.config.push_to_hub is False
+
+
+@pytest.mark.parametrize(
+    "overrides, flag",
+    [
+        ({"alpha": -1.0}, "--policy.alpha"),
+        ({"gamma": 1.0}, "--policy.gamma"),
+        ({"gamma": -0.1}, "--policy.gamma"),
+        ({"n_policy_samples": 0}, "--policy.n_policy_samples"),
+        ({"terminal_value": "one"}, "--policy.terminal_value"),
+        ({"tau": 0.0}, "--policy.tau"),
+    ],
+)
+def test_bad_hyperparameters_are_refused_naming_the_flag(overrides, flag):
+    with pytest.raises(ValueError, match=flag):
+        _config(**overrides)
+
+
+@pytest.fixture(scope="module")
+def sample_cache(demo_dataset, tiny_diffusion, tmp_path_factory):
+    cfg, _ = demo_dataset
+    cache_dir = tmp_path_factory.mktemp("cache")
+    spec = SampleSpec(n_samples=4, chunk_length=1)
+    path = build_or_load_cache(cfg.dataset.repo_id, cfg.root, tiny_diffusion, spec, cache_dir)
+    return cfg, spec, cache_dir, path
+
+
+def test_cache_holds_m_distinct_samples_per_frame(sample_cache, demo_dataset):
+    cfg, spec, _, path = sample_cache
+    samples = load_policy_samples(path)
+    assert samples.shape == (demo_dataset[1].frames, 4, 1, 4)
+    assert torch.isfinite(samples).all()
+    assert samples.std(dim=1).mean() > 0  # diffusion is stochastic: the M samples differ
+
+
+def test_cache_is_reused_when_valid_and_rebuilt_when_corrupt_or_stale(sample_cache, tiny_diffusion, tmp_path):
+    cfg, spec, cache_dir, path = sample_cache
+    mtime = path.stat().st_mtime_ns
+    assert build_or_load_cache(cfg.dataset.repo_id, cfg.root, tiny_diffusion, spec, cache_dir) == path
+    assert path.stat().st_mtime_ns == mtime  # reused, not redrawn
+
+    original = path.read_bytes()
+    path.write_bytes(original[: len(original) // 2])  # truncated by a crash
+    assert build_or_load_cache(cfg.dataset.repo_id, cfg.root, tiny_diffusion, spec, cache_dir) == path
+    assert load_policy_samples(path).shape == load_file(str(path))[SAMPLES_KEY].shape
+    assert path.stat().st_size == len(original)
+
+    # Another policy checkpoint (other weights) or other settings: another key, never the old samples.
+    other_policy = tmp_path / "policy"
+    other_policy.mkdir()
+    for f in tiny_diffusion.iterdir():
+        (other_policy / f.name).write_bytes(f.read_bytes())
+    weights = load_file(str(other_policy / "model.safetensors"))
+    save_file({k: v + 0.01 for k, v in weights.items()}, str(other_policy / "model.safetensors"))
+    assert cache_key(cfg.root, other_policy, spec) != cache_key(cfg.root, tiny_diffusion, spec)
+    assert cache_key(cfg.root, tiny_diffusion, SampleSpec(8, 1)) != cache_key(cfg.root, tiny_diffusion, spec)
+
+
+def test_lerobot_train_trains_the_critic_from_a_cache(sample_cache, tmp_path):
+    cfg, spec, _, path = sample_cache
+    out = tmp_path / "critic"
+    result = lerobot_train(
+        cfg.dataset, out, "--policy.type=coverage_critic", f"--policy.sample_cache={path}",
+        "--policy.n_policy_samples=4", "--policy.device=cpu", steps=4,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    assert critic.config.sample_cache == str(path)
+    obs = {"observation.state": torch.zeros(2, 4), "observation.environment_state": torch.zeros(2, 35)}
+    c = critic.coverage(obs, torch.zeros(2, 4))
+    assert c.shape == (2,) and ((0 <= c) & (c <= 1)).all()
