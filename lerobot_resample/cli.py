@@ -12,6 +12,11 @@ import sys
 COMMANDS = {
     "collect": ("lerobot_resample.collect", "collect_main", "scripted demonstrations -> LeRobotDataset"),
     "check-env": ("lerobot_resample.check_env", "check_env_main", "verify exact snapshot/restore of an env"),
+    "train-critic": (
+        "lerobot_resample.train_critic",
+        "train_critic_main",
+        "base-policy sample cache + coverage critic training + report",
+    ),
 }
 
 

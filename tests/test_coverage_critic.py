@@ -1,7 +1,9 @@
+import json
 import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
@@ -195,3 +197,54 @@ def test_lerobot_train_trains_the_critic_from_a_cache(sample_cache, tmp_path):
     obs = {"observation.state": torch.zeros(2, 4), "observation.environment_state": torch.zeros(2, 35)}
     c = critic.coverage(obs, torch.zeros(2, 4))
     assert c.shape == (2,) and ((0 <= c) & (c <= 1)).all()
+
+
+def test_train_critic_command_trains_and_reports(demo_dataset, tiny_diffusion, tmp_path):
+    from .conftest import run_cli
+
+    cfg, _ = demo_dataset
+    out = tmp_path / "critic"
+    result = run_cli(
+        "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}", f"--policy.path={tiny_diffusion}", f"--output_dir={out}",
+        "--steps=10", "--batch_size=32", "--log_freq=5", "--holdout_episodes=2",
+        "--critic.n_policy_samples=3", f"--cache_dir={tmp_path / 'cache'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "critic report on 2 held-out episodes" in result.stdout
+    report = json.loads((out / "critic_report.json").read_text())
+    assert report["episodes"] == [4, 5]
+    for key in ("c_demo", "c_policy", "c_noisy", "c_random", "auroc_demo_vs_noisy"):
+        assert 0.0 <= report[key] <= 1.0
+    assert (out / "coverage_separation.png").stat().st_size > 1000
+    critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    assert critic.config.n_policy_samples == 3
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--critic.alpha=-1"], "--policy.alpha must be >= 0"),
+        (["--critic.gamma=1.5"], "--policy.gamma must be in [0, 1)"),
+        (["--dataset.root=/nonexistent/ds"], "holds no LeRobotDataset"),
+    ],
+)
+def test_train_critic_refuses_bad_input(demo_dataset, tiny_diffusion, tmp_path, flags, message):
+    from .conftest import run_cli
+
+    cfg, _ = demo_dataset
+    args = {f.split("=")[0]: f for f in [
+        f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.root}",
+        f"--policy.path={tiny_diffusion}", f"--output_dir={tmp_path / 'out'}", *flags]}
+    result = run_cli("lerobot-resample", "train-critic", *args.values())
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_auroc_matches_pairwise_definition():
+    from lerobot_resample.critic_report import auroc
+
+    pos, neg = np.array([0.9, 0.8, 0.5, 0.5]), np.array([0.5, 0.1, 0.85])
+    pairwise = np.mean([(p > n) + 0.5 * (p == n) for p in pos for n in neg])
+    assert auroc(pos, neg) == pytest.approx(pairwise)
