@@ -18,6 +18,7 @@ from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
 
 from .branching import get_branching_backend
+from .dataset_io import flatten_observation
 from .envs import MetaworldStateEnvConfig, make_single_env
 from .envs.experts import has_scripted_expert, make_scripted_expert
 
@@ -87,20 +88,11 @@ class CheckEnvReport:
         return "\n".join(lines)
 
 
-def _flatten(obs: Any, prefix: str = "") -> dict[str, np.ndarray]:
-    if isinstance(obs, dict):
-        flat = {}
-        for key, value in obs.items():
-            flat.update(_flatten(value, f"{prefix}{key}/"))
-        return flat
-    return {prefix.rstrip("/"): np.asarray(obs)}
-
-
 def _max_obs_diff(a: Any, b: Any) -> float:
-    fa, fb = _flatten(a), _flatten(b)
+    fa, fb = flatten_observation({"obs": a}), flatten_observation({"obs": b})
     if fa.keys() != fb.keys():
         return float("inf")
-    diffs = [np.max(np.abs(fa[k].astype(np.float64) - fb[k].astype(np.float64)), initial=0.0) for k in fa]
+    diffs = [np.max(np.abs(np.subtract(fa[k], fb[k], dtype=np.float64)), initial=0.0) for k in fa]
     return float(max(diffs, default=0.0))
 
 
