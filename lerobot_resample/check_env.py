@@ -7,7 +7,6 @@ actions. Observations, rewards, termination flags and every info value must matc
 """
 
 
-import logging
 import sys
 import time
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
 
 from .branching import get_branching_backend
+from .cli import validate_or_exit
 from .dataset_io import flatten_observation
 from .envs import MetaworldStateEnvConfig, make_single_env
 from .envs.experts import has_scripted_expert, make_scripted_expert
@@ -219,11 +219,7 @@ def check_env(cfg: CheckEnvConfig) -> CheckEnvReport:
 
 @parser.wrap()
 def check_env_main(cfg: CheckEnvConfig) -> None:
-    try:
-        cfg.validate()
-    except ValueError as err:
-        logging.error(str(err))
-        sys.exit(2)
+    validate_or_exit(cfg)
     report = check_env(cfg)
     print(report.summary())
     if not report.exact:

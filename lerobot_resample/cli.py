@@ -6,6 +6,7 @@ LeRobot's `parser.wrap` parses `sys.argv[1:]`, so the command name is popped bef
 from __future__ import annotations
 
 import importlib
+import logging
 import sys
 
 # command -> (module, wrapped entry point, one-line help)
@@ -25,6 +26,15 @@ def _usage() -> str:
     lines += [f"  {name:<12} {help_}" for name, (_, _, help_) in COMMANDS.items()]
     lines += ["", "`lerobot-resample <command> --help` lists a command's flags."]
     return "\n".join(lines)
+
+
+def validate_or_exit(cfg):
+    """Run `cfg.validate()` before any work; bad input ends the command with its message, exit 2."""
+    try:
+        return cfg.validate()
+    except ValueError as err:
+        logging.error(str(err))
+        sys.exit(2)
 
 
 def main() -> None:

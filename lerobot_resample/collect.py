@@ -9,7 +9,6 @@ and is kept only if it succeeded. Seeds of kept and rejected attempts are record
 
 import logging
 import shutil
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 from . import dataset_io
+from .cli import validate_or_exit
 from .envs import MetaworldStateEnvConfig, make_single_env
 from .envs.experts import make_scripted_expert
 
@@ -194,11 +194,7 @@ def collect(cfg: CollectConfig) -> CollectSummary:
 
 @parser.wrap()
 def collect_main(cfg: CollectConfig) -> CollectSummary:
-    try:
-        cfg.validate()
-    except ValueError as err:
-        logging.error(str(err))
-        sys.exit(2)
+    validate_or_exit(cfg)
     summary = collect(cfg)
     print(summary)
     print(f"settings: {asdict(cfg.dataset)}, noise_std={cfg.noise_std}, seed={cfg.seed}")

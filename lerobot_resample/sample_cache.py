@@ -21,6 +21,7 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION
+from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
@@ -166,8 +167,6 @@ def build_or_load_cache(
     frames = LeRobotDatasetMetadata(repo_id, root=dataset_root).total_frames
     if path.exists():
         try:
-            from safetensors import safe_open
-
             with safe_open(str(path), "pt") as f:
                 stored_key = (f.metadata() or {}).get("cache_key")
                 shape = tuple(f.get_slice(SAMPLES_KEY).get_shape())

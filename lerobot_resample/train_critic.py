@@ -9,7 +9,6 @@ The last `--holdout_episodes` episodes are left out of training and used for the
 """
 
 import json
-import logging
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from . import dataset_io
+from .cli import validate_or_exit
 from .critic_report import critic_report, plot_coverage_separation
 from .policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
 from .sample_cache import SampleSpec, build_or_load_cache, load_base_policy, load_policy_samples
@@ -135,11 +135,7 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
 
 @parser.wrap()
 def train_critic_main(cfg: TrainCriticConfig):
-    try:
-        meta = cfg.validate()
-    except ValueError as err:
-        logging.error(str(err))
-        sys.exit(2)
+    meta = validate_or_exit(cfg)
     checkpoint, report = train_critic(cfg, meta)
     print(report.summary())
     print(f"critic: {checkpoint}\nreport: {Path(cfg.output_dir) / 'critic_report.json'}, "
