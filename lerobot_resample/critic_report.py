@@ -16,7 +16,9 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot.utils.constants import ACTION
 
+from . import dataset_io
 from .policies.coverage_critic import CoverageCriticPolicy
+from .transitions import chunk_indices
 
 
 def auroc(positive: np.ndarray, negative: np.ndarray) -> float:
@@ -62,17 +64,6 @@ class CriticReport:
         return {**asdict(self), "ordered": self.ordered}
 
 
-def _action_chunks(actions: np.ndarray, episode_of: np.ndarray, length: int) -> np.ndarray:
-    """(N, A) per-frame actions -> (N, L, A) chunks a_{t:t+L}, repeating an episode's last action."""
-    n = len(actions)
-    offsets = np.arange(length)
-    idx = np.minimum(np.arange(n)[:, None] + offsets, n - 1)
-    # Stay inside the frame's own episode.
-    last_of_episode = np.searchsorted(episode_of, episode_of, side="right") - 1
-    idx = np.minimum(idx, last_of_episode[:, None])
-    return actions[idx]
-
-
 def critic_report(
     critic: CoverageCriticPolicy,
     repo_id: str,
@@ -84,14 +75,12 @@ def critic_report(
 ) -> tuple[CriticReport, dict[str, np.ndarray]]:
     """Scores on every frame of `episodes`; returns the report and the raw per-kind scores."""
     dataset = LeRobotDataset(repo_id, root=root)
-    table = dataset.hf_dataset.data
-    episode_index = table.column("episode_index").to_numpy()
-    rows = np.flatnonzero(np.isin(episode_index, episodes))
-    index = table.column("index").to_numpy()[rows]
-    column = lambda key: np.stack(table.column(key).to_numpy(zero_copy_only=False)).astype(np.float32)  # noqa: E731
-    observation = {k: torch.from_numpy(column(k)[rows]) for k in critic.observation_keys}
-    all_actions = column(ACTION)
-    demo = _action_chunks(all_actions, episode_index, critic.config.chunk_length)[rows]
+    columns = dataset_io.read_frame_columns(dataset, [*critic.observation_keys, ACTION])
+    rows = np.flatnonzero(np.isin(columns["episode_index"], episodes))
+    index = columns["index"][rows]
+    observation = {k: torch.from_numpy(columns[k][rows]) for k in critic.observation_keys}
+    chunks = chunk_indices(columns["episode_index"], critic.config.chunk_length)
+    demo = columns[ACTION][chunks][rows]
 
     rng = np.random.default_rng(seed)
     stats = dataset.meta.stats[ACTION]

@@ -135,3 +135,17 @@ def make_frame(
     frame[SUCCESS] = np.array([success], dtype=bool)
     frame["task"] = task
     return frame
+
+
+def read_frame_columns(dataset, keys: list[str]) -> dict[str, np.ndarray]:
+    """Whole columns of a LeRobotDataset as arrays ordered by global frame `index`, read in one
+    pass over the Arrow table (per-item `__getitem__` is orders of magnitude slower)."""
+    table = dataset.hf_dataset.data
+    order = np.argsort(table.column("index").to_numpy(), kind="stable")
+    columns = {}
+    for key in ["index", "episode_index", *keys]:
+        values = table.column(key).to_numpy(zero_copy_only=False)
+        if values.dtype == object:  # list-valued features come back as arrays of arrays
+            values = np.stack(values).astype(np.float32)
+        columns[key] = values[order]
+    return columns

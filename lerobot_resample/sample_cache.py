@@ -4,7 +4,10 @@ Sampling a diffusion or flow policy inside every critic training batch is far to
 `M` samples per frame are drawn in large batches up front and stored as safetensors, keyed by a
 fingerprint of the dataset's files, of the policy checkpoint and of the sampling settings. The
 critic looks them up by the frame's global `index` (which survives LeRobot's preprocessor).
-A cache whose fingerprint or shape does not match, or that fails to load, is rebuilt.
+The same file holds the demo columns the critic trains on (state keys, `action`,
+`episode_index`), so training reads transitions from memory instead of through LeRobot's
+per-item delta-timestamp queries. A cache whose fingerprint or contents do not match, or that
+fails to load, is rebuilt.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
@@ -25,7 +29,11 @@ from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
+from . import dataset_io
+
 SAMPLES_KEY = "policy_samples"
+# Demo columns are stored as f"{DEMO_PREFIX}{column}".
+DEMO_PREFIX = "demo."
 # Below this spread across the M samples a policy is treated as deterministic (e.g. ACT at eval).
 DETERMINISTIC_STD = 1e-6
 
@@ -72,6 +80,22 @@ def load_policy_samples(path: str | Path) -> torch.Tensor:
     return load_file(str(path))[SAMPLES_KEY]
 
 
+def load_cache(path: str | Path) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The samples and the demo columns stored with them (state keys, `action`, `episode_index`)."""
+    tensors = load_file(str(path))
+    columns = {k[len(DEMO_PREFIX):]: v for k, v in tensors.items() if k.startswith(DEMO_PREFIX)}
+    return tensors[SAMPLES_KEY], columns
+
+
+def demo_columns(dataset: LeRobotDataset) -> dict[str, torch.Tensor]:
+    keys = [k for k, ft in dataset.meta.features.items()
+            if k == ACTION or (k.startswith("observation.") and ft["dtype"] in ("float32", "float64"))]
+    columns = dataset_io.read_frame_columns(dataset, keys)
+    if not (columns["index"] == np.arange(len(columns["index"]))).all():
+        raise ValueError(f"{dataset.root}: frame indices are not 0..N-1; the sample cache needs a whole dataset.")
+    return {k: torch.from_numpy(np.ascontiguousarray(columns[k])) for k in ["episode_index", *keys]}
+
+
 def load_base_policy(policy_path: Path, ds_meta: LeRobotDatasetMetadata, device: str):
     """A pretrained LeRobot policy with its own processors, checked against the dataset."""
     cfg = PreTrainedConfig.from_pretrained(policy_path)
@@ -103,8 +127,9 @@ def draw_policy_samples(
     spec: SampleSpec,
     batch_size: int = 256,
     device: str = "cpu",
-) -> torch.Tensor:
-    """(frames, M, L, A) raw base-policy action chunks, one batched call per `batch_size` frames.
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """(frames, M, L, A) raw base-policy action chunks, one batched call per `batch_size` frames,
+    and the dataset's demo columns.
 
     The dataset is read with the policy's own observation history (e.g. diffusion's
     `n_obs_steps=2`), so the policy sees exactly what it saw in training; each frame's
@@ -149,7 +174,7 @@ def draw_policy_samples(
         if deterministic:
             chunk = chunk + spec.deterministic_noise_std * action_std * torch.randn(chunk.shape, generator=generator)
         samples[index] = chunk
-    return samples
+    return samples, demo_columns(dataset)
 
 
 def build_or_load_cache(
@@ -170,16 +195,18 @@ def build_or_load_cache(
             with safe_open(str(path), "pt") as f:
                 stored_key = (f.metadata() or {}).get("cache_key")
                 shape = tuple(f.get_slice(SAMPLES_KEY).get_shape())
-            if stored_key == key and shape[:3] == (frames, spec.n_samples, spec.chunk_length):
+                has_demo = f"{DEMO_PREFIX}{ACTION}" in f.keys()
+            if stored_key == key and has_demo and shape[:3] == (frames, spec.n_samples, spec.chunk_length):
                 logging.info("Reusing base-policy samples %s", path)
                 return path
             logging.warning("Cache %s does not match this dataset/policy/settings: rebuilding it.", path)
         except Exception as err:  # a truncated or foreign file
             logging.warning("Cache %s is unreadable (%s): rebuilding it.", path, err)
-    samples = draw_policy_samples(repo_id, dataset_root, policy_path, spec, batch_size, device)
+    samples, columns = draw_policy_samples(repo_id, dataset_root, policy_path, spec, batch_size, device)
     cache_dir.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    save_file({SAMPLES_KEY: samples.contiguous()}, str(tmp), metadata={"cache_key": key, **{
+    tensors = {SAMPLES_KEY: samples.contiguous(), **{f"{DEMO_PREFIX}{k}": v for k, v in columns.items()}}
+    save_file(tensors, str(tmp), metadata={"cache_key": key, **{
         k: str(v) for k, v in asdict(spec).items()}, "policy_path": str(policy_path), "repo_id": repo_id})
     tmp.replace(path)
     return path

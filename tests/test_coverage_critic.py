@@ -59,23 +59,17 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
     torch.manual_seed(0)
     policy = CoverageCriticPolicy(cfg, dataset_stats=stats)
     policy.target_net[0].weight.data += 0.3  # make target and online nets differ
-    samples = torch.randn(5, 2, 1, 1)  # 5 frames, M=2, L=1, A=1
-    save_file({SAMPLES_KEY: samples}, str(tmp_path / "cache.safetensors"))
+    # 5 demo frames in two episodes; M=2, L=1, A=1. The batch starts at frames 0 and 2 (s' is
+    # the next frame) and 3, the last frame of episode 0 (terminal).
+    samples = torch.randn(5, 2, 1, 1)
+    state, env_state, actions = torch.randn(5, 2), torch.randn(5, 1), torch.randn(5, 1)
+    save_file({SAMPLES_KEY: samples, "demo.observation.state": state, "demo.observation.environment_state": env_state,
+               "demo.action": actions, "demo.episode_index": torch.tensor([0, 0, 0, 0, 1])},
+              str(tmp_path / "cache.safetensors"))
     policy.config.sample_cache = str(tmp_path / "cache.safetensors")
-
-    state = torch.randn(3, 2, 2)  # (B, [s, s'], D)
-    env_state = torch.randn(3, 2, 1)
-    action = torch.randn(3, 1, 1)
-    index = torch.tensor([0, 2, 4])
-    terminal = torch.tensor([False, False, True])
-    batch = {
-        "observation.state": state,
-        "observation.environment_state": env_state,
-        "observation.environment_state_is_pad": torch.stack([torch.zeros(3, dtype=torch.bool), terminal], 1),
-        "observation.state_is_pad": torch.stack([torch.zeros(3, dtype=torch.bool), terminal], 1),
-        "action": action,
-        "index": index,
-    }
+    index = torch.tensor([0, 2, 3])
+    terminal = [False, False, True]
+    batch = {"index": index}
     loss, info = policy.forward(batch)
 
     def C(net, s, e, a):  # by hand: standardise, concatenate (env_state before state: sorted keys), MLP, bound
@@ -85,14 +79,14 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
 
     expected = []
     for b in range(3):
-        s, e, s2, e2 = state[b, 0], env_state[b, 0], state[b, 1], env_state[b, 1]
-        c_sa = C(policy.net, s, e, action[b, 0])
+        t = index[b].item()
+        s, e, s2, e2 = state[t], env_state[t], state[t + 1], env_state[t + 1]
+        c_sa = C(policy.net, s, e, actions[t])
         if terminal[b]:
             y = 1 + gamma * (1 / (1 - gamma))
         else:
-            nxt = index[b].item() + 1
-            y = 1 + gamma * sum(C(policy.target_net, s2, e2, samples[nxt, m, 0]) for m in range(2)) / 2
-        c_pi = sum(C(policy.net, s, e, samples[index[b], m, 0]) for m in range(2)) / 2
+            y = 1 + gamma * sum(C(policy.target_net, s2, e2, samples[t + 1, m, 0]) for m in range(2)) / 2
+        c_pi = sum(C(policy.net, s, e, samples[t, m, 0]) for m in range(2)) / 2
         expected.append((c_sa - y) ** 2 + alpha * (c_pi - c_sa))
     assert loss.item() == pytest.approx(sum(expected) / 3, rel=1e-5)
 
@@ -100,8 +94,8 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
     zero = CoverageCriticPolicy(zero_cfg, dataset_stats=stats)
     zero.load_state_dict(policy.state_dict())
     zero.config.sample_cache = policy.config.sample_cache
-    c_last = C(policy.net, state[2, 0], env_state[2, 0], action[2, 0])
-    c_pi_last = sum(C(policy.net, state[2, 0], env_state[2, 0], samples[4, m, 0]) for m in range(2)) / 2
+    c_last = C(policy.net, state[3], env_state[3], actions[3])
+    c_pi_last = sum(C(policy.net, state[3], env_state[3], samples[3, m, 0]) for m in range(2)) / 2
     per_sample, _ = zero.forward(batch, reduction="none")
     assert per_sample[2].item() == pytest.approx((c_last - 1) ** 2 + alpha * (c_pi_last - c_last), rel=1e-5)
 
@@ -248,3 +242,69 @@ def test_auroc_matches_pairwise_definition():
     pos, neg = np.array([0.9, 0.8, 0.5, 0.5]), np.array([0.5, 0.1, 0.85])
     pairwise = np.mean([(p > n) + 0.5 * (p == n) for p in pos for n in neg])
     assert auroc(pos, neg) == pytest.approx(pairwise)
+
+
+def _edited_checkpoint(src, dst, edit):
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    config = json.loads((dst / "config.json").read_text())
+    edit(config)
+    (dst / "config.json").write_text(json.dumps(config))
+    return dst
+
+
+def _add_camera(config):
+    config["input_features"]["observation.images.top"] = {"type": "VISUAL", "shape": [3, 64, 64]}
+
+
+def _widen_action(config):
+    config["output_features"]["action"]["shape"] = [7]
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (_add_camera, "expects input features ['observation.images.top'] that the dataset lacks"),
+        (_widen_action, "acts in 7 dimensions, the dataset's `action` has 4"),
+    ],
+)
+def test_train_critic_refuses_a_base_policy_that_does_not_fit_the_dataset(
+    demo_dataset, tiny_diffusion, tmp_path, edit, message
+):
+    from .conftest import run_cli
+
+    cfg, _ = demo_dataset
+    policy = _edited_checkpoint(tiny_diffusion, tmp_path / "policy", edit)
+    result = run_cli(
+        "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.root}",
+        f"--policy.path={policy}", f"--output_dir={tmp_path / 'out'}", f"--cache_dir={tmp_path / 'cache'}",
+    )
+    assert result.returncode == 2
+    assert f"--policy.path={policy}" in result.stderr and message in result.stderr
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_demo_transitions_follow_episode_boundaries():
+    from lerobot_resample.transitions import chunk_indices, next_indices
+
+    episodes = np.array([0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(chunk_indices(episodes, 2), [[0, 1], [1, 2], [2, 2], [3, 4], [4, 4]])
+    nxt, terminal = next_indices(episodes, 2)
+    np.testing.assert_array_equal(nxt, [2, 1, 2, 3, 4])
+    np.testing.assert_array_equal(terminal, [False, True, True, True, True])
+
+
+def test_cache_stores_the_demo_columns_it_was_drawn_on(sample_cache):
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_resample.sample_cache import load_cache
+
+    cfg, _, _, path = sample_cache
+    samples, columns = load_cache(path)
+    dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)
+    for i in (0, len(dataset) // 2, len(dataset) - 1):
+        item = dataset[i]
+        for key in ("observation.state", "observation.environment_state", "action", "episode_index"):
+            torch.testing.assert_close(columns[key][i], item[key].to(columns[key].dtype))
+    assert len(samples) == len(dataset)

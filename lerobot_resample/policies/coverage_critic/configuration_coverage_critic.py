@@ -98,13 +98,15 @@ class CoverageCriticConfig(PreTrainedConfig):
         if self.action_feature is None:
             raise ValueError("coverage_critic needs an `action` output feature.")
 
+    # Transitions are assembled from the cache's in-memory demo columns by frame `index`
+    # (see `CoverageCriticPolicy.forward`), so the dataset is read without delta timestamps.
     @property
-    def observation_delta_indices(self) -> list[int]:
-        return [0, self.chunk_length]
+    def observation_delta_indices(self) -> None:
+        return None
 
     @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.chunk_length))
+    def action_delta_indices(self) -> None:
+        return None
 
     @property
     def reward_delta_indices(self) -> None:

@@ -60,7 +60,9 @@ class CoverageCriticPolicy(PreTrainedPolicy):
         in_dim += config.chunk_length * self.action_dim
         self.net = _mlp(in_dim, tuple(config.hidden_dims))
         self.target_net = copy.deepcopy(self.net).requires_grad_(False)
+        # Training data, loaded from the sample cache on the first forward.
         self._policy_samples: Tensor | None = None
+        self._demo = None
 
     # ---- scoring -------------------------------------------------------------------------
 
@@ -96,40 +98,51 @@ class CoverageCriticPolicy(PreTrainedPolicy):
 
     # ---- training ------------------------------------------------------------------------
 
-    @property
-    def policy_samples(self) -> Tensor:
-        if self._policy_samples is None:
-            from lerobot_resample.sample_cache import load_policy_samples
+    def _load_training_cache(self) -> None:
+        from lerobot_resample.sample_cache import load_cache
+        from lerobot_resample.transitions import DemoTransitions
 
-            if self.config.sample_cache is None:
-                raise ValueError(
-                    "Training coverage_critic needs cached base-policy samples: build them with "
-                    "`lerobot-resample train-critic` (which passes them on), or pass "
-                    "--policy.sample_cache=PATH to a cache it built."
-                )
-            samples = load_policy_samples(self.config.sample_cache)
-            expected = (self.config.n_policy_samples, self.config.chunk_length, self.action_dim)
-            if tuple(samples.shape[1:]) != expected:
-                raise ValueError(
-                    f"--policy.sample_cache holds samples of shape (frames, M, L, A) = {tuple(samples.shape)}, "
-                    f"the critic expects (frames, {', '.join(map(str, expected))}): rebuild the cache "
-                    "or set --policy.n_policy_samples / --policy.chunk_length to match."
-                )
-            self._policy_samples = samples
-        return self._policy_samples
+        cfg = self.config
+        if cfg.sample_cache is None:
+            raise ValueError(
+                "Training coverage_critic needs cached base-policy samples: build them with "
+                "`lerobot-resample train-critic` (which passes them on), or pass "
+                "--policy.sample_cache=PATH to a cache it built."
+            )
+        samples, columns = load_cache(cfg.sample_cache)
+        expected = (cfg.n_policy_samples, cfg.chunk_length, self.action_dim)
+        if tuple(samples.shape[1:]) != expected:
+            raise ValueError(
+                f"--policy.sample_cache holds samples of shape (frames, M, L, A) = {tuple(samples.shape)}, "
+                f"the critic expects (frames, {', '.join(map(str, expected))}): rebuild the cache "
+                "or set --policy.n_policy_samples / --policy.chunk_length to match."
+            )
+        missing = [k for k in (*self.observation_keys, ACTION, "episode_index") if k not in columns]
+        if missing:
+            raise ValueError(f"--policy.sample_cache={cfg.sample_cache} lacks the demo columns {missing}: rebuild it "
+                             "with `lerobot-resample train-critic`.")
+        self._policy_samples = samples
+        observation = {k: columns[k].float() for k in self.observation_keys}
+        self._demo = DemoTransitions(observation, columns[ACTION].float(), columns["episode_index"], cfg.chunk_length)
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
-        cfg = self.config
-        state = {k: batch[k][:, 0] for k in self.observation_keys}
-        next_state = {k: batch[k][:, -1] for k in self.observation_keys}
-        # s' past the end of the demo: the transition reached success.
-        terminal = batch[f"{self.observation_keys[0]}_is_pad"][:, -1]
-        actions = batch[ACTION].reshape(-1, cfg.chunk_length, self.action_dim)
+        """Loss of paper eq. 3 on the demo transitions starting at the batch's frame `index`es.
 
-        samples = self.policy_samples
+        Observations, action chunks and s' come from the demo columns stored in the sample cache
+        (held in memory), so the dataset only has to deliver `index`.
+        """
+        cfg = self.config
+        if self._demo is None:
+            self._load_training_cache()
+        device = batch["index"].device
         index = batch["index"].long().cpu()
-        samples_here = samples[index].to(actions.device)
-        samples_next = samples[(index + cfg.chunk_length).clamp(max=samples.shape[0] - 1)].to(actions.device)
+        next_index = self._demo.next_index[index]
+        state = {k: v.to(device) for k, v in self._demo.state(index, self.observation_keys).items()}
+        next_state = {k: v.to(device) for k, v in self._demo.state(next_index, self.observation_keys).items()}
+        actions = self._demo.actions[index].to(device)
+        terminal = self._demo.terminal[index].to(device)
+        samples_here = self._policy_samples[index].to(device)
+        samples_next = self._policy_samples[next_index].to(device)
 
         value = self._value(self.net, state, actions)
         with torch.no_grad():
