@@ -18,6 +18,8 @@ COMMANDS = {
         "train_critic_main",
         "base-policy sample cache + coverage critic training + report",
     ),
+    "augment": ("lerobot_resample.augment", "augment_main", "recovery episodes by exploratory sampling"),
+    "mix": ("lerobot_resample.mix", "mix_main", "demos + recovery episodes at a frame ratio -> one dataset"),
 }
 
 

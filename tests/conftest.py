@@ -69,3 +69,18 @@ def tiny_diffusion(demo_dataset, tmp_path_factory):
     result = lerobot_train(cfg.dataset, out, *SMALL_DIFFUSION)
     assert result.returncode == 0, result.stderr[-3000:]
     return out / "checkpoints" / "last" / "pretrained_model"
+
+
+@pytest.fixture(scope="session")
+def tiny_critic(demo_dataset, tiny_diffusion, tmp_path_factory):
+    """A coverage critic trained for a few steps by `train-critic` against `tiny_diffusion`."""
+    cfg, _ = demo_dataset
+    out = tmp_path_factory.mktemp("critic") / "critic"
+    result = run_cli(
+        "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}", f"--policy.path={tiny_diffusion}", f"--output_dir={out}",
+        "--steps=10", "--batch_size=32", "--log_freq=5", "--holdout_episodes=2",
+        "--critic.n_policy_samples=3", f"--cache_dir={out.parent / 'cache'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, result

@@ -193,18 +193,8 @@ def test_lerobot_train_trains_the_critic_from_a_cache(sample_cache, tmp_path):
     assert c.shape == (2,) and ((0 <= c) & (c <= 1)).all()
 
 
-def test_train_critic_command_trains_and_reports(demo_dataset, tiny_diffusion, tmp_path):
-    from .conftest import run_cli
-
-    cfg, _ = demo_dataset
-    out = tmp_path / "critic"
-    result = run_cli(
-        "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}",
-        f"--dataset.root={cfg.root}", f"--policy.path={tiny_diffusion}", f"--output_dir={out}",
-        "--steps=10", "--batch_size=32", "--log_freq=5", "--holdout_episodes=2",
-        "--critic.n_policy_samples=3", f"--cache_dir={tmp_path / 'cache'}",
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
+def test_train_critic_command_trains_and_reports(tiny_critic):
+    out, result = tiny_critic
     assert "critic report on 2 held-out episodes" in result.stdout
     report = json.loads((out / "critic_report.json").read_text())
     assert report["episodes"] == [4, 5]

@@ -1,0 +1,111 @@
+"""Executing candidate branches from a restored simulator state.
+
+A branch starts at a snapshot of (simulator, policy runner): its first `H_e` actions are given
+(a candidate chunk, or random actions), then the policy runs closed-loop. `run_segment` records
+every step until a step count, success, or the end of the episode, and returns the state it
+stopped in, so that only the selected candidate has to be continued to success.
+"""
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from .policy_runner import PolicyRunner, RunnerState
+from .timing import Timers
+
+
+@dataclass
+class Step:
+    raw_obs: dict  # env observation before the action (what is written to the dataset)
+    obs: dict  # the same with LeRobot keys, batch 1 (what the critic scores)
+    action: np.ndarray
+    reward: float
+    done: bool
+    success: bool
+
+
+@dataclass
+class Segment:
+    steps: list[Step] = field(default_factory=list)
+    success: bool = False
+    done: bool = False  # the episode ended (success, termination or time limit)
+    # Where the segment stopped, to continue it later: next raw observation, env snapshot, runner.
+    next_raw_obs: Any = None
+    env_state: Any = None
+    runner_state: RunnerState | None = None
+
+
+class Brancher:
+    """Steps one env with one policy runner, snapshotting and restoring both together."""
+
+    def __init__(self, env, backend, runner: PolicyRunner, timers: Timers):
+        self.env, self.backend, self.runner, self.timers = env, backend, runner, timers
+
+    def snapshot(self):
+        with self.timers("snapshot/restore"):
+            return self.backend.snapshot(self.env), self.runner.state()
+
+    def restore(self, env_state, runner_state: RunnerState, queue: list[np.ndarray] | None = None) -> None:
+        with self.timers("snapshot/restore"):
+            self.backend.restore(self.env, env_state)
+        self.runner.set_state(runner_state, queue)
+
+    def step(self, raw_obs: dict, obs: dict) -> tuple[Step, dict]:
+        """The runner's next action from `raw_obs` (already observed), one env step."""
+        with self.timers("policy"):
+            action = np.asarray(self.runner.act(), dtype=np.float32)
+        with self.timers("env"):
+            next_raw_obs, reward, terminated, truncated, info = self.env.step(action)
+        success = bool(info.get("is_success", False))
+        step = Step(raw_obs, obs, action, float(reward), bool(terminated or truncated or success), success)
+        return step, next_raw_obs
+
+    def observe(self, raw_obs: dict) -> dict:
+        with self.timers("policy"):
+            return self.runner.observe(raw_obs)
+
+    def run_segment(self, raw_obs: dict, obs: dict, max_steps: int | None, keep_state: bool = True) -> Segment:
+        """Step from `raw_obs` (already observed) for `max_steps` steps (None: to the episode's end)."""
+        segment = Segment()
+        while max_steps is None or len(segment.steps) < max_steps:
+            step, raw_obs = self.step(raw_obs, obs)
+            segment.steps.append(step)
+            if step.done:
+                segment.success, segment.done = step.success, True
+                return segment
+            obs = self.observe(raw_obs)
+        segment.next_raw_obs = (raw_obs, obs)
+        if keep_state:
+            segment.env_state, segment.runner_state = self.snapshot()
+        return segment
+
+    def continue_segment(self, segment: Segment) -> Segment:
+        """Run a stopped segment on to the end of the episode; returns the continuation."""
+        self.restore(segment.env_state, segment.runner_state)
+        raw_obs, obs = segment.next_raw_obs
+        return self.run_segment(raw_obs, obs, None, keep_state=False)
+
+
+def branch_coverage(critic, segments: list[Segment], horizon: int, timers: Timers) -> np.ndarray:
+    """(K, H) coverage c(s_t, a_{t:t+L}) along each candidate's first H steps, NaN past its end,
+    from one batched critic call. Chunks past a segment's end repeat its last action."""
+    from .transitions import chunk_indices
+
+    coverage = np.full((len(segments), horizon), np.nan)
+    keys = critic.observation_keys
+    obs, chunks, where = {k: [] for k in keys}, [], []
+    for k, segment in enumerate(segments):
+        steps = segment.steps[:horizon]
+        actions = np.stack([s.action for s in steps])
+        idx = chunk_indices(np.zeros(len(steps), dtype=np.int64), critic.config.chunk_length)
+        chunks.append(actions[idx])
+        for key in keys:
+            obs[key].extend(s.obs[key][0] for s in steps)
+        where.extend((k, h) for h in range(len(steps)))
+    with timers("critic"):
+        c = critic.coverage({k: torch.stack(v) for k, v in obs.items()}, torch.from_numpy(np.concatenate(chunks)))
+    rows, cols = zip(*where, strict=True)
+    coverage[list(rows), list(cols)] = c.numpy()
+    return coverage

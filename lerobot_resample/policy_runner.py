@@ -1,0 +1,114 @@
+"""Any LeRobot policy as a branchable controller: own observation history, own action queue.
+
+`select_action` hides a policy's history and queued actions inside the policy, where they can be
+neither snapshot with the simulator nor reused to draw K chunks from one state. The runner
+keeps both itself and calls `predict_action_chunk` with the policy's queues empty (the offline
+mode every LeRobot policy supports: `(B, n_obs_steps, ...)` inputs when the policy has history),
+through the policy's own pre/post processors and the env's processors, as lerobot-eval does.
+
+Stochastic policies (diffusion, SmolVLA, pi0, ...) sample their own noise per batch row when
+`predict_action_chunk` gets no `noise=`, so one call on K copies of an observation gives K
+independent chunks. A deterministic policy (ACT at eval) gives K identical chunks: the runner
+warns once and adds Gaussian noise of `deterministic_noise_std` action stds.
+"""
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from lerobot.envs.factory import make_env_pre_post_processors
+from lerobot.envs.utils import preprocess_observation
+from lerobot.utils.constants import ACTION
+
+from .sample_cache import DETERMINISTIC_STD
+
+
+@dataclass(frozen=True)
+class RunnerState:
+    history: tuple  # LeRobot-keyed observations, oldest first, each {key: (1, ...)}
+    queue: tuple  # actions still to execute, each (A,) numpy
+
+
+class PolicyRunner:
+    def __init__(self, policy_cfg, policy, preprocessor, postprocessor, env_cfg, task: str,
+                 action_std: np.ndarray, deterministic_noise_std: float = 0.1):
+        self.cfg = policy_cfg
+        self.policy = policy
+        self.pre, self.post = preprocessor, postprocessor
+        self.env_pre, self.env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
+        self.task = task
+        self.n_obs_steps = len(policy_cfg.observation_delta_indices or [0])
+        self.n_action_steps = getattr(policy_cfg, "n_action_steps", None)
+        self.input_keys = [k for k in policy_cfg.input_features if k.startswith("observation.")]
+        self.action_std = torch.as_tensor(action_std, dtype=torch.float32)
+        self.deterministic_noise_std = deterministic_noise_std
+        self.warned_deterministic = False
+        self.policy.reset()  # empty queues: predict_action_chunk then reads the batch itself
+        self.history: list[dict] = []
+        self.queue: list[np.ndarray] = []
+
+    # ---- episode ---------------------------------------------------------------------
+
+    def reset(self) -> None:
+        self.history, self.queue = [], []
+
+    def observe(self, raw_obs: dict) -> dict[str, torch.Tensor]:
+        """Push one env observation into the history; returns it with LeRobot keys, batch 1."""
+        obs = preprocess_observation({k: _batched(v) for k, v in raw_obs.items()})
+        obs = self.env_pre(obs)
+        if not self.history:  # like LeRobot's populate_queues: repeat the first observation
+            self.history = [obs] * self.n_obs_steps
+        else:
+            self.history = [*self.history[1:], obs] if self.n_obs_steps > 1 else [obs]
+        return obs
+
+    def act(self) -> np.ndarray:
+        """The next action: from the queue, or from a fresh chunk when the queue is empty."""
+        if not self.queue:
+            chunk = self.predict(1)[0]
+            self.queue = list(chunk[: self.n_action_steps or len(chunk)])
+        return self.queue.pop(0)
+
+    def state(self) -> RunnerState:
+        return RunnerState(tuple(self.history), tuple(self.queue))
+
+    def set_state(self, state: RunnerState, queue: list[np.ndarray] | None = None) -> None:
+        self.history = list(state.history)
+        self.queue = list(state.queue if queue is None else queue)
+
+    # ---- sampling --------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def predict(self, k: int) -> np.ndarray:
+        """(k, T, A) raw action chunks for the current history, from one batched call."""
+        batch = {}
+        for key in self.input_keys:
+            frames = [obs[key] for obs in self.history]
+            value = torch.stack(frames, dim=1) if self.n_obs_steps > 1 else frames[-1]
+            batch[key] = value.expand(k, *value.shape[1:]).clone()
+        batch["task"] = [self.task] * k
+        chunk = self.post(self.policy.predict_action_chunk(self.pre(batch)))
+        chunk = self.env_post({ACTION: chunk})[ACTION]
+        return chunk.detach().cpu().float().numpy()
+
+    def sample_chunks(self, k: int, generator: np.random.Generator) -> np.ndarray:
+        """K candidate chunks at the current state; noise is added if the policy is deterministic."""
+        chunks = self.predict(k)
+        if k > 1 and chunks.std(axis=0).max() < DETERMINISTIC_STD:
+            if not self.warned_deterministic:
+                logging.warning(
+                    "%s gives identical chunks for one observation (deterministic at eval): adding Gaussian "
+                    "noise of %.3g action std to the %d candidates (--deterministic_noise_std).",
+                    self.cfg.type, self.deterministic_noise_std, k,
+                )
+                self.warned_deterministic = True
+            noise = generator.normal(0.0, 1.0, chunks.shape) * self.action_std.numpy()
+            chunks = (chunks + self.deterministic_noise_std * noise).astype(np.float32)
+        return chunks
+
+
+def _batched(value):
+    if isinstance(value, dict):
+        return {k: _batched(v) for k, v in value.items()}
+    return np.asarray(value)[None]

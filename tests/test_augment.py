@@ -1,0 +1,304 @@
+"""`augment` and `mix` end to end on real Meta-World, real LeRobot policies and a real critic.
+
+The policies here are trained for a few steps only, so they rarely succeed: these runs relax
+validity to "finite, in-bounds actions up to the time limit" (`--require_success=false`), cap
+episodes at 60 steps and trigger on every allowed step (`--trigger.threshold=-1`).
+"""
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+from lerobot.datasets import LeRobotDataset
+
+from lerobot_resample.augment import SIDECAR, work_dir
+
+from .conftest import SMALL_DIFFUSION, VENV_BIN, lerobot_train, run_cli
+
+FAST = [
+    "--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60",
+    "--num_candidates=3", "--exploratory_steps=4", "--horizon=8", "--require_success=false",
+    "--trigger.threshold=-1", "--trigger.cooldown=20", "--trigger.max_triggers_per_episode=2",
+]
+
+
+def augment_args(demo_cfg, policy, critic, out, *extra):
+    return [
+        "augment", f"--dataset.repo_id={demo_cfg.dataset.repo_id}", f"--dataset.root={demo_cfg.root}",
+        f"--policy.path={policy}", f"--critic.path={critic}", "--output.repo_id=local/recovery",
+        f"--output.root={out}", *FAST, *extra,
+    ]
+
+
+@pytest.fixture(scope="module")
+def critic_path(tiny_critic):
+    return tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
+
+
+@pytest.fixture(scope="module")
+def recovery(demo_dataset, tiny_diffusion, critic_path, tmp_path_factory):
+    cfg, _ = demo_dataset
+    out = tmp_path_factory.mktemp("augment") / "recovery"
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3"))
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, result
+
+
+def _data(root):
+    return pd.concat([pd.read_parquet(p) for p in sorted((root / "data").rglob("*.parquet"))], ignore_index=True)
+
+
+def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset):
+    out, result = recovery
+    cfg, _ = demo_dataset
+    assert "kept episodes" in result.stdout and "mean c, exploratory segment" in result.stdout
+    source = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)
+    rec = LeRobotDataset("local/recovery", root=out)
+    assert rec.meta.features == source.meta.features
+    assert (rec.meta.fps, rec.meta.robot_type) == (source.meta.fps, source.meta.robot_type)
+    assert list(rec.meta.tasks.index) == list(source.meta.tasks.index)
+
+    sidecar = json.loads((out / "meta" / SIDECAR).read_text())
+    episodes = sidecar["episodes"]
+    assert len(episodes) == rec.meta.total_episodes >= 3  # 3 rollouts x up to 2 triggers
+    lengths = list(rec.meta.episodes["length"])
+    for prov, length in zip(episodes, lengths, strict=True):
+        assert prov["strategy"] == "resample" and prov["length"] == length
+        assert prov["seed"] >= 100_000 and prov["trigger_step"] >= 2
+        assert 0 <= prov["candidate"] < 3 and prov["score"] == pytest.approx(min(prov["j_dev"], prov["j_rec"]))
+        assert length >= 8  # H steps, then the policy to the time limit
+    assert not work_dir(out).exists()
+
+    # Each kept episode is one contiguous trajectory: Meta-World's observation repeats the
+    # previous frame's hand and gripper (environment_state[14:18]) after the current ones.
+    data = _data(out)
+    for e in range(rec.meta.total_episodes):
+        ep = data[data.episode_index == e]
+        state = np.stack(ep["observation.state"].to_numpy())
+        previous = np.stack(ep["observation.environment_state"].to_numpy())[:, 14:18]
+        np.testing.assert_allclose(previous[1:], state[:-1], atol=1e-6)
+
+
+def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset, tiny_diffusion, tmp_path):
+    out, _ = recovery
+    cfg, _ = demo_dataset
+    mixed = tmp_path / "mix"
+    result = run_cli(
+        "lerobot-resample", "mix", f"--demos.repo_id={cfg.dataset.repo_id}", f"--demos.root={cfg.root}",
+        "--recovery.repo_id=local/recovery", f"--recovery.root={out}", "--output.repo_id=local/mix",
+        f"--output.root={mixed}", "--ratio=0.2",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    record = json.loads((mixed / "meta" / "resample_mix.json").read_text())["summary"]
+    demo = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)
+    mix = LeRobotDataset("local/mix", root=mixed)
+    assert mix.meta.total_frames == demo.meta.total_frames + record["recovery_frames"]
+    assert record["achieved_ratio"] == pytest.approx(record["recovery_frames"] / mix.meta.total_frames)
+    assert f"recovery share {record['achieved_ratio']:.3f}" in result.stdout
+    assert abs(record["achieved_ratio"] - 0.2) < 0.2 and record["recovery_episodes"] >= 1
+
+    info = subprocess.run(
+        [str(VENV_BIN / "lerobot-edit-dataset"), "--repo_id=local/mix", f"--root={mixed}", "--operation.type=info"],
+        capture_output=True, text=True, timeout=300, env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )
+    assert info.returncode == 0, info.stderr[-3000:]
+    assert str(mix.meta.total_frames) in info.stdout + info.stderr
+
+    class _Mix:
+        repo_id, root = "local/mix", mixed
+
+    tuned = lerobot_train(_Mix, tmp_path / "tuned", f"--policy.path={tiny_diffusion}", "--policy.push_to_hub=false",
+                          steps=2)
+    assert tuned.returncode == 0, tuned.stderr[-3000:]
+    assert (tmp_path / "tuned" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_mix_dry_run_push_writes_the_card_and_lists_the_upload(recovery, demo_dataset, tmp_path):
+    out, _ = recovery
+    cfg, _ = demo_dataset
+    mixed = tmp_path / "mix"
+    base = ["lerobot-resample", "mix", f"--demos.repo_id={cfg.dataset.repo_id}", f"--demos.root={cfg.root}",
+            "--recovery.repo_id=local/recovery", f"--recovery.root={out}", "--output.repo_id=local/mix",
+            f"--output.root={mixed}"]
+    refused = run_cli(*base, "--push_to_hub=true")
+    assert refused.returncode == 2 and "--repo_id=<user>/<name>" in refused.stderr and not mixed.exists()
+
+    result = run_cli(*base, "--push_to_hub=true", "--repo_id=someone/pick_place_resample", "--dry_run=true")
+    assert result.returncode == 0, result.stderr[-3000:]
+    card = (mixed / "README.md").read_text()
+    assert "K=3, H_e=4, H=8" in card and "strategy: resample" in card and str(cfg.root) not in card
+    listed = {line.split()[0] for line in result.stdout.splitlines() if line.startswith("  ")}
+    on_disk = {p.relative_to(mixed).as_posix() for p in mixed.rglob("*") if p.is_file()}
+    assert listed == on_disk and "meta/info.json" in listed and "README.md" in listed
+
+
+def test_kill_9_then_rerun_equals_an_uninterrupted_run(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    assert run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, whole,
+                                                     "--n_episodes=4")).returncode == 0
+
+    args = augment_args(cfg, tiny_diffusion, critic_path, resumed, "--n_episodes=4")
+    proc = subprocess.Popen([str(VENV_BIN / "lerobot-resample"), *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    deadline = time.time() + 300
+    while not list(work_dir(resumed).glob("rollout_*.npz")) and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = len(list(work_dir(resumed).glob("rollout_*.npz")))
+    assert 1 <= done_before < 4
+    assert not resumed.exists()  # nothing that looks like a finished dataset
+
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "Continuing an interrupted run" in result.stderr
+    pd.testing.assert_frame_equal(_data(resumed), _data(whole))
+    a = json.loads((whole / "meta" / SIDECAR).read_text())
+    b = json.loads((resumed / "meta" / SIDECAR).read_text())
+    assert a["episodes"] == b["episodes"]
+
+
+def test_an_existing_output_needs_resume_or_overwrite(recovery, demo_dataset, tiny_diffusion, critic_path):
+    out, _ = recovery
+    cfg, _ = demo_dataset
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3"))
+    assert result.returncode == 2 and "--resume=true" in result.stderr
+    again = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3",
+                                                      "--resume=true"))
+    assert again.returncode == 0 and "complete for these settings" in again.stderr
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--num_candidates=0"], "--num_candidates (K) must be >= 1"),
+        (["--exploratory_steps=8", "--horizon=8"], "1 <= --exploratory_steps (H_e) < --horizon (H)"),
+        (["--mix.ratio=1.5"], "--mix.ratio is a fraction of frames in [0, 1)"),
+        (["--target_ratio=-0.1"], "--target_ratio is a fraction of frames in [0, 1)"),
+        (["--strategy=greedy"], "--strategy must be one of"),
+        (["--env.task=pick-plaec-v3"], "pick-place-v3"),
+    ],
+)
+def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tiny_diffusion, critic_path, tmp_path,
+                                                      extra, message):
+    cfg, _ = demo_dataset
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out", *extra))
+    assert result.returncode != 0
+    assert message in result.stderr
+    assert not (tmp_path / "out").exists() and not work_dir(tmp_path / "out").exists()
+
+
+def _edited(src, dst, edit):
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    config = json.loads((dst / "config.json").read_text())
+    edit(config)
+    (dst / "config.json").write_text(json.dumps(config))
+    return dst
+
+
+def test_augment_refuses_models_that_do_not_fit_the_env(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+
+    def add_camera(c):
+        c["input_features"]["observation.images.top"] = {"type": "VISUAL", "shape": [3, 64, 64]}
+
+    def widen_action(c):
+        c["output_features"]["action"]["shape"] = [7]
+
+    policy = _edited(tiny_diffusion, tmp_path / "policy", add_camera)
+    result = run_cli("lerobot-resample", *augment_args(cfg, policy, critic_path, tmp_path / "a"))
+    assert result.returncode == 2 and "expects ['observation.images.top']" in result.stderr
+    assert "--env.type=metaworld_state does not give" in result.stderr
+
+    critic = _edited(critic_path, tmp_path / "critic", widen_action)
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic, tmp_path / "b"))
+    assert result.returncode == 2 and "scores 7-d actions" in result.stderr and "acts in 4" in result.stderr
+
+
+def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    info_path = tmp_path / "demos" / "meta" / "info.json"
+    import shutil
+
+    shutil.copytree(cfg.root, tmp_path / "demos")
+    info = json.loads(info_path.read_text())
+    info["features"]["observation.environment_state"]["shape"] = [18]
+    info_path.write_text(json.dumps(info))
+    args = augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out")
+    args[2] = f"--dataset.root={tmp_path / 'demos'}"
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 2
+    assert "observation.environment_state: env float32[35] vs dataset float32[18]" in result.stderr
+
+
+# Throw-away env types for refusals that need an env of a particular kind (registries are
+# process-global: the names are unique to this module).
+from dataclasses import dataclass  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+from lerobot.envs.configs import EnvConfig  # noqa: E402
+
+from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig  # noqa: E402
+
+
+@EnvConfig.register_subclass("test_metaworld_unbranchable")
+@dataclass
+class UnbranchableEnvConfig(MetaworldStateEnvConfig):
+    pass
+
+
+class _NoSuccessInfo(gym.Wrapper):
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return obs, {k: v for k, v in info.items() if k != "is_success"}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {k: v for k, v in info.items() if k != "is_success"}
+
+
+@EnvConfig.register_subclass("test_metaworld_no_success")
+@dataclass
+class NoSuccessEnvConfig(MetaworldStateEnvConfig):
+    def create_envs(self, n_envs, use_async_envs=False):
+        vec = gym.vector.SyncVectorEnv([lambda: _NoSuccessInfo(MetaworldStateEnv(**self.gym_kwargs))] * n_envs)
+        return {self.task: {0: vec}}
+
+
+def _config(demo_cfg, policy, critic, out, env):
+    from lerobot_resample.augment import AugmentConfig, DatasetRef
+
+    return AugmentConfig(dataset=DatasetRef(demo_cfg.dataset.repo_id, str(demo_cfg.root)), env=env,
+                         output=DatasetRef("local/recovery", str(out)), policy_path=str(policy),
+                         critic_path=str(critic))
+
+
+def test_augment_refuses_an_env_without_branching_backend(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    aug = _config(cfg, tiny_diffusion, critic_path, tmp_path / "out", UnbranchableEnvConfig())
+    with pytest.raises(ValueError, match="--env.type=test_metaworld_unbranchable has no simulator branching "
+                                         "backend.*check-env"):
+        aug.validate()
+    aug.strategy = "naive"  # plain rollouts need no branching
+    aug.validate()
+
+
+def test_augment_refuses_an_env_without_success_signal(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    aug = _config(cfg, tiny_diffusion, critic_path, tmp_path / "out", NoSuccessEnvConfig())
+    from lerobot_resample.branching import register_branching_backend
+    from lerobot_resample.branching.metaworld import MujocoGymBackend
+
+    register_branching_backend("test_metaworld_no_success")(MujocoGymBackend)
+    with pytest.raises(ValueError, match="no `is_success`.*--require_success=false"):
+        aug.validate()
+    aug.require_success = False
+    aug.validate()

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from lerobot_resample.interaction import InteractionConfig, TriggerSchedule, interaction_score
+from lerobot_resample.mix import select_recovery_episodes
+from lerobot_resample.scoring import actions_valid, candidate_scores, segment_means, select_candidate
+
+NAN = np.nan
+
+
+def test_segment_means_split_at_h_e_and_treat_an_early_success_as_covered():
+    coverage = np.array([
+        [0.2, 0.4, 0.9, 0.7],  # dip then rise
+        [0.9, 0.9, 0.8, 0.8],  # stays on the demos
+        [0.1, NAN, NAN, NAN],  # reached success during exploration
+    ])
+    dev, rec = segment_means(coverage, exploratory_steps=2)
+    np.testing.assert_allclose(dev, [0.3, 0.9, 0.1])
+    np.testing.assert_allclose(rec, [0.8, 0.8, 1.0])
+
+
+def test_affine_selection_prefers_a_deviation_that_recovers():
+    coverage = np.array([
+        [0.8, 0.8, 0.9, 0.9],  # never leaves the demos: J_dev 0.2
+        [0.2, 0.2, 0.1, 0.1],  # leaves and never comes back: J_rec 0.1
+        [0.3, 0.3, 0.8, 0.8],  # dip then rise: min(0.7, 0.8)
+    ])
+    j_dev, j_rec = candidate_scores(coverage, 2, "affine")
+    np.testing.assert_allclose(j_dev, [0.2, 0.8, 0.7])
+    np.testing.assert_allclose(j_rec, [0.9, 0.1, 0.8])
+    assert select_candidate(j_dev, j_rec, np.array([True, True, True])) == 2
+    assert select_candidate(j_dev, j_rec, np.array([True, True, False])) == 0  # next best valid: 0.2 > 0.1
+    assert select_candidate(j_dev, j_rec, np.array([False, False, False])) is None
+
+
+def test_raw_score_ignores_recovery_and_zscore_standardises_over_candidates():
+    coverage = np.array([[0.3, 0.3, 0.8, 0.8], [0.2, 0.2, 0.1, 0.1]])
+    j_dev, j_rec = candidate_scores(coverage, 2, "raw")
+    assert (np.minimum(j_dev, j_rec) == j_dev).all()  # -mean c <= 0 <= mean c: the literal min is J_dev
+    assert select_candidate(j_dev, j_rec, np.array([True, True])) == 1  # picks the unrecoverable one
+    z_dev, z_rec = candidate_scores(coverage, 2, "zscore")
+    np.testing.assert_allclose([z_dev.mean(), z_rec.mean()], [0, 0], atol=1e-9)
+    np.testing.assert_allclose([z_dev.std(), z_rec.std()], [1, 1], atol=1e-6)
+    with pytest.raises(ValueError, match="--score"):
+        candidate_scores(coverage, 2, "best")
+
+
+def test_actions_valid_needs_finite_in_bounds_actions():
+    low, high = -np.ones(2), np.ones(2)
+    assert actions_valid(np.zeros((3, 2)), low, high)
+    assert not actions_valid(np.array([[0.0, 1.5]]), low, high)
+    assert not actions_valid(np.array([[0.0, np.nan]]), low, high)
+
+
+def test_interaction_score_is_high_when_slow_and_engaged():
+    ee = np.zeros(3)
+    assert interaction_score(ee, ee, True, 0.005) == 1.0
+    assert interaction_score(ee, ee + [0.005, 0, 0], True, 0.005) == pytest.approx(np.exp(-1))
+    assert interaction_score(ee, ee, False, 0.005) == 0.0
+
+
+def _obs(x, gripper):
+    return {"observation.state": np.array([x, 0.0, 0.0, gripper])}
+
+
+def test_trigger_schedule_applies_preset_cooldown_and_cap():
+    cfg = InteractionConfig(cooldown=3, max_triggers_per_episode=2, min_step=1).resolved("metaworld_state")
+    assert cfg.gripper_index == 3 and cfg.v0 == 0.005
+    schedule = TriggerSchedule(cfg)
+    # open gripper, then a closed gripper that barely moves for 10 steps
+    fired = [schedule(t, _obs(0.01 * t if t < 3 else 0.03, 1.0 if t < 3 else 0.5)) for t in range(13)]
+    # t=3 closes but still moves 1 cm (eta = e^-2); t=4 is slow; then the 3-step cooldown, then the cap.
+    assert [t for t, f in enumerate(fired) if f] == [4, 7]
+
+
+def test_env_without_cues_falls_back_to_every_n_steps():
+    cfg = InteractionConfig(every_n_steps=5, cooldown=0, max_triggers_per_episode=10).resolved("some_env")
+    assert not cfg.uses_cues
+    schedule = TriggerSchedule(cfg)
+    assert [t for t in range(16) if schedule(t, {})] == [5, 10, 15]
+
+
+def test_mix_selection_takes_best_scored_episodes_up_to_the_ratio():
+    # 800 demo frames at ratio 0.2 -> 200 recovery frames wanted.
+    lengths, scores = [100, 100, 100, 50], [0.1, 0.9, 0.5, None]
+    assert select_recovery_episodes(lengths, scores, 800, 0.2) == [1, 2]
+    assert select_recovery_episodes(lengths, scores, 800, 0.0) == []
+    assert select_recovery_episodes(lengths, scores, 8000, 0.2) == [0, 1, 2, 3]  # too few: all of them
