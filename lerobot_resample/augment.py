@@ -32,9 +32,10 @@ from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 from tqdm import tqdm
 
 from . import dataset_io
-from .branches import Brancher, Segment, Step, branch_coverage
+from .branches import Brancher, Step, branch_coverage
 from .branching import get_branching_backend
 from .cli import validate_or_exit
+from .dataset_io import DatasetRef
 from .envs import MetaworldStateEnvConfig, make_single_env
 from .interaction import InteractionConfig, TriggerSchedule, log_trigger_mode
 from .journal import RolloutJournal
@@ -46,17 +47,6 @@ from .timing import Timers
 STRATEGIES = ("resample", "naive", "random")
 RANDOM_MODES = ("uniform", "gaussian")
 SIDECAR = "resample_augment.json"
-
-
-@dataclass
-class DatasetRef:
-    repo_id: str = ""
-    # Defaults to $HF_LEROBOT_HOME/<repo_id>.
-    root: str | None = None
-
-    @property
-    def path(self) -> Path:
-        return dataset_io.resolve_root(self.repo_id, self.root)
 
 
 @dataclass
@@ -341,11 +331,8 @@ class Explorer:
         cfg, brancher = self.cfg, self.brancher
         env_state, runner_state = brancher.snapshot()
         first = self._first_actions(rng)
-        segments: list[Segment] = []
-        for k in range(len(first)):
-            brancher.restore(env_state, runner_state, queue=list(first[k]))
-            segments.append(brancher.run_segment(raw_obs, obs, cfg.horizon))
-            counts["env_steps"] += len(segments[-1].steps)
+        segments = brancher.run_candidates(raw_obs, obs, first, cfg.horizon)
+        counts["env_steps"] += sum(len(s.steps) for s in segments)
         counts["candidates"] += len(segments)
         if self.ctx.critic is not None:
             coverage = branch_coverage(self.ctx.critic, segments, cfg.horizon, self.timers)
@@ -382,6 +369,7 @@ class Explorer:
             "strategy": cfg.strategy, "candidate": k, "j_dev": _float(j_dev[k]), "j_rec": _float(j_rec[k]),
             "score": _float(min(j_dev[k], j_rec[k])), "c_exploratory": _nanmean(explore),
             "c_recovery": _nanmean(recover), "coverage": [_float(c) for c in coverage[k]],
+            "candidate_scores": [_float(x) for x in np.minimum(j_dev, j_rec)],
         }
         return steps, provenance
 
@@ -451,7 +439,7 @@ class AugmentSummary:
             ("mean c, exploratory segment", fmt(self.c_exploratory)),
             ("mean c, recovery segment", fmt(self.c_recovery)),
             ("frames kept / budget", f"{self.frames} / {budget}"), ("env steps executed", self.env_steps),
-            ("time (s) " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.seconds.items())), ""),
+            ("time (s)", ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.seconds.items()))),
         ]
         width = max(len(str(name)) for name, _ in rows)
         return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)

@@ -81,6 +81,56 @@ class Brancher:
             segment.env_state, segment.runner_state = self.snapshot()
         return segment
 
+    def run_candidates(self, raw_obs: dict, obs: dict, first_actions: np.ndarray, horizon: int) -> list[Segment]:
+        """K branches from the current state, in lockstep: each starts with its own
+        `first_actions[k]` (H_e actions) and then follows the policy, for `horizon` steps or to
+        the episode's end. Candidates that need a new chunk at the same step get it from ONE
+        batched policy call; the env switches between them by snapshot/restore. The env and
+        runner are left at the trigger state."""
+        trigger_env, trigger_runner = self.snapshot()
+        k_count = len(first_actions)
+        segments = [Segment() for _ in range(k_count)]
+        env_states = [trigger_env] * k_count
+        runners = [RunnerState(trigger_runner.history, tuple(first)) for first in first_actions]
+        current = [(raw_obs, obs)] * k_count
+        loaded = None  # the candidate whose state the env holds
+        for _ in range(horizon):
+            active = [k for k in range(k_count) if not segments[k].done]
+            if not active:
+                break
+            replan = [k for k in active if not runners[k].queue]
+            if replan:
+                with self.timers("policy"):
+                    chunks = self.runner.predict_for([runners[k].history for k in replan])
+                for k, chunk in zip(replan, chunks, strict=True):
+                    runners[k] = RunnerState(runners[k].history, tuple(self.runner.executed(chunk)))
+            for k in active:
+                if loaded != k:
+                    with self.timers("snapshot/restore"):
+                        self.backend.restore(self.env, env_states[k])
+                action = np.asarray(runners[k].queue[0], dtype=np.float32)
+                with self.timers("env"):
+                    next_raw_obs, reward, terminated, truncated, info = self.env.step(action)
+                success = bool(info.get("is_success", False))
+                step = Step(*current[k], action, float(reward), bool(terminated or truncated or success), success)
+                segments[k].steps.append(step)
+                if step.done:
+                    segments[k].success, segments[k].done = step.success, True
+                    loaded = None
+                    continue
+                with self.timers("policy"):
+                    next_obs = self.runner.encode(next_raw_obs)
+                runners[k] = RunnerState(self.runner.pushed(runners[k].history, next_obs), runners[k].queue[1:])
+                current[k] = (next_raw_obs, next_obs)
+                with self.timers("snapshot/restore"):
+                    env_states[k] = self.backend.snapshot(self.env)
+                loaded = k
+        for k, segment in enumerate(segments):
+            if not segment.done:
+                segment.next_raw_obs, segment.env_state, segment.runner_state = current[k], env_states[k], runners[k]
+        self.restore(trigger_env, trigger_runner)
+        return segments
+
     def continue_segment(self, segment: Segment) -> Segment:
         """Run a stopped segment on to the end of the episode; returns the continuation."""
         self.restore(segment.env_state, segment.runner_state)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,19 @@ OUTCOME_FEATURES = {
 
 def resolve_root(repo_id: str, root: str | Path | None) -> Path:
     return Path(root) if root is not None else HF_LEROBOT_HOME / repo_id
+
+
+@dataclass
+class DatasetRef:
+    """`--<name>.repo_id` / `--<name>.root` of a local LeRobotDataset."""
+
+    repo_id: str = ""
+    # Defaults to $HF_LEROBOT_HOME/<repo_id>.
+    root: str | None = None
+
+    @property
+    def path(self) -> Path:
+        return resolve_root(self.repo_id, self.root)
 
 
 def is_dataset(root: Path) -> bool:

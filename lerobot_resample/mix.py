@@ -25,8 +25,8 @@ from lerobot.utils.constants import DEFAULT_FEATURES
 
 from . import dataset_io
 from .augment import SIDECAR as AUGMENT_SIDECAR
-from .augment import DatasetRef
 from .cli import validate_or_exit
+from .dataset_io import DatasetRef
 
 SIDECAR = "resample_mix.json"
 CARD = "README.md"

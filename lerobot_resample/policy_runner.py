@@ -44,7 +44,6 @@ class PolicyRunner:
         self.action_std = torch.as_tensor(action_std, dtype=torch.float32)
         self.deterministic_noise_std = deterministic_noise_std
         self.warned_deterministic = False
-        self.policy.reset()  # empty queues: predict_action_chunk then reads the batch itself
         self.history: list[dict] = []
         self.queue: list[np.ndarray] = []
 
@@ -53,22 +52,31 @@ class PolicyRunner:
     def reset(self) -> None:
         self.history, self.queue = [], []
 
+    def encode(self, raw_obs: dict) -> dict[str, torch.Tensor]:
+        """One env observation with LeRobot keys, batch 1, through the env's preprocessor."""
+        return self.env_pre(preprocess_observation({k: _batched(v) for k, v in raw_obs.items()}))
+
+    def pushed(self, history: tuple, obs: dict) -> tuple:
+        """`history` with `obs` appended (the first observation fills it, like LeRobot's queues)."""
+        if not history:
+            return (obs,) * self.n_obs_steps
+        return (*history[1:], obs) if self.n_obs_steps > 1 else (obs,)
+
     def observe(self, raw_obs: dict) -> dict[str, torch.Tensor]:
         """Push one env observation into the history; returns it with LeRobot keys, batch 1."""
-        obs = preprocess_observation({k: _batched(v) for k, v in raw_obs.items()})
-        obs = self.env_pre(obs)
-        if not self.history:  # like LeRobot's populate_queues: repeat the first observation
-            self.history = [obs] * self.n_obs_steps
-        else:
-            self.history = [*self.history[1:], obs] if self.n_obs_steps > 1 else [obs]
+        obs = self.encode(raw_obs)
+        self.history = list(self.pushed(tuple(self.history), obs))
         return obs
 
     def act(self) -> np.ndarray:
         """The next action: from the queue, or from a fresh chunk when the queue is empty."""
         if not self.queue:
-            chunk = self.predict(1)[0]
-            self.queue = list(chunk[: self.n_action_steps or len(chunk)])
+            self.queue = self.executed(self.predict(1)[0])
         return self.queue.pop(0)
+
+    def executed(self, chunk: np.ndarray) -> list[np.ndarray]:
+        """The part of a predicted chunk the policy executes before re-planning."""
+        return list(chunk[: self.n_action_steps or len(chunk)])
 
     def state(self) -> RunnerState:
         return RunnerState(tuple(self.history), tuple(self.queue))
@@ -79,15 +87,20 @@ class PolicyRunner:
 
     # ---- sampling --------------------------------------------------------------------
 
-    @torch.inference_mode()
     def predict(self, k: int) -> np.ndarray:
         """(k, T, A) raw action chunks for the current history, from one batched call."""
+        return self.predict_for([tuple(self.history)] * k)
+
+    @torch.inference_mode()
+    def predict_for(self, histories: list[tuple]) -> np.ndarray:
+        """(len(histories), T, A) raw action chunks, one per history, from one batched call."""
         batch = {}
         for key in self.input_keys:
-            frames = [obs[key] for obs in self.history]
-            value = torch.stack(frames, dim=1) if self.n_obs_steps > 1 else frames[-1]
-            batch[key] = value.expand(k, *value.shape[1:]).clone()
-        batch["task"] = [self.task] * k
+            per_row = [torch.stack([obs[key][0] for obs in h]) if self.n_obs_steps > 1 else h[-1][key][0]
+                       for h in histories]
+            batch[key] = torch.stack(per_row)
+        batch["task"] = [self.task] * len(histories)
+        self.policy.reset()  # queues filled by a `select_action` elsewhere would override the batch
         chunk = self.post(self.policy.predict_action_chunk(self.pre(batch)))
         chunk = self.env_post({ACTION: chunk})[ACTION]
         return chunk.detach().cpu().float().numpy()

@@ -21,20 +21,15 @@ from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from . import dataset_io
 from .cli import validate_or_exit
+from .dataset_io import DatasetRef
 from .critic_report import critic_report, plot_coverage_separation
 from .policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
 from .sample_cache import SampleSpec, build_or_load_cache, load_base_policy, load_policy_samples
 
 
 @dataclass
-class CriticDatasetConfig:
-    repo_id: str = ""
-    root: str | None = None
-
-
-@dataclass
 class TrainCriticConfig:
-    dataset: CriticDatasetConfig = field(default_factory=CriticDatasetConfig)
+    dataset: DatasetRef = field(default_factory=DatasetRef)
     critic: CoverageCriticConfig = field(default_factory=CoverageCriticConfig)
     output_dir: str = "outputs/critic"
     steps: int = 3000
@@ -61,7 +56,7 @@ class TrainCriticConfig:
 
     @property
     def root(self) -> Path:
-        return dataset_io.resolve_root(self.dataset.repo_id, self.dataset.root)
+        return self.dataset.path
 
     def validate(self) -> LeRobotDatasetMetadata:
         if not self.dataset.repo_id:
@@ -83,25 +78,11 @@ class TrainCriticConfig:
         return meta
 
 
-def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = None):
-    """Build (or reuse) the sample cache, train with lerobot-train's `train`, then report."""
-    from lerobot.scripts.lerobot_train import train
-
-    meta = meta or cfg.validate()
-    policy_path = Path(cfg.base_policy_path)
-    spec = SampleSpec(
-        n_samples=cfg.critic.n_policy_samples,
-        chunk_length=cfg.critic.chunk_length,
-        seed=cfg.seed,
-        deterministic_noise_std=cfg.deterministic_noise_std,
-    )
-    cache = build_or_load_cache(
-        cfg.dataset.repo_id, cfg.root, policy_path, spec, Path(cfg.cache_dir), cfg.sample_batch_size, cfg.device
-    )
+def train_pipeline_config(cfg: TrainCriticConfig, cache: Path, n_train: int) -> TrainPipelineConfig:
+    """lerobot-train's config for the critic on the first `n_train` episodes."""
     cfg.critic.sample_cache = str(cache)
     cfg.critic.device = cfg.device
-    n_train = meta.total_episodes - cfg.holdout_episodes
-    train_cfg = TrainPipelineConfig(
+    return TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=cfg.dataset.repo_id, root=str(cfg.root), episodes=list(range(n_train))),
         policy=cfg.critic,
         output_dir=Path(cfg.output_dir),
@@ -114,6 +95,13 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
         env_eval_freq=0,
         wandb=WandBConfig(enable=False),
     )
+
+
+def train_pipeline(cfg: TrainCriticConfig, cache: Path, n_train: int) -> None:
+    """Train the critic with LeRobot's own `train()`."""
+    from lerobot.scripts.lerobot_train import train
+
+    train_cfg = train_pipeline_config(cfg, cache, n_train)
     # lerobot-train re-reads `--policy.path` from sys.argv inside `validate()`; here that flag
     # names the *base* policy, so LeRobot must not see this command's arguments.
     argv, sys.argv = sys.argv, sys.argv[:1]
@@ -121,6 +109,23 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
         train(train_cfg)
     finally:
         sys.argv = argv
+
+
+def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = None):
+    """Build (or reuse) the sample cache, train with lerobot-train's `train`, then report."""
+    meta = meta or cfg.validate()
+    policy_path = Path(cfg.base_policy_path)
+    spec = SampleSpec(
+        n_samples=cfg.critic.n_policy_samples,
+        chunk_length=cfg.critic.chunk_length,
+        seed=cfg.seed,
+        deterministic_noise_std=cfg.deterministic_noise_std,
+    )
+    cache = build_or_load_cache(
+        cfg.dataset.repo_id, cfg.root, policy_path, spec, Path(cfg.cache_dir), cfg.sample_batch_size, cfg.device
+    )
+    n_train = meta.total_episodes - cfg.holdout_episodes
+    train_pipeline(cfg, cache, n_train)
 
     checkpoint = Path(cfg.output_dir) / "checkpoints" / "last" / "pretrained_model"
     critic = CoverageCriticPolicy.from_pretrained(checkpoint)

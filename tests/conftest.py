@@ -1,3 +1,4 @@
+import json
 import os
 import subprocess
 import sys
@@ -84,3 +85,14 @@ def tiny_critic(demo_dataset, tiny_diffusion, tmp_path_factory):
     )
     assert result.returncode == 0, result.stderr[-3000:]
     return out, result
+
+
+def edited_checkpoint(src: Path, dst: Path, edit) -> Path:
+    """A copy of a policy checkpoint whose config.json went through `edit(config_dict)`."""
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    config = json.loads((dst / "config.json").read_text())
+    edit(config)
+    (dst / "config.json").write_text(json.dumps(config))
+    return dst

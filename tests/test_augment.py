@@ -7,6 +7,7 @@ episodes at 60 steps and trigger on every allowed step (`--trigger.threshold=-1`
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -18,7 +19,7 @@ from lerobot.datasets import LeRobotDataset
 
 from lerobot_resample.augment import SIDECAR, work_dir
 
-from .conftest import SMALL_DIFFUSION, VENV_BIN, lerobot_train, run_cli
+from .conftest import VENV_BIN, edited_checkpoint, lerobot_train, run_cli
 
 FAST = [
     "--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60",
@@ -194,16 +195,6 @@ def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tiny_diffusi
     assert not (tmp_path / "out").exists() and not work_dir(tmp_path / "out").exists()
 
 
-def _edited(src, dst, edit):
-    dst.mkdir()
-    for f in src.iterdir():
-        (dst / f.name).write_bytes(f.read_bytes())
-    config = json.loads((dst / "config.json").read_text())
-    edit(config)
-    (dst / "config.json").write_text(json.dumps(config))
-    return dst
-
-
 def test_augment_refuses_models_that_do_not_fit_the_env(demo_dataset, tiny_diffusion, critic_path, tmp_path):
     cfg, _ = demo_dataset
 
@@ -213,12 +204,12 @@ def test_augment_refuses_models_that_do_not_fit_the_env(demo_dataset, tiny_diffu
     def widen_action(c):
         c["output_features"]["action"]["shape"] = [7]
 
-    policy = _edited(tiny_diffusion, tmp_path / "policy", add_camera)
+    policy = edited_checkpoint(tiny_diffusion, tmp_path / "policy", add_camera)
     result = run_cli("lerobot-resample", *augment_args(cfg, policy, critic_path, tmp_path / "a"))
     assert result.returncode == 2 and "expects ['observation.images.top']" in result.stderr
     assert "--env.type=metaworld_state does not give" in result.stderr
 
-    critic = _edited(critic_path, tmp_path / "critic", widen_action)
+    critic = edited_checkpoint(critic_path, tmp_path / "critic", widen_action)
     result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic, tmp_path / "b"))
     assert result.returncode == 2 and "scores 7-d actions" in result.stderr and "acts in 4" in result.stderr
 
@@ -226,8 +217,6 @@ def test_augment_refuses_models_that_do_not_fit_the_env(demo_dataset, tiny_diffu
 def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tiny_diffusion, critic_path, tmp_path):
     cfg, _ = demo_dataset
     info_path = tmp_path / "demos" / "meta" / "info.json"
-    import shutil
-
     shutil.copytree(cfg.root, tmp_path / "demos")
     info = json.loads(info_path.read_text())
     info["features"]["observation.environment_state"]["shape"] = [18]
@@ -274,7 +263,8 @@ class NoSuccessEnvConfig(MetaworldStateEnvConfig):
 
 
 def _config(demo_cfg, policy, critic, out, env):
-    from lerobot_resample.augment import AugmentConfig, DatasetRef
+    from lerobot_resample.augment import AugmentConfig
+    from lerobot_resample.dataset_io import DatasetRef
 
     return AugmentConfig(dataset=DatasetRef(demo_cfg.dataset.repo_id, str(demo_cfg.root)), env=env,
                          output=DatasetRef("local/recovery", str(out)), policy_path=str(policy),
@@ -302,3 +292,26 @@ def test_augment_refuses_an_env_without_success_signal(demo_dataset, tiny_diffus
         aug.validate()
     aug.require_success = False
     aug.validate()
+
+
+SMALL_ACT = [
+    "--policy.type=act", "--policy.dim_model=32", "--policy.n_heads=2", "--policy.dim_feedforward=64",
+    "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.n_vae_encoder_layers=1",
+    "--policy.latent_dim=8", "--policy.chunk_size=8", "--policy.n_action_steps=8", "--policy.device=cpu",
+    "--policy.push_to_hub=false",
+]
+
+
+def test_augment_with_a_deterministic_act_policy_warns_and_adds_noise(demo_dataset, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    trained = lerobot_train(cfg.dataset, tmp_path / "act", *SMALL_ACT, steps=4)
+    assert trained.returncode == 0, trained.stderr[-3000:]
+    act = tmp_path / "act" / "checkpoints" / "last" / "pretrained_model"
+    out = tmp_path / "recovery"
+    result = run_cli("lerobot-resample", *augment_args(cfg, act, critic_path, out, "--n_episodes=2"))
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "act gives identical chunks for one observation" in result.stderr
+    episodes = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
+    assert episodes and all(e["strategy"] == "resample" for e in episodes)
+    # With noise the K candidates differ, so their coverage scores do too.
+    assert all(len({round(x, 9) for x in e["candidate_scores"]}) == 3 for e in episodes)

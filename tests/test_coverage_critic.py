@@ -18,7 +18,7 @@ from lerobot_resample.sample_cache import (
     load_policy_samples,
 )
 
-from .conftest import lerobot_train
+from .conftest import edited_checkpoint, lerobot_train
 
 
 def _config(**overrides) -> CoverageCriticConfig:
@@ -234,16 +234,6 @@ def test_auroc_matches_pairwise_definition():
     assert auroc(pos, neg) == pytest.approx(pairwise)
 
 
-def _edited_checkpoint(src, dst, edit):
-    dst.mkdir()
-    for f in src.iterdir():
-        (dst / f.name).write_bytes(f.read_bytes())
-    config = json.loads((dst / "config.json").read_text())
-    edit(config)
-    (dst / "config.json").write_text(json.dumps(config))
-    return dst
-
-
 def _add_camera(config):
     config["input_features"]["observation.images.top"] = {"type": "VISUAL", "shape": [3, 64, 64]}
 
@@ -265,7 +255,7 @@ def test_train_critic_refuses_a_base_policy_that_does_not_fit_the_dataset(
     from .conftest import run_cli
 
     cfg, _ = demo_dataset
-    policy = _edited_checkpoint(tiny_diffusion, tmp_path / "policy", edit)
+    policy = edited_checkpoint(tiny_diffusion, tmp_path / "policy", edit)
     result = run_cli(
         "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.root}",
         f"--policy.path={policy}", f"--output_dir={tmp_path / 'out'}", f"--cache_dir={tmp_path / 'cache'}",

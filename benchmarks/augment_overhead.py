@@ -1,0 +1,116 @@
+"""What `augment` costs per env step, measured side by side in one run.
+
+    .venv/bin/python benchmarks/augment_overhead.py --dataset-root outputs/acc/demos \
+        --policy outputs/acc/diffusion/checkpoints/last/pretrained_model \
+        --critic outputs/acc/critic/checkpoints/last/pretrained_model --rollouts 5
+
+1. Wall time per executed env step: `augment`'s rollouts (main path, K candidates, recovery,
+   continuation; every step counted) vs LeRobot's own `lerobot_eval.rollout` of the same policy
+   and env on the same seeds. Goal: ratio <= 1.15.
+2. The candidate phase at the same trigger states with K=8 vs K=1 (lockstep branches, batched
+   policy calls). Goal: K=8 / K=1 <= 2.
+3. Where `augment`'s time goes: policy, env, critic, snapshot/restore, writing.
+"""
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from lerobot.envs.factory import make_env_pre_post_processors  # noqa: E402
+from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
+
+from lerobot_resample.augment import AugmentConfig, Explorer  # noqa: E402
+from lerobot_resample.dataset_io import DatasetRef  # noqa: E402
+from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
+from lerobot_resample.timing import Timers  # noqa: E402
+
+
+def plain_rollouts(cfg: AugmentConfig, ctx, seeds: list[int]) -> tuple[float, int]:
+    """LeRobot's eval rollout, one env, the same policy and processors."""
+    vec = next(iter(next(iter(cfg.env.create_envs(n_envs=1).values())).values()))
+    runner = ctx.runner
+    env_pre, env_post = make_env_pre_post_processors(env_cfg=cfg.env, policy_cfg=runner.cfg)
+    seconds, steps = 0.0, 0
+    for seed in seeds:
+        torch.manual_seed(seed)
+        start = time.perf_counter()
+        out = rollout(vec, runner.policy, env_pre, env_post, runner.pre, runner.post, seeds=[seed])
+        seconds += time.perf_counter() - start
+        done = out["done"][0].numpy()
+        steps += int(np.argmax(done) + 1) if done.any() else len(done)
+    vec.close()
+    return seconds, steps
+
+
+def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeats: int = 3) -> float:
+    """Mean time of sampling K chunks and running the K lockstep branches, at each seed's first
+    trigger-free state after 40 policy steps (the same states for every K)."""
+    cfg, ctx, brancher = explorer.cfg, explorer.ctx, explorer.brancher
+    total, count = 0.0, 0
+    for seed in seeds:
+        ctx.runner.reset()
+        raw_obs, _ = ctx.env.reset(seed=seed)
+        for _ in range(40):
+            obs = brancher.observe(raw_obs)
+            step, raw_obs = brancher.step(raw_obs, obs)
+            if step.done:
+                break
+        obs = brancher.observe(raw_obs)
+        cfg.num_candidates = k
+        rng = np.random.default_rng(seed)
+        for _ in range(repeats):
+            start = time.perf_counter()
+            first = explorer._first_actions(rng)
+            brancher.run_candidates(raw_obs, obs, first, cfg.horizon)
+            total += time.perf_counter() - start
+            count += 1
+    return total / count
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset-root", required=True)
+    parser.add_argument("--repo-id", default="local/pick_place")
+    parser.add_argument("--policy", required=True)
+    parser.add_argument("--critic", required=True)
+    parser.add_argument("--task", default="pick-place-v3")
+    parser.add_argument("--rollouts", type=int, default=5)
+    args = parser.parse_args()
+
+    cfg = AugmentConfig(dataset=DatasetRef(args.repo_id, args.dataset_root), env=MetaworldStateEnvConfig(task=args.task),
+                        output=DatasetRef("local/benchmark", "/nonexistent/benchmark"), policy_path=args.policy,
+                        critic_path=args.critic)
+    ctx = cfg.validate()
+    explorer = Explorer(cfg, ctx)
+    seeds = [cfg.seed + i for i in range(args.rollouts)]
+
+    plain_s, plain_steps = plain_rollouts(cfg, ctx, seeds)
+    timers, aug_s, aug_steps, kept = Timers(), 0.0, 0, 0
+    for i in range(args.rollouts):
+        start = time.perf_counter()
+        record, _ = explorer.rollout(i)
+        aug_s += time.perf_counter() - start
+        aug_steps += record["env_steps"]
+        kept += len(record["episodes"])
+        timers.add(record["seconds"])
+    k8 = candidate_phase_seconds(explorer, seeds, 8)
+    k1 = candidate_phase_seconds(explorer, seeds, 1)
+
+    plain_ms, aug_ms = 1e3 * plain_s / plain_steps, 1e3 * aug_s / aug_steps
+    print(f"policy {ctx.runner.cfg.type}, env {cfg.env.type}/{cfg.env.task}, {args.rollouts} rollouts, "
+          f"torch threads {torch.get_num_threads()}")
+    print(f"plain LeRobot rollout   {plain_steps:6d} env steps  {plain_ms:7.2f} ms/step")
+    print(f"augment (K={8}, H_e={cfg.exploratory_steps}, H={cfg.horizon})  {aug_steps:6d} env steps  "
+          f"{aug_ms:7.2f} ms/step  ({kept} kept)")
+    print(f"  ratio augment / plain per env step  {aug_ms / plain_ms:.2f}   (goal <= 1.15)")
+    print(f"candidate phase  K=8 {k8 * 1e3:7.1f} ms   K=1 {k1 * 1e3:7.1f} ms   ratio {k8 / k1:.2f}   (goal <= 2)")
+    breakdown = ", ".join(f"{name} {100 * s / aug_s:.1f}%" for name, s in sorted(timers.seconds.items()))
+    print(f"augment time: {breakdown}, other {100 * (1 - sum(timers.seconds.values()) / aug_s):.1f}%")
+
+
+if __name__ == "__main__":
+    main()
