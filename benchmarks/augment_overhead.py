@@ -46,11 +46,11 @@ def plain_rollouts(cfg: AugmentConfig, ctx, seeds: list[int]) -> tuple[float, in
     return seconds, steps
 
 
-def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeats: int = 3) -> float:
-    """Mean time of sampling K chunks and running the K lockstep branches, at each seed's first
-    trigger-free state after 40 policy steps (the same states for every K)."""
+def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeats: int = 3) -> tuple[float, float]:
+    """Mean time of (sampling K chunks, sampling them and running the K lockstep branches), at the
+    state each seed reaches after 40 policy steps (the same states for every K)."""
     cfg, ctx, brancher = explorer.cfg, explorer.ctx, explorer.brancher
-    total, count = 0.0, 0
+    sampling, total, count = 0.0, 0.0, 0
     for seed in seeds:
         ctx.runner.reset()
         raw_obs, _ = ctx.env.reset(seed=seed)
@@ -65,10 +65,12 @@ def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeat
         for _ in range(repeats):
             start = time.perf_counter()
             first = explorer._first_actions(rng)
+            sampled = time.perf_counter()
             brancher.run_candidates(raw_obs, obs, first, cfg.horizon)
+            sampling += sampled - start
             total += time.perf_counter() - start
             count += 1
-    return total / count
+    return sampling / count, total / count
 
 
 def main() -> None:
@@ -107,7 +109,10 @@ def main() -> None:
     print(f"augment (K={8}, H_e={cfg.exploratory_steps}, H={cfg.horizon})  {aug_steps:6d} env steps  "
           f"{aug_ms:7.2f} ms/step  ({kept} kept)")
     print(f"  ratio augment / plain per env step  {aug_ms / plain_ms:.2f}   (goal <= 1.15)")
-    print(f"candidate phase  K=8 {k8 * 1e3:7.1f} ms   K=1 {k1 * 1e3:7.1f} ms   ratio {k8 / k1:.2f}   (goal <= 2)")
+    print(f"K chunks from one batched call  K=8 {k8[0] * 1e3:7.1f} ms   K=1 {k1[0] * 1e3:7.1f} ms   "
+          f"ratio {k8[0] / k1[0]:.2f}   (goal <= 2)")
+    print(f"whole candidate phase (sampling + K x H lockstep steps)  K=8 {k8[1] * 1e3:7.1f} ms   "
+          f"K=1 {k1[1] * 1e3:7.1f} ms   ratio {k8[1] / k1[1]:.2f}")
     breakdown = ", ".join(f"{name} {100 * s / aug_s:.1f}%" for name, s in sorted(timers.seconds.items()))
     print(f"augment time: {breakdown}, other {100 * (1 - sum(timers.seconds.values()) / aug_s):.1f}%")
 

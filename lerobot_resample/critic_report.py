@@ -44,6 +44,9 @@ class CriticReport:
     c_noisy: float
     c_random: float
     auroc_demo_vs_noisy: float
+    # Fraction of states where the demo action outscores its noisy copy: action discrimination
+    # without the state-to-state spread of c (time to success) that the pooled AUROC includes.
+    paired_win_demo_vs_noisy: float
 
     @property
     def ordered(self) -> bool:
@@ -55,7 +58,8 @@ class CriticReport:
                 f"critic report on {len(self.episodes)} held-out episodes ({self.frames} frames):",
                 f"  mean coverage  demo {self.c_demo:.3f} | base-policy samples {self.c_policy:.3f} | "
                 f"demo + N(0, {self.noise_std:g}) {self.c_noisy:.3f} | uniform random {self.c_random:.3f}",
-                f"  AUROC demo vs noisy {self.auroc_demo_vs_noisy:.3f}; "
+                f"  AUROC demo vs noisy {self.auroc_demo_vs_noisy:.3f} (same-state win rate "
+                f"{self.paired_win_demo_vs_noisy:.3f}); "
                 f"order demo > policy > random: {'yes' if self.ordered else 'NO'}",
             ]
         )
@@ -103,6 +107,7 @@ def critic_report(
         c_noisy=float(scores["noisy"].mean()),
         c_random=float(scores["random"].mean()),
         auroc_demo_vs_noisy=auroc(scores["demo"], scores["noisy"]),
+        paired_win_demo_vs_noisy=float((scores["demo"] > scores["noisy"]).mean()),
     )
     return report, scores
 

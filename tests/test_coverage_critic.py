@@ -198,7 +198,7 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
     assert "critic report on 2 held-out episodes" in result.stdout
     report = json.loads((out / "critic_report.json").read_text())
     assert report["episodes"] == [4, 5]
-    for key in ("c_demo", "c_policy", "c_noisy", "c_random", "auroc_demo_vs_noisy"):
+    for key in ("c_demo", "c_policy", "c_noisy", "c_random", "auroc_demo_vs_noisy", "paired_win_demo_vs_noisy"):
         assert 0.0 <= report[key] <= 1.0
     assert (out / "coverage_separation.png").stat().st_size > 1000
     critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
