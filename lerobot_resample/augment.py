@@ -75,6 +75,9 @@ class AugmentConfig:
     score: str = "affine"
     # Validity needs task success within the time limit (METHOD.md §2.5).
     require_success: bool = True
+    # Candidates continued to the time limit per trigger, best first, until one is valid. The
+    # paper checks only the selected one (Alg. 1); more trade compute for yield.
+    validity_checks: int = 1
     # Frames of the main rollout before the trigger to prepend to a kept episode.
     prefix_steps: int = 0
     random_mode: str = "uniform"
@@ -153,6 +156,10 @@ class AugmentConfig:
             raise ValueError(f"--score must be one of {SCORE_MODES}, got {self.score!r}.")
         if self.random_mode not in RANDOM_MODES:
             raise ValueError(f"--random_mode must be one of {RANDOM_MODES}, got {self.random_mode!r}.")
+        if not 1 <= self.validity_checks <= self.num_candidates:
+            raise ValueError(
+                f"--validity_checks must be in [1, --num_candidates={self.num_candidates}], got {self.validity_checks}."
+            )
         if self.n_episodes < 1:
             raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
         if self.max_frames is not None and self.target_ratio is not None:
@@ -214,6 +221,7 @@ class AugmentConfig:
             "n_episodes": self.n_episodes, "max_frames": self.max_frames, "target_ratio": self.target_ratio,
             "num_candidates": self.num_candidates, "exploratory_steps": self.exploratory_steps,
             "horizon": self.horizon, "score": self.score, "require_success": self.require_success,
+            "validity_checks": self.validity_checks,
             "prefix_steps": self.prefix_steps, "random_mode": self.random_mode,
             "random_noise_std": self.random_noise_std, "trigger": asdict(self.trigger),
             "deterministic_noise_std": self.deterministic_noise_std, "seed": self.seed,
@@ -327,6 +335,10 @@ class Explorer:
     def _branch(self, raw_obs: dict, obs: dict, rng: np.random.Generator, counts: dict):
         """Candidates at the current state; returns (steps to success, provenance) or None.
 
+        Candidates are ranked (by score, or at random for `random`) and the first
+        `validity_checks` of them continued with the policy to the time limit; the first valid
+        one is kept.
+
         The env and runner are back at the trigger state afterwards."""
         cfg, brancher = self.cfg, self.brancher
         env_state, runner_state = brancher.snapshot()
@@ -342,7 +354,7 @@ class Explorer:
             j_dev = j_rec = np.full(len(segments), np.nan)
         order = selection_order(j_dev, j_rec) if cfg.strategy == "resample" else rng.permutation(len(segments))
         chosen = None
-        for k in order:
+        for k in order[: cfg.validity_checks]:
             counts["checked"] += 1
             segment = segments[k]
             steps = list(segment.steps)

@@ -23,7 +23,7 @@ from .conftest import VENV_BIN, edited_checkpoint, lerobot_train, run_cli
 
 FAST = [
     "--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60",
-    "--num_candidates=3", "--exploratory_steps=4", "--horizon=8", "--require_success=false",
+    "--num_candidates=3", "--validity_checks=3", "--exploratory_steps=4", "--horizon=8", "--require_success=false",
     "--trigger.threshold=-1", "--trigger.cooldown=20", "--trigger.max_triggers_per_episode=2",
 ]
 
@@ -183,6 +183,7 @@ def test_an_existing_output_needs_resume_or_overwrite(recovery, demo_dataset, ti
         (["--mix.ratio=1.5"], "--mix.ratio is a fraction of frames in [0, 1)"),
         (["--target_ratio=-0.1"], "--target_ratio is a fraction of frames in [0, 1)"),
         (["--strategy=greedy"], "--strategy must be one of"),
+        (["--validity_checks=4"], "--validity_checks must be in [1, --num_candidates=3]"),
         (["--env.task=pick-plaec-v3"], "pick-place-v3"),
     ],
 )
