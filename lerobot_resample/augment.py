@@ -17,6 +17,7 @@ candidate chunks by random actions and picks among valid branches at random (pap
 
 import logging
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -321,8 +322,9 @@ class Explorer:
             counts["env_steps"] += 1
             if step.done:
                 break
-        if cfg.strategy == "naive" and main[-1].success:
-            kept.append((main, {"seed": seed, "trigger_step": None, "strategy": "naive"}))
+        if cfg.strategy == "naive" and (main[-1].success or not cfg.require_success):
+            if actions_valid(np.stack([s.action for s in main]), self.low, self.high):
+                kept.append((main, {"seed": seed, "trigger_step": None, "strategy": "naive"}))
         with self.timers("writing"):
             episodes = [self._episode_arrays(steps) for steps, _ in kept]
         record = {
@@ -559,7 +561,11 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
 @parser.wrap()
 def augment_main(cfg: AugmentConfig) -> AugmentSummary:
     ctx = validate_or_exit(cfg)
-    summary = augment(cfg, ctx)
+    try:
+        summary = augment(cfg, ctx)
+    except (RuntimeError, ValueError) as err:  # nothing kept, or an interrupted run with other settings
+        logging.error(str(err))
+        sys.exit(1)
     print(f"augment: {summary.kept} recovery episodes, {summary.frames} frames -> {summary.root}")
     print(summary.table())
     if cfg.mix.ratio is not None:

@@ -316,3 +316,28 @@ def test_augment_with_a_deterministic_act_policy_warns_and_adds_noise(demo_datas
     assert episodes and all(e["strategy"] == "resample" for e in episodes)
     # With noise the K candidates differ, so their coverage scores do too.
     assert all(len({round(x, 9) for x in e["candidate_scores"]}) == 3 for e in episodes)
+
+
+@pytest.mark.parametrize("strategy", ["naive", "random"])
+def test_baseline_strategies_write_their_episodes(demo_dataset, tiny_diffusion, critic_path, tmp_path, strategy):
+    cfg, _ = demo_dataset
+    out = tmp_path / strategy
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2",
+                                                       f"--strategy={strategy}"))
+    assert result.returncode == 0, result.stderr[-3000:]
+    episodes = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
+    assert episodes and all(e["strategy"] == strategy for e in episodes)
+    if strategy == "naive":  # whole plain rollouts, from reset to the 60-step time limit
+        assert [e["trigger_step"] for e in episodes] == [None, None] and all(e["length"] == 60 for e in episodes)
+    else:  # random exploratory actions at the same kind of trigger, then the policy
+        assert all(e["trigger_step"] >= 2 and e["length"] >= 8 for e in episodes)
+
+
+def test_augment_that_keeps_nothing_says_so_without_a_traceback(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    args = [a for a in augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out", "--n_episodes=1")
+            if a != "--require_success=false"]
+    result = run_cli("lerobot-resample", *args)  # a policy trained for 6 steps never succeeds
+    assert result.returncode == 1
+    assert "No recovery episode was kept" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "out").exists()
