@@ -60,13 +60,15 @@ def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeat
             if step.done:
                 break
         obs = brancher.observe(raw_obs)
+        trigger = brancher.snapshot()
         cfg.num_candidates = k
         rng = np.random.default_rng(seed)
         for _ in range(repeats):
             start = time.perf_counter()
             first = explorer._first_actions(rng)
             sampled = time.perf_counter()
-            brancher.run_candidates(raw_obs, obs, first, cfg.horizon)
+            brancher.run_candidates(trigger, raw_obs, obs, first, cfg.horizon)
+            brancher.restore(*trigger)
             sampling += sampled - start
             total += time.perf_counter() - start
             count += 1

@@ -294,6 +294,7 @@ class Explorer:
         self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, self.timers)
         space = ctx.env.action_space
         self.low, self.high = space.low, space.high
+        self.trigger_cfg = cfg.trigger.resolved(cfg.env.type)
 
     def rollout(self, index: int) -> tuple[dict, list[dict]]:
         cfg, brancher = self.cfg, self.brancher
@@ -303,7 +304,7 @@ class Explorer:
         self.timers = brancher.timers = Timers()
         counts = {"triggers": 0, "candidates": 0, "checked": 0, "rejected_invalid": 0, "env_steps": 0}
         kept: list[tuple[list[Step], dict]] = []
-        schedule = TriggerSchedule(cfg.trigger.resolved(cfg.env.type))
+        schedule = TriggerSchedule(self.trigger_cfg)
         self.ctx.runner.reset()
         with self.timers("env"):
             raw_obs, _ = self.ctx.env.reset(seed=seed)
@@ -343,9 +344,9 @@ class Explorer:
 
         The env and runner are back at the trigger state afterwards."""
         cfg, brancher = self.cfg, self.brancher
-        env_state, runner_state = brancher.snapshot()
+        trigger = brancher.snapshot()
         first = self._first_actions(rng)
-        segments = brancher.run_candidates(raw_obs, obs, first, cfg.horizon)
+        segments = brancher.run_candidates(trigger, raw_obs, obs, first, cfg.horizon)
         counts["env_steps"] += sum(len(s.steps) for s in segments)
         counts["candidates"] += len(segments)
         if self.ctx.critic is not None:
@@ -373,7 +374,7 @@ class Explorer:
                 chosen = (int(k), steps)
                 break
             counts["rejected_invalid"] += 1
-        brancher.restore(env_state, runner_state)
+        brancher.restore(*trigger)
         if chosen is None:
             return None
         k, steps = chosen
@@ -482,8 +483,8 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
         logging.info("Continuing an interrupted run: %d source rollouts already on record in %s.",
                      len(finished), journal.dir)
     budget = cfg.frame_budget(ctx.meta.total_frames)
-    log_trigger_mode(cfg.trigger.resolved(cfg.env.type), cfg.env.type)
     explorer = Explorer(cfg, ctx)
+    log_trigger_mode(explorer.trigger_cfg, cfg.env.type)
     records = []
     frames = 0
     start = time.perf_counter()

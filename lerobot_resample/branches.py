@@ -1,9 +1,9 @@
 """Executing candidate branches from a restored simulator state.
 
 A branch starts at a snapshot of (simulator, policy runner): its first `H_e` actions are given
-(a candidate chunk, or random actions), then the policy runs closed-loop. `run_segment` records
-every step until a step count, success, or the end of the episode, and returns the state it
-stopped in, so that only the selected candidate has to be continued to success.
+(a candidate chunk, or random actions), then the policy runs closed-loop. `run_candidates` records
+every step up to the horizon, success, or the end of the episode, and keeps the state each
+candidate stopped in, so that only the selected candidate has to be continued to success.
 """
 
 from dataclasses import dataclass, field
@@ -14,6 +14,7 @@ import torch
 
 from .policy_runner import PolicyRunner, RunnerState
 from .timing import Timers
+from .transitions import chunk_indices
 
 
 @dataclass
@@ -47,10 +48,10 @@ class Brancher:
         with self.timers("snapshot/restore"):
             return self.backend.snapshot(self.env), self.runner.state()
 
-    def restore(self, env_state, runner_state: RunnerState, queue: list[np.ndarray] | None = None) -> None:
+    def restore(self, env_state, runner_state: RunnerState) -> None:
         with self.timers("snapshot/restore"):
             self.backend.restore(self.env, env_state)
-        self.runner.set_state(runner_state, queue)
+        self.runner.set_state(runner_state)
 
     def step(self, raw_obs: dict, obs: dict) -> tuple[Step, dict]:
         """The runner's next action from `raw_obs` (already observed), one env step."""
@@ -66,28 +67,14 @@ class Brancher:
         with self.timers("policy"):
             return self.runner.observe(raw_obs)
 
-    def run_segment(self, raw_obs: dict, obs: dict, max_steps: int | None, keep_state: bool = True) -> Segment:
-        """Step from `raw_obs` (already observed) for `max_steps` steps (None: to the episode's end)."""
-        segment = Segment()
-        while max_steps is None or len(segment.steps) < max_steps:
-            step, raw_obs = self.step(raw_obs, obs)
-            segment.steps.append(step)
-            if step.done:
-                segment.success, segment.done = step.success, True
-                return segment
-            obs = self.observe(raw_obs)
-        segment.next_raw_obs = (raw_obs, obs)
-        if keep_state:
-            segment.env_state, segment.runner_state = self.snapshot()
-        return segment
-
-    def run_candidates(self, raw_obs: dict, obs: dict, first_actions: np.ndarray, horizon: int) -> list[Segment]:
-        """K branches from the current state, in lockstep: each starts with its own
-        `first_actions[k]` (H_e actions) and then follows the policy, for `horizon` steps or to
-        the episode's end. Candidates that need a new chunk at the same step get it from ONE
-        batched policy call; the env switches between them by snapshot/restore. The env and
-        runner are left at the trigger state."""
-        trigger_env, trigger_runner = self.snapshot()
+    def run_candidates(self, trigger: tuple, raw_obs: dict, obs: dict, first_actions: np.ndarray,
+                       horizon: int) -> list[Segment]:
+        """K branches from the trigger snapshot `(env state, runner state)` taken at `raw_obs`,
+        in lockstep: each starts with its own `first_actions[k]` (H_e actions) and then follows
+        the policy, for `horizon` steps or to the episode's end. Candidates that need a new chunk
+        at the same step get it from ONE batched policy call; the env switches between them by
+        snapshot/restore. The env is left in some candidate's state: restore the trigger after."""
+        trigger_env, trigger_runner = trigger
         k_count = len(first_actions)
         segments = [Segment() for _ in range(k_count)]
         env_states = [trigger_env] * k_count
@@ -128,21 +115,26 @@ class Brancher:
         for k, segment in enumerate(segments):
             if not segment.done:
                 segment.next_raw_obs, segment.env_state, segment.runner_state = current[k], env_states[k], runners[k]
-        self.restore(trigger_env, trigger_runner)
         return segments
 
     def continue_segment(self, segment: Segment) -> Segment:
-        """Run a stopped segment on to the end of the episode; returns the continuation."""
+        """Run a stopped segment on with the policy to the end of the episode; returns the
+        continuation."""
         self.restore(segment.env_state, segment.runner_state)
         raw_obs, obs = segment.next_raw_obs
-        return self.run_segment(raw_obs, obs, None, keep_state=False)
+        rest = Segment()
+        while not rest.done:
+            step, raw_obs = self.step(raw_obs, obs)
+            rest.steps.append(step)
+            rest.success, rest.done = step.success, step.done
+            if not step.done:
+                obs = self.observe(raw_obs)
+        return rest
 
 
 def branch_coverage(critic, segments: list[Segment], horizon: int, timers: Timers) -> np.ndarray:
     """(K, H) coverage c(s_t, a_{t:t+L}) along each candidate's first H steps, NaN past its end,
     from one batched critic call. Chunks past a segment's end repeat its last action."""
-    from .transitions import chunk_indices
-
     coverage = np.full((len(segments), horizon), np.nan)
     keys = critic.observation_keys
     obs, chunks, where = {k: [] for k in keys}, [], []

@@ -119,12 +119,13 @@ class MixSummary:
 
 def mix(cfg: MixConfig) -> MixSummary:
     cfg.validate()
-    demos = LeRobotDataset(cfg.demos.repo_id, root=cfg.demos.path)
+    demos = LeRobotDatasetMetadata(cfg.demos.repo_id, root=cfg.demos.path)
     recovery = LeRobotDataset(cfg.recovery.repo_id, root=cfg.recovery.path)
-    provenance = (dataset_io.read_sidecar(cfg.recovery.path, AUGMENT_SIDECAR) or {}).get("episodes")
+    augment_record = dataset_io.read_sidecar(cfg.recovery.path, AUGMENT_SIDECAR) or {}
+    provenance = augment_record.get("episodes")
     lengths = [int(n) for n in recovery.meta.episodes["length"]]
     scores = [p.get("score") for p in provenance] if provenance else [None] * len(lengths)
-    chosen = select_recovery_episodes(lengths, scores, demos.meta.total_frames, cfg.ratio)
+    chosen = select_recovery_episodes(lengths, scores, demos.total_frames, cfg.ratio)
 
     root = cfg.output.path
     stage = dataset_io.prepare_staging(root)
@@ -143,16 +144,15 @@ def mix(cfg: MixConfig) -> MixSummary:
 
     recovery_frames = sum(lengths[i] for i in chosen)
     summary = MixSummary(
-        root=str(root), demo_frames=demos.meta.total_frames, recovery_frames=recovery_frames,
+        root=str(root), demo_frames=demos.total_frames, recovery_frames=recovery_frames,
         recovery_episodes=len(chosen), available_episodes=len(lengths), target_ratio=cfg.ratio,
-        achieved_ratio=recovery_frames / (recovery_frames + demos.meta.total_frames),
+        achieved_ratio=recovery_frames / (recovery_frames + demos.total_frames),
     )
-    augment_record = dataset_io.read_sidecar(cfg.recovery.path, AUGMENT_SIDECAR) or {}
     record = {
         "summary": asdict(summary),
         "demos": asdict(cfg.demos), "recovery": asdict(cfg.recovery),
         "recovery_episodes": [
-            {"source_episode": i, "mix_episode": demos.meta.total_episodes + j,
+            {"source_episode": i, "mix_episode": demos.total_episodes + j,
              **(provenance[i] if provenance else {})}
             for j, i in enumerate(chosen)
         ],

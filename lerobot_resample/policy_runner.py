@@ -81,9 +81,9 @@ class PolicyRunner:
     def state(self) -> RunnerState:
         return RunnerState(tuple(self.history), tuple(self.queue))
 
-    def set_state(self, state: RunnerState, queue: list[np.ndarray] | None = None) -> None:
+    def set_state(self, state: RunnerState) -> None:
         self.history = list(state.history)
-        self.queue = list(state.queue if queue is None else queue)
+        self.queue = list(state.queue)
 
     # ---- sampling --------------------------------------------------------------------
 

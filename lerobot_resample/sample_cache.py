@@ -96,8 +96,8 @@ def demo_columns(dataset: LeRobotDataset) -> dict[str, torch.Tensor]:
     return {k: torch.from_numpy(np.ascontiguousarray(columns[k])) for k in ["episode_index", *keys]}
 
 
-def load_base_policy(policy_path: Path, ds_meta: LeRobotDatasetMetadata, device: str):
-    """A pretrained LeRobot policy with its own processors, checked against the dataset."""
+def check_base_policy(policy_path: Path, ds_meta: LeRobotDatasetMetadata, device: str = "cpu") -> PreTrainedConfig:
+    """The policy checkpoint's config, checked against the dataset (no weights loaded)."""
     cfg = PreTrainedConfig.from_pretrained(policy_path)
     cfg.pretrained_path = policy_path  # else processors load without stats (lerobot issue #4647)
     cfg.device = device
@@ -114,6 +114,12 @@ def load_base_policy(policy_path: Path, ds_meta: LeRobotDatasetMetadata, device:
             f"--policy.path={policy_path} acts in {policy_dim} dimensions, the dataset's `action` has "
             f"{dataset_dim}: use a policy trained on this kind of data."
         )
+    return cfg
+
+
+def load_base_policy(policy_path: Path, ds_meta: LeRobotDatasetMetadata, device: str):
+    """A pretrained LeRobot policy with its own processors, checked against the dataset."""
+    cfg = check_base_policy(policy_path, ds_meta, device)
     policy = make_policy(cfg, ds_meta=ds_meta)
     policy.eval()
     pre, post = make_pre_post_processors(cfg, pretrained_path=str(policy_path))

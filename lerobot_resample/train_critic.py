@@ -24,7 +24,7 @@ from .cli import validate_or_exit
 from .dataset_io import DatasetRef
 from .critic_report import critic_report, plot_coverage_separation
 from .policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
-from .sample_cache import SampleSpec, build_or_load_cache, load_base_policy, load_policy_samples
+from .sample_cache import SampleSpec, build_or_load_cache, check_base_policy, load_policy_samples
 
 
 @dataclass
@@ -74,7 +74,7 @@ class TrainCriticConfig:
             raise ValueError(
                 f"--holdout_episodes must be in [0, {meta.total_episodes}) for this dataset, got {self.holdout_episodes}."
             )
-        load_base_policy(Path(self.base_policy_path), meta, self.device)  # feature and action-dim checks
+        check_base_policy(Path(self.base_policy_path), meta, self.device)
         return meta
 
 
