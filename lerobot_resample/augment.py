@@ -290,18 +290,21 @@ class Explorer:
 
     def __init__(self, cfg: AugmentConfig, ctx: AugmentContext):
         self.cfg, self.ctx = cfg, ctx
-        self.timers = Timers()
-        self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, self.timers)
+        self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, Timers())
         space = ctx.env.action_space
         self.low, self.high = space.low, space.high
         self.trigger_cfg = cfg.trigger.resolved(cfg.env.type)
+
+    @property
+    def timers(self) -> Timers:
+        return self.brancher.timers
 
     def rollout(self, index: int) -> tuple[dict, list[dict]]:
         cfg, brancher = self.cfg, self.brancher
         seed = cfg.seed + index
         torch.manual_seed(seed)  # the policy's sampling noise
         rng = np.random.default_rng(seed)
-        self.timers = brancher.timers = Timers()
+        brancher.timers = Timers()  # this rollout's time split, stored in its record
         counts = {"triggers": 0, "candidates": 0, "checked": 0, "rejected_invalid": 0, "env_steps": 0}
         kept: list[tuple[list[Step], dict]] = []
         schedule = TriggerSchedule(self.trigger_cfg)
