@@ -115,7 +115,7 @@ class AugmentConfig:
         if not self.policy_path or not Path(self.policy_path, "config.json").is_file():
             raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
         policy_cfg = PreTrainedConfig.from_pretrained(self.policy_path)
-        _check_policy_fits_env(policy_cfg, self.env, self.policy_path)
+        check_policy_fits_env(policy_cfg, self.env, self.policy_path)
         chunk = getattr(policy_cfg, "n_action_steps", None)
         if self.strategy == "resample" and chunk is not None and self.exploratory_steps > chunk:
             raise ValueError(
@@ -259,7 +259,7 @@ def _describe(feature) -> str:
     return "missing" if feature is None else f"{feature['dtype']}{list(feature['shape'])}"
 
 
-def _check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
+def check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
     env_features = env_to_policy_features(env_cfg)
     env_keys = set(env_features)
     missing = sorted(k for k in policy_cfg.input_features if k not in env_keys)

@@ -20,6 +20,9 @@ COMMANDS = {
     ),
     "augment": ("lerobot_resample.augment", "augment_main", "recovery episodes by exploratory sampling"),
     "mix": ("lerobot_resample.mix", "mix_main", "demos + recovery episodes at a frame ratio -> one dataset"),
+    "experiment": ("lerobot_resample.experiment", "experiment_main",
+                   "the ablation (base/refine/naive/random/resample) from a config file, results + plots"),
+    "eval": ("lerobot_resample.evaluate", "eval_main", "success rate on fixed seeds (Wilson CI) + visited state-actions"),
 }
 
 

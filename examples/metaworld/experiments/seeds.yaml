@@ -1,0 +1,14 @@
+# Three training seeds on pick-place-v3 (seed 0 is shared with ablation.yaml), plus the
+# success-vs-mixing-ratio sweep (0 % = the refine control, 20 % = the main mix).
+name: seeds
+output_dir: outputs/experiments/metaworld
+tasks: [pick-place-v3]
+seeds: [0, 1, 2]
+demos: 50
+base_steps: 3000
+critic_steps: 10000
+augment_episodes: 30
+ratio: 0.2
+ratio_sweep: [0.1, 0.4]
+finetune_steps: 1000
+eval_episodes: 50

@@ -1,0 +1,116 @@
+"""`eval` and `experiment` end to end on real Meta-World with real (tiny) LeRobot policies."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lerobot_resample.evaluate import INFO, load_rollouts
+
+from .conftest import SMALL_DIFFUSION, run_cli
+
+EVAL = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=30", "--n_episodes=2"]
+
+
+def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actions(tiny_diffusion, tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        result = run_cli("lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={out}")
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert "95 % Wilson" in result.stdout
+        runs.append((json.loads((out / INFO).read_text()), load_rollouts(out)))
+    (info, rollouts), (info_b, rollouts_b) = runs
+    assert [e["seed"] for e in info["per_episode"]] == [1_000_000, 1_000_001]
+    assert info["per_episode"] == info_b["per_episode"]
+    steps = sum(e["steps"] for e in info["per_episode"])
+    assert rollouts["action"].shape == (steps, 4) and rollouts["observation.state"].shape == (steps, 4)
+    assert rollouts["observation.environment_state"].shape == (steps, 35)
+    np.testing.assert_array_equal(rollouts["action"], rollouts_b["action"])
+    lo, hi = info["aggregated"]["wilson_95"]
+    assert 0 <= lo <= info["aggregated"]["pc_success"] / 100 <= hi <= 1
+
+    again = run_cli("lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={tmp_path / 'a'}")
+    assert again.returncode == 2 and "--overwrite=true" in again.stderr
+    missing = run_cli("lerobot-resample", "eval", f"--policy.path={tmp_path / 'nope'}", *EVAL,
+                      f"--output_dir={tmp_path / 'c'}")
+    assert missing.returncode == 2 and "--policy.path" in missing.stderr
+
+
+MICRO = f"""
+name: micro
+output_dir: {{root}}
+tasks: [pick-place-v3]
+seeds: [0]
+episode_length: 60
+demos: 4
+base_policy: {json.dumps([f for f in SMALL_DIFFUSION if not f.startswith(("--policy.device", "--policy.push"))])}
+base_steps: 6
+batch_size: 8
+critic_steps: 10
+critic_args: ["--batch_size=32", "--critic.n_policy_samples=2"]
+critic_holdout_episodes: 1
+augment_episodes: 2
+augment_args: ["--num_candidates=3", "--validity_checks=3", "--exploratory_steps=4", "--horizon=8",
+               "--require_success=false", "--trigger.threshold=-1", "--trigger.cooldown=20",
+               "--trigger.max_triggers_per_episode=2"]
+augment_budget: 0.4
+ratio: 0.2
+ratio_sweep: [0.3]
+finetune_steps: 2
+eval_episodes: 2
+"""
+
+
+@pytest.fixture(scope="module")
+def micro_experiment(tmp_path_factory):
+    root = tmp_path_factory.mktemp("experiment")
+    config = root / "micro.yaml"
+    config.write_text(MICRO.format(root=root / "out"))
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}", timeout=1200)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return root / "out", config, result
+
+
+def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_experiment):
+    out, _, result = micro_experiment
+    results = json.loads((out / "micro.json").read_text())
+    (run,) = results["runs"]
+    assert set(run["conditions"]) == {"base", "refine", "naive", "random", "resample", "resample@0.3"}
+    for name, entry in run["conditions"].items():
+        assert entry["n_episodes"] == 2 and np.isfinite(entry["mmd_policy"]) and np.isfinite(entry["mmd_data"])
+        assert (entry["recovery_frames"] > 0) == (name not in ("base", "refine"))
+    # The demos-only conditions train on the demos: their data MMD is the same number.
+    assert run["conditions"]["base"]["mmd_data"] == run["conditions"]["refine"]["mmd_data"]
+    for stage in ("demos", "base", "critic", "critic_after", "augment_resample", "mix_naive", "finetune_refine",
+                  "eval_resample"):
+        assert run["stages"][stage]["seconds"] > 0 and run["stages"][stage]["max_rss_mb"] > 100
+    # Every strategy got the same frame budget.
+    ratios = {s: next(a for a in json.loads((out / "stages" / f"pick-place-v3__seed0__mix_{s}.json").read_text())["argv"]
+                      if a.startswith("--ratio=")) for s in ("naive", "random", "resample")}
+    assert len(set(ratios.values())) == 1
+    table = (out / "micro.md").read_text()
+    assert "| resample |" in table and "resample > naive" in table
+    assert "| condition | pick-place-v3 |" in result.stdout
+    for plot in ("coverage_separation", "branch_coverage", "coverage_map", "ratio_sweep"):
+        assert (out / "plots" / "micro" / f"{plot}_pick-place-v3_seed0.png").stat().st_size > 5000
+
+
+def test_experiment_rerun_skips_every_finished_stage(micro_experiment):
+    out, config, _ = micro_experiment
+    before = {p.name: json.loads(p.read_text())["finished_at"] for p in (out / "stages").glob("*.json")}
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    after = {p.name: json.loads(p.read_text())["finished_at"] for p in (out / "stages").glob("*.json")}
+    assert after == before and len(before) >= 20
+    assert result.stderr.count("up to date, skipped") == len(before)
+
+
+def test_experiment_refuses_bad_settings_before_any_work(tmp_path):
+    config = tmp_path / "bad.yaml"
+    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\ntasks: [pick-place-v9]\n")
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 2 and "pick-place-v9" in result.stderr and not (tmp_path / "out").exists()
+    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nratio: 0.5\naugment_budget: 0.4\n")
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 2 and "--augment_budget" in result.stderr

@@ -1,0 +1,59 @@
+"""The experiment's stage cache, on real subprocesses."""
+
+import json
+
+import pytest
+
+from lerobot_resample.stages import Stage, StageFailed, StageRunner
+
+
+def write(path, text):
+    return ["python", "-c", f"import pathlib; pathlib.Path({str(path)!r}).write_text({text!r})"]
+
+
+def test_a_stage_runs_once_then_skips_and_reruns_when_it_or_its_input_changes(tmp_path):
+    runner = StageRunner(tmp_path / "exp")
+    a, b = tmp_path / "a.txt", tmp_path / "b.txt"
+    first = runner.run(Stage("t/a", write(a, "1"), [a]))
+    assert a.read_text() == "1" and first["seconds"] > 0 and first["max_rss_mb"] > 1
+    runner.run(Stage("t/b", write(b, "x"), [b], inputs=["t/a"]))
+    b.write_text("touched")
+    # Same command and same input: skipped, the output is left alone.
+    assert runner.run(Stage("t/b", write(b, "x"), [b], inputs=["t/a"]))["key"] == runner.marker("t/b")["key"]
+    assert b.read_text() == "touched"
+    # The upstream stage changes: downstream reruns.
+    runner.run(Stage("t/a", write(a, "2"), [a]))
+    runner.run(Stage("t/b", write(b, "x"), [b], inputs=["t/a"]))
+    assert b.read_text() == "x"
+    # A missing output reruns the stage too.
+    a.unlink()
+    runner.run(Stage("t/a", write(a, "2"), [a]))
+    assert a.read_text() == "2"
+    log = (tmp_path / "exp" / "logs" / "t__a.log").read_text()
+    assert log.splitlines()[0].endswith("write_text('2')")
+
+
+def test_a_failed_stage_leaves_no_marker_and_says_where_the_log_is(tmp_path):
+    runner = StageRunner(tmp_path / "exp")
+    out = tmp_path / "out"
+    with pytest.raises(StageFailed, match=r"(?s)exit 3.*boom"):
+        runner.run(Stage("t/fail", ["python", "-c", "import sys; print('boom'); sys.exit(3)"], [out]))
+    assert runner.marker("t/fail") is None
+    with pytest.raises(StageFailed, match="has not finished"):
+        runner.run(Stage("t/next", write(out, "x"), [out], inputs=["t/fail"]))
+
+
+def test_a_resumable_stage_keeps_its_partial_output_only_for_the_same_command(tmp_path):
+    runner = StageRunner(tmp_path / "exp")
+    out = tmp_path / "partial"
+    out.mkdir()
+    (out / "done_part").write_text("kept")
+    crash = Stage("t/r", ["python", "-c", "import sys; sys.exit(1)"], [out], resumable=True)
+    (tmp_path / "exp" / "stages" / "t__r.started").write_text(runner.key(crash))
+    with pytest.raises(StageFailed):
+        runner.run(crash)  # a rerun of the interrupted command: the partial output stays
+    assert (out / "done_part").is_file()
+    other = Stage("t/r", ["python", "-c", "pass"], [out], resumable=True)
+    runner.run(other)  # another command: its stale output is removed first
+    assert not out.exists()
+    assert json.loads((tmp_path / "exp" / "stages" / "t__r.json").read_text())["argv"] == other.argv

@@ -1,0 +1,55 @@
+"""Pure statistics of the experiment: Wilson intervals, MMD, equal budgets, claims."""
+
+import numpy as np
+import pytest
+
+from lerobot_resample.experiment import equal_budget_ratio
+from lerobot_resample.experiment_report import claims, pooled
+from lerobot_resample.stats import median_bandwidth, mmd2_unbiased, wilson_interval
+
+
+def test_wilson_interval_matches_the_closed_form():
+    # 30/50: p=0.6, z=1.96 -> [0.4618, 0.7239] (textbook value).
+    lo, hi = wilson_interval(30, 50)
+    assert lo == pytest.approx(0.4618, abs=1e-4) and hi == pytest.approx(0.7239, abs=1e-4)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)
+    assert wilson_interval(10, 10)[1] == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        wilson_interval(0, 0)
+
+
+def test_mmd_is_near_zero_for_one_distribution_and_grows_with_the_shift():
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=(400, 5)), rng.normal(size=(400, 5))
+    bw = median_bandwidth(x, y)
+    same = mmd2_unbiased(x, y, bw)
+    small = mmd2_unbiased(x, y + 0.5, bw)
+    large = mmd2_unbiased(x, y + 2.0, bw)
+    assert abs(same) < 0.01 < small < large
+    # Unbiased: the exact kernel sums, by brute force on a tiny sample.
+    a, b = x[:4], y[:3]
+    k = lambda u, v: np.exp(-np.sum((u - v) ** 2) / (2 * bw * bw))  # noqa: E731
+    xx = np.mean([k(a[i], a[j]) for i in range(4) for j in range(4) if i != j])
+    yy = np.mean([k(b[i], b[j]) for i in range(3) for j in range(3) if i != j])
+    xy = np.mean([k(u, v) for u in a for v in b])
+    assert mmd2_unbiased(a, b, bw) == pytest.approx(xx + yy - 2 * xy)
+
+
+def test_equal_budget_ratio_gives_every_strategy_the_fewest_frames_capped_by_the_ratio():
+    # 0.2 of the mix over 800 demo frames = 200 recovery frames.
+    assert equal_budget_ratio(800, {"naive": 500, "resample": 300}, 0.2) == pytest.approx(0.2)
+    assert equal_budget_ratio(800, {"naive": 500, "resample": 100}, 0.2) == pytest.approx(100 / 900)
+
+
+def test_pooled_sums_seeds_and_claims_compare_point_estimates_and_intervals():
+    runs = [{"conditions": {"resample": {"successes": 40, "n_episodes": 50}, "naive": {"successes": 10, "n_episodes": 50}}},
+            {"conditions": {"resample": {"successes": 30, "n_episodes": 50}}}]
+    for run in runs:
+        for e in run["conditions"].values():
+            e["success"] = e["successes"] / e["n_episodes"]
+    table = {name: pooled(runs, name) for name in ("resample", "naive")}
+    assert table["resample"]["successes"] == 70 and table["resample"]["n_episodes"] == 100
+    assert table["resample"]["per_seed"] == [0.8, 0.6] and table["naive"]["seeds"] == 1
+    verdict = claims(table)
+    assert verdict["resample > naive"]["holds"] and verdict["resample > naive"]["separated"]
+    assert verdict["resample > random"] is None
