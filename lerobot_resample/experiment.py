@@ -306,6 +306,19 @@ class Experiment:
             self.attempt(plan.critic_stage(task, seed, after=True))
 
 
+def where_things_are(cfg: ExperimentConfig, plan: Plan) -> str:
+    lines = []
+    for task in cfg.tasks:
+        lines.append(f"{task} demos: {plan.demos(task)}")
+        for seed in cfg.seeds:
+            run = plan.run_dir(task, seed)
+            lines += [f"  seed {seed}: base policy {plan.checkpoint(task, seed, 'base')}",
+                      f"          critic {plan.critic(task, seed) / CHECKPOINT}",
+                      f"          recovery datasets {run}/recovery_<strategy>, mixes {run}/mix_<condition>",
+                      f"          fine-tuned policies {run}/finetune_<condition>/{CHECKPOINT}, evaluations {run}/eval"]
+    return "\n".join(lines)
+
+
 @parser.wrap()
 def experiment_main(cfg: ExperimentConfig) -> dict:
     from .cli import validate_or_exit
@@ -318,7 +331,7 @@ def experiment_main(cfg: ExperimentConfig) -> dict:
     print((root / f"{cfg.name}.md").read_text())
     print(f"results: {root / (cfg.name + '.json')}, {root / (cfg.name + '.md')}")
     print(f"plots:   {', '.join(str(p) for p in plots) or 'none'}")
-    print(f"data:    {root}/<task>/demos, <task>/seed<s>/{{base,critic,recovery_*,mix_*,finetune_*,eval}}")
+    print(where_things_are(cfg, Plan(cfg)))
     if results["failures"]:
         print(f"{len(results['failures'])} stage(s) failed; see {root / 'logs'}", file=sys.stderr)
         sys.exit(1)

@@ -151,17 +151,19 @@ def plot_coverage_map(plan, task, seed, path: Path, dims=(0, 1), n=41) -> bool:
     chunks[:, :, dims[0]] = gx.reshape(-1, 1)
     chunks[:, :, dims[1]] = gy.reshape(-1, 1)
     rows = np.full(n * n, row)
-    fig, axes = plt.subplots(1, len(critics), figsize=(4.2 * len(critics), 3.8), squeeze=False)
-    for ax, (label, critic) in zip(axes[0], critics.items(), strict=True):
-        c = _score(critic, columns, rows, chunks.astype(np.float32)).reshape(n, n)
-        image = ax.imshow(c, origin="lower", extent=(-1, 1, -1, 1), vmin=0, vmax=1, cmap="viridis")
+    maps = {label: _score(critic, columns, rows, chunks.astype(np.float32)).reshape(n, n)
+            for label, critic in critics.items()}
+    vmax = max(float(c.max()) for c in maps.values())  # one colour scale, so the panels compare
+    fig, axes = plt.subplots(1, len(maps), figsize=(4.8 * len(maps), 4.2), squeeze=False, layout="constrained")
+    for ax, (label, c) in zip(axes[0], maps.items(), strict=True):
+        image = ax.imshow(c, origin="lower", extent=(-1, 1, -1, 1), vmin=0, vmax=vmax, cmap="viridis")
         ax.plot(*inserted[:, list(dims)].mean(0), "rx", ms=9, label="inserted chunk (mean)")
         ax.set_title(label, fontsize=9)
         ax.set_xlabel(f"action[{dims[0]}]")
         ax.set_ylabel(f"action[{dims[1]}]")
         ax.legend(fontsize=7, loc="lower left")
     fig.colorbar(image, ax=axes[0].tolist(), label="c")
-    fig.suptitle(f"Coverage over two action dims at an interaction state, {task} seed {seed}", fontsize=9)
+    fig.suptitle(f"Coverage at an interaction state, {task} seed {seed}", fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return True

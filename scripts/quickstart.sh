@@ -1,13 +1,12 @@
 #!/usr/bin/env bash
-# Sets everything up, then runs the main job on the embedded default: scripted pick-place-v3
-# demonstrations as a LeRobotDataset, and an exactness check of simulator branching.
+# Sets everything up, then runs the main job: the quick profile of the RESample ablation on one
+# Meta-World task (reach-v3), end to end -- scripted demos, a diffusion base policy, the coverage
+# critic, augment with each strategy, mixes, fine-tunes, evaluation -- then prints the results
+# table and where the datasets, checkpoints and plots are. About 11 minutes on 2 CPU cores.
+# Running it again skips every finished stage.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-export HF_HUB_OFFLINE=1
-out=outputs/quickstart
-.venv/bin/lerobot-resample collect --env.type=metaworld_state --env.task=pick-place-v3 \
-  --dataset.repo_id=local/metaworld_pick_place --dataset.root="$out/demos" \
-  --dataset.num_episodes=50 --noise_std=0.1 --resume=true
-.venv/bin/lerobot-resample check-env --env.type=metaworld_state --env.task=pick-place-v3 --n_branch_points=20
-echo "quickstart: demonstrations in $out/demos"
+export HF_HUB_OFFLINE=1 WANDB_MODE=disabled
+.venv/bin/lerobot-resample check-env --env.type=metaworld_state --env.task=reach-v3 --n_branch_points=5
+.venv/bin/lerobot-resample experiment --config_path=examples/metaworld/experiments/quick.yaml "$@"

@@ -1,5 +1,4 @@
-# Three training seeds on pick-place-v3 (seed 0 is shared with ablation.yaml), plus the
-# success-vs-mixing-ratio sweep (0 % = the refine control, 20 % = the main mix).
+# Three training seeds on pick-place-v3; seed 0's stages are ablation.yaml's.
 name: seeds
 output_dir: outputs/experiments/metaworld
 tasks: [pick-place-v3]
@@ -9,6 +8,5 @@ base_steps: 3000
 critic_steps: 10000
 augment_episodes: 30
 ratio: 0.2
-ratio_sweep: [0.1, 0.4]
 finetune_steps: 1000
 eval_episodes: 50
