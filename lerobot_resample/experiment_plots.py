@@ -89,14 +89,7 @@ def plot_separation(plan, task, seed, path: Path) -> bool:
     bins = np.linspace(0, 1, 41)
     for label, c in scores.items():
         ax.hist(c, bins=bins, alpha=0.5, density=True, label=f"{label} (mean {c.mean():.3f}, n={len(c)})")
-    ax.set_xlabel("normalised coverage c")
-    ax.set_ylabel("density")
-    ax.set_title(f"Coverage separation, {task} seed {seed}")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return True
+    return _save(fig, ax, path, "normalised coverage c", "density", f"Coverage separation, {task} seed {seed}", 7)
 
 
 def plot_branch_coverage(plan, task, seed, path: Path) -> bool:
@@ -118,14 +111,8 @@ def plot_branch_coverage(plan, task, seed, path: Path) -> bool:
     ax.text(h_e / 2, 0.97, "exploratory", ha="center", va="top", transform=ax.get_xaxis_transform(), fontsize=8)
     ax.text((h_e + steps[-1]) / 2, 0.97, "policy recovers", ha="center", va="top",
             transform=ax.get_xaxis_transform(), fontsize=8)
-    ax.set_xlabel("step after the trigger")
-    ax.set_ylabel("coverage c of the executed chunk")
-    ax.set_title(f"Coverage along kept RESample branches, {task} seed {seed}")
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return True
+    return _save(fig, ax, path, "step after the trigger", "coverage c of the executed chunk",
+                 f"Coverage along kept RESample branches, {task} seed {seed}")
 
 
 def plot_coverage_map(plan, task, seed, path: Path, dims=(0, 1), n=41) -> bool:
@@ -190,10 +177,15 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
     base_info = plan.eval_dir(task, seed, "base") / INFO
     if base_info.is_file():
         ax.axhline(json.loads(base_info.read_text())["aggregated"]["pc_success"], color="gray", ls="--", label="base")
-    ax.set_xlabel("recovery share of fine-tuning frames (%)")
-    ax.set_ylabel("success (%)")
-    ax.set_title(f"Success vs mixing ratio, {task} seed {seed}")
-    ax.legend(fontsize=8)
+    return _save(fig, ax, path, "recovery share of fine-tuning frames (%)", "success (%)",
+                 f"Success vs mixing ratio, {task} seed {seed}")
+
+
+def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size: int = 8) -> bool:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=legend_size)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
