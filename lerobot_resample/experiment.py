@@ -42,6 +42,9 @@ class ExperimentConfig:
     # Stage outputs live here, shared by experiments: one that asks for a stage another already ran
     # with the same settings reuses it. Results are <name>.json / <name>.md, plots plots/<name>/.
     output_dir: str = "outputs/experiments"
+    # Where <name>.json, <name>.md and plots/<name>/ go; defaults to output_dir. Point it into the
+    # repository (docs/results) to regenerate the committed figures.
+    report_dir: str | None = None
     env_type: str = "metaworld_state"
     tasks: list[str] = field(default_factory=lambda: ["pick-place-v3"])
     seeds: list[int] = field(default_factory=lambda: [0])
@@ -76,6 +79,10 @@ class ExperimentConfig:
     @property
     def root(self) -> Path:
         return Path(self.output_dir)
+
+    @property
+    def report_root(self) -> Path:
+        return Path(self.report_dir or self.output_dir)
 
     def validate(self) -> None:
         unknown = [c for c in self.conditions if c not in CONDITIONS]
@@ -257,7 +264,8 @@ class Experiment:
 
         cfg, plan = self.cfg, self.plan
         plan.root.mkdir(parents=True, exist_ok=True)
-        (plan.root / f"{cfg.name}.config.json").write_text(json.dumps(asdict(cfg), indent=2))
+        cfg.report_root.mkdir(parents=True, exist_ok=True)
+        (cfg.report_root / f"{cfg.name}.config.json").write_text(json.dumps(asdict(cfg), indent=2))
         start = time.perf_counter()
         runs = [(task, seed) for task in cfg.tasks for seed in cfg.seeds]
         for task, seed in tqdm(runs, desc=f"experiment {cfg.name}", unit="run"):
@@ -327,7 +335,7 @@ def experiment_main(cfg: ExperimentConfig) -> dict:
     validate_or_exit(cfg)
     results = Experiment(cfg).run()
     plots = make_plots(cfg, Plan(cfg))
-    root = cfg.root
+    root = cfg.report_root
     print((root / f"{cfg.name}.md").read_text())
     print(f"results: {root / (cfg.name + '.json')}, {root / (cfg.name + '.md')}")
     print(f"plots:   {', '.join(str(p) for p in plots) or 'none'}")

@@ -166,6 +166,9 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
         if not info_path.is_file():
             continue
         agg = json.loads(info_path.read_text())["aggregated"]
+        mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
+        if mix_sidecar.is_file():  # the share reached, which falls short when recovery frames ran out
+            ratio = json.loads(mix_sidecar.read_text())["summary"]["achieved_ratio"]
         xs.append(100 * ratio)
         ys.append(agg["pc_success"])
         lo.append(agg["pc_success"] - 100 * agg["wilson_95"][0])
@@ -177,7 +180,7 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
     base_info = plan.eval_dir(task, seed, "base") / INFO
     if base_info.is_file():
         ax.axhline(json.loads(base_info.read_text())["aggregated"]["pc_success"], color="gray", ls="--", label="base")
-    return _save(fig, ax, path, "recovery share of fine-tuning frames (%)", "success (%)",
+    return _save(fig, ax, path, "recovery share of fine-tuning frames reached (%)", "success (%)",
                  f"Success vs mixing ratio, {task} seed {seed}")
 
 
@@ -193,7 +196,7 @@ def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size
 
 
 def make_plots(cfg, plan) -> list[Path]:
-    out = plan.root / "plots" / cfg.name
+    out = cfg.report_root / "plots" / cfg.name
     out.mkdir(parents=True, exist_ok=True)
     made = []
     for task in cfg.tasks:

@@ -179,10 +179,10 @@ def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
         base = table.get("base")
         tasks[task] = {"pooled": table, "claims": claims(table),
                        "base_in_band": None if base is None else 0.2 <= base["success"] <= 0.8}
-    results = {"name": cfg.name, "config": json.loads((plan.root / f"{cfg.name}.config.json").read_text()), "tasks": tasks,
+    results = {"name": cfg.name, "config": json.loads((cfg.report_root / f"{cfg.name}.config.json").read_text()), "tasks": tasks,
                "runs": runs, "failures": failures, "wall_s_this_invocation": seconds}
-    _atomic_write(plan.root / f"{cfg.name}.json", json.dumps(results, indent=2))
-    _atomic_write(plan.root / f"{cfg.name}.md", markdown(cfg, results))
+    _atomic_write(cfg.report_root / f"{cfg.name}.json", json.dumps(results, indent=2))
+    _atomic_write(cfg.report_root / f"{cfg.name}.md", markdown(cfg, results))
     return results
 
 

@@ -2,6 +2,7 @@
 # Tasks picked by measurement (screen.yaml): base success within 20-80 %.
 name: ablation
 output_dir: outputs/experiments/metaworld
+report_dir: docs/results
 tasks: [pick-place-v3]
 seeds: [0]
 demos: 50

@@ -1,6 +1,7 @@
 # Three training seeds on pick-place-v3; seed 0's stages are ablation.yaml's.
 name: seeds
 output_dir: outputs/experiments/metaworld
+report_dir: docs/results
 tasks: [pick-place-v3]
 seeds: [0, 1, 2]
 demos: 50

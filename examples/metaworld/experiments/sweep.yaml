@@ -2,6 +2,7 @@
 # control, 20 % the main RESample mix (both from ablation.yaml), plus 10 % and 40 %.
 name: sweep
 output_dir: outputs/experiments/metaworld
+report_dir: docs/results
 tasks: [pick-place-v3]
 seeds: [0]
 demos: 50
