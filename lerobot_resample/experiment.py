@@ -8,7 +8,7 @@ Per task and training seed, every stage a real CLI call (`collect`, `lerobot-tra
           -> fine-tune each from the base checkpoint, same steps, and a demos-only refine control
           -> eval every condition on the same fixed seeds
 
-then `results.json` / `results.md` (success with 95 % Wilson intervals, MMD, per-stage time and
+then `<name>.json` / `<name>.md` in `report_dir` (success with 95 % Wilson intervals, MMD, per-stage time and
 memory) and the plots (`experiment_plots.py`). Equal budgets: every strategy's mix holds the same
 number of recovery frames, the smallest any strategy reached (capped at the `ratio` budget).
 """

@@ -75,7 +75,7 @@ class StageRunner:
             logging.info("stage %s: up to date, skipped", stage.name)
             return self.marker(stage.name)
         self._marker_path(stage.name).unlink(missing_ok=True)
-        started = self.root / "stages" / f"{stage.name.replace('/', '__')}.started"
+        started = self._marker_path(stage.name).with_suffix(".started")
         if not (stage.resumable and started.is_file() and started.read_text() == key):
             for path in stage.outputs:
                 _remove(Path(path))
