@@ -81,6 +81,9 @@ class AugmentConfig:
     validity_checks: int = 1
     # Frames of the main rollout before the trigger to prepend to a kept episode.
     prefix_steps: int = 0
+    # Shortest branch (trigger to success) worth keeping: one triggered just before success holds
+    # a frame or two of "recovery", and a high coverage score would put it first in the mix.
+    min_episode_frames: int = 1
     random_mode: str = "uniform"
     # Std of the Gaussian random mode, in action units around the policy's chunk.
     random_noise_std: float = 0.3
@@ -172,6 +175,8 @@ class AugmentConfig:
             raise ValueError(f"--max_frames must be >= 1, got {self.max_frames}.")
         if self.prefix_steps < 0:
             raise ValueError(f"--prefix_steps must be >= 0, got {self.prefix_steps}.")
+        if self.min_episode_frames < 1:
+            raise ValueError(f"--min_episode_frames must be >= 1, got {self.min_episode_frames}.")
         self.trigger.validate()
 
     def _load_critic(self):
@@ -223,7 +228,7 @@ class AugmentConfig:
             "num_candidates": self.num_candidates, "exploratory_steps": self.exploratory_steps,
             "horizon": self.horizon, "score": self.score, "require_success": self.require_success,
             "validity_checks": self.validity_checks,
-            "prefix_steps": self.prefix_steps, "random_mode": self.random_mode,
+            "prefix_steps": self.prefix_steps, "min_episode_frames": self.min_episode_frames, "random_mode": self.random_mode,
             "random_noise_std": self.random_noise_std, "trigger": asdict(self.trigger),
             "deterministic_noise_std": self.deterministic_noise_std, "seed": self.seed,
         }
@@ -305,7 +310,8 @@ class Explorer:
         torch.manual_seed(seed)  # the policy's sampling noise
         rng = np.random.default_rng(seed)
         brancher.timers = Timers()  # this rollout's time split, stored in its record
-        counts = {"triggers": 0, "candidates": 0, "checked": 0, "rejected_invalid": 0, "env_steps": 0}
+        counts = {"triggers": 0, "candidates": 0, "checked": 0, "rejected_invalid": 0, "rejected_short": 0,
+                  "env_steps": 0}
         kept: list[tuple[list[Step], dict]] = []
         schedule = TriggerSchedule(self.trigger_cfg)
         self.ctx.runner.reset()
@@ -374,8 +380,11 @@ class Explorer:
             else:
                 success = segment.success
             if valid and (success or not cfg.require_success):
-                chosen = (int(k), steps)
-                break
+                if len(steps) >= cfg.min_episode_frames:
+                    chosen = (int(k), steps)
+                    break
+                counts["rejected_short"] += 1
+                continue
             counts["rejected_invalid"] += 1
         brancher.restore(*trigger)
         if chosen is None:
@@ -443,6 +452,7 @@ class AugmentSummary:
     budget: int | None
     env_steps: int
     seconds: dict
+    rejected_short: int = 0
 
     def table(self) -> str:
         def fmt(x):
@@ -454,6 +464,7 @@ class AugmentSummary:
             ("rollout success", f"{self.rollout_success:.0%}"), ("triggers", self.triggers),
             ("candidates", self.candidates), ("kept episodes", self.kept),
             ("rejected by validity", self.rejected_invalid),
+            ("rejected as too short", self.rejected_short),
             ("mean c, exploratory segment", fmt(self.c_exploratory)),
             ("mean c, recovery segment", fmt(self.c_recovery)),
             ("frames kept / budget", f"{self.frames} / {budget}"), ("env steps executed", self.env_steps),
@@ -534,6 +545,7 @@ def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root
         rollout_success=float(np.mean([r["rollout_success"] for r in records])) if records else 0.0,
         triggers=sum(r["triggers"] for r in records), candidates=sum(r["candidates"] for r in records),
         kept=len(episodes), rejected_invalid=sum(r["rejected_invalid"] for r in records),
+        rejected_short=sum(r.get("rejected_short", 0) for r in records),
         c_exploratory=mean_of("c_exploratory"), c_recovery=mean_of("c_recovery"),
         frames=sum(e["length"] for e in episodes), budget=budget,
         env_steps=sum(r["env_steps"] for r in records), seconds=dict(seconds.seconds),

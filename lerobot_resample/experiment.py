@@ -15,6 +15,7 @@ number of recovery frames, the smallest any strategy reached (capped at the `rat
 
 import json
 import logging
+import re
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -34,6 +35,18 @@ SMALL_DIFFUSION = [
     "--policy.type=diffusion", "--policy.down_dims=[64,128,256]", "--policy.horizon=16",
     "--policy.n_action_steps=8", "--policy.noise_scheduler_type=DDIM", "--policy.num_inference_steps=10",
 ]
+
+
+@dataclass
+class Variant:
+    """A RESample setting tried beside the main one: condition `resample_<name>`, fine-tuned at the
+    main conditions' frame budget, to see which of METHOD.md's knobs (K, H_e, alpha, trigger, ...)
+    moves success."""
+
+    # Extra `augment` flags, after `augment_args` (a repeated flag: the last one counts).
+    augment_args: list[str] = field(default_factory=list)
+    # Extra `train-critic` flags, after `critic_args`; any gives the variant its own critic.
+    critic_args: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -70,6 +83,8 @@ class ExperimentConfig:
     ratio: float = 0.2
     # Extra RESample mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one).
     ratio_sweep: list[float] = field(default_factory=list)
+    # RESample variants by name (lower-case letters, digits, `_`), each its own condition.
+    variants: dict[str, Variant] = field(default_factory=dict)
     finetune_steps: int = 1000
     eval_episodes: int = 50
     eval_seed: int = EVAL_SEED
@@ -88,6 +103,12 @@ class ExperimentConfig:
         unknown = [c for c in self.conditions if c not in CONDITIONS]
         if unknown or "base" not in self.conditions:
             raise ValueError(f"--conditions must include 'base' and be among {list(CONDITIONS)}, got {self.conditions}.")
+        bad = [n for n in self.variants if not re.fullmatch(r"[a-z0-9_]+", n)]
+        if bad:
+            raise ValueError(f"--variants names must be lower-case letters, digits and '_' (they name "
+                             f"directories and repo ids), got {bad}.")
+        if self.variants and "resample" not in self.conditions:
+            raise ValueError("--variants are RESample variants: add 'resample' to --conditions.")
         if not self.tasks or not self.seeds:
             raise ValueError("--tasks and --seeds need at least one entry each.")
         if self.env_type == "metaworld_state":
@@ -109,6 +130,16 @@ class ExperimentConfig:
     @property
     def strategies(self) -> list[str]:
         return [s for s in STRATEGIES if s in self.conditions]
+
+    def variant(self, condition: str) -> Variant | None:
+        """The variant a condition name stands for (None for the main strategies)."""
+        if condition.startswith("resample_"):
+            return self.variants[condition.removeprefix("resample_")]
+        return None
+
+    @property
+    def variant_conditions(self) -> list[str]:
+        return [variant_condition(name) for name in self.variants]
 
 
 class Plan:
@@ -145,8 +176,13 @@ class Plan:
     def mix(self, task: str, seed: int, condition: str) -> Path:
         return self.run_dir(task, seed) / f"mix_{condition}"
 
-    def critic(self, task: str, seed: int, after: bool = False) -> Path:
-        return self.run_dir(task, seed) / ("critic_after" if after else "critic")
+    def critic(self, task: str, seed: int, after: bool = False, condition: str = "resample") -> Path:
+        """The critic `condition` branches with: the demo critic, unless the variant has its own."""
+        if after:
+            return self.run_dir(task, seed) / "critic_after"
+        variant = self.cfg.variant(condition)
+        own = variant is not None and variant.critic_args
+        return self.run_dir(task, seed) / (f"critic_{condition}" if own else "critic")
 
     # ---- stages ------------------------------------------------------------------------
 
@@ -180,8 +216,9 @@ class Plan:
             f"--output_dir={out}",
         ], [out], [training_stage])
 
-    def critic_stage(self, task: str, seed: int, after: bool = False) -> Stage:
-        out = self.critic(task, seed, after)
+    def critic_stage(self, task: str, seed: int, after: bool = False, condition: str = "resample") -> Stage:
+        out = self.critic(task, seed, after, condition)
+        variant = self.cfg.variant(condition)
         base = self.checkpoint(task, seed, "base")
         if after:
             data_repo, data_root = self.repo(task, "mix_resample"), self.mix(task, seed, "resample")
@@ -194,23 +231,28 @@ class Plan:
             f"--policy.path={base}", f"--output_dir={out}", f"--steps={self.cfg.critic_steps}",
             f"--seed={1000 + seed}", f"--holdout_episodes={self.cfg.critic_holdout_episodes}", f"--log_freq={max(1, self.cfg.critic_steps // 10)}",
             f"--cache_dir={self.run_dir(task, seed) / 'cache'}", *self.cfg.critic_args,
+            *(variant.critic_args if variant is not None and not after else []),
         ], [out], inputs)
 
-    def augment_stage(self, task: str, seed: int, strategy: str) -> Stage:
+    def augment_stage(self, task: str, seed: int, condition: str) -> Stage:
+        """`condition` is a strategy or a RESample variant (`resample_<name>`)."""
         cfg = self.cfg
-        out = self.recovery(task, seed, strategy)
-        critic = self.critic(task, seed) / CHECKPOINT
+        variant = cfg.variant(condition)
+        strategy = "resample" if variant is not None else condition
+        out = self.recovery(task, seed, condition)
+        critic = self.critic(task, seed, condition=condition)
         inputs = [f"{task}/demos", f"{task}/seed{seed}/base"]
         critic_flags = []
         if strategy != "naive":
-            critic_flags = [f"--critic.path={critic}"]
-            inputs.append(f"{task}/seed{seed}/critic")
-        return Stage(f"{task}/seed{seed}/augment_{strategy}", [
+            critic_flags = [f"--critic.path={critic / CHECKPOINT}"]
+            inputs.append(f"{task}/seed{seed}/{critic.name}")
+        return Stage(f"{task}/seed{seed}/augment_{condition}", [
             "lerobot-resample", "augment", f"--dataset.repo_id={self.repo(task, 'demos')}",
             f"--dataset.root={self.demos(task)}", f"--policy.path={self.checkpoint(task, seed, 'base')}",
-            *critic_flags, *self.env_flags(task), f"--output.repo_id={self.repo(task, 'recovery_' + strategy)}",
+            *critic_flags, *self.env_flags(task), f"--output.repo_id={self.repo(task, 'recovery_' + condition)}",
             f"--output.root={out}", f"--strategy={strategy}", f"--n_episodes={cfg.augment_episodes}",
             f"--target_ratio={cfg.augment_budget}", f"--seed={100_000 + 10_000 * seed}", "--resume=true", *cfg.augment_args,
+            *(variant.augment_args if variant is not None else []),
         ], [out], inputs, resumable=True)
 
     def mix_stage(self, task: str, seed: int, condition: str, strategy: str, ratio: float) -> Stage:
@@ -238,6 +280,10 @@ class Plan:
 
 def ratio_condition(ratio: float) -> str:
     return f"resample@{ratio:g}"
+
+
+def variant_condition(name: str) -> str:
+    return f"resample_{name}"
 
 
 def _total_frames(root: Path) -> int:
@@ -307,11 +353,24 @@ class Experiment:
         if "resample" in augmented:
             mixes += [(ratio_condition(r), "resample", r) for r in cfg.ratio_sweep]
         for condition, strategy, r in mixes:
-            if (self.attempt(plan.mix_stage(task, seed, condition, strategy, r))
-                    and self.attempt(plan.finetune_stage(task, seed, condition))):
-                self.attempt(plan.eval_stage(task, seed, condition, f"{prefix}/finetune_{condition}"))
+            self.finetune_and_eval(task, seed, condition, strategy, r)
         if cfg.critic_after and "resample" in augmented and self.runner.marker(f"{prefix}/mix_resample"):
             self.attempt(plan.critic_stage(task, seed, after=True))
+        if "resample" not in augmented:
+            return
+        for condition in cfg.variant_conditions:
+            if plan.critic(task, seed, condition=condition).name != "critic":
+                if not self.attempt(plan.critic_stage(task, seed, condition=condition)):
+                    continue
+            if self.attempt(plan.augment_stage(task, seed, condition)):
+                # The main conditions' budget: a variant that kept fewer frames mixes all it has.
+                self.finetune_and_eval(task, seed, condition, condition, ratio)
+
+    def finetune_and_eval(self, task: str, seed: int, condition: str, recovery: str, ratio: float) -> None:
+        plan = self.plan
+        if (self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio))
+                and self.attempt(plan.finetune_stage(task, seed, condition))):
+            self.attempt(plan.eval_stage(task, seed, condition, f"{task}/seed{seed}/finetune_{condition}"))
 
 
 def where_things_are(cfg: ExperimentConfig, plan: Plan) -> str:

@@ -6,7 +6,8 @@
 - coverage along kept branches: c per step from the trigger, exploratory then recovery;
 - coverage map: c over two action dimensions at one interaction state, critic trained on the
   demos vs critic trained on the RESample mix (before / after augmentation);
-- success vs the recovery share of the fine-tuning data.
+- success vs the recovery share of the fine-tuning data;
+- success of every condition (RESample variants included) with its 95 % Wilson interval.
 """
 
 import json
@@ -184,6 +185,33 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
                  f"Success vs mixing ratio, {task} seed {seed}")
 
 
+def plot_success(cfg, plan, task, seed, path: Path) -> bool:
+    from .experiment_report import condition_names
+
+    rows = []
+    for condition in condition_names(cfg):
+        info_path = plan.eval_dir(task, seed, condition) / INFO
+        if info_path.is_file():
+            agg = json.loads(info_path.read_text())["aggregated"]
+            rows.append((condition, agg["pc_success"], [100 * w for w in agg["wilson_95"]]))
+    if len(rows) < 2:
+        return False
+    fig, ax = plt.subplots(figsize=(5.5, 0.9 + 0.32 * len(rows)))
+    ys = np.arange(len(rows))[::-1]
+    for y, (condition, success, (lo, hi)) in zip(ys, rows, strict=True):
+        color = "tab:green" if condition.startswith("resample") else "tab:gray"
+        ax.errorbar(success, y, xerr=[[success - lo], [hi - success]], fmt="o", color=color, capsize=3)
+    ax.set_yticks(ys, [r[0] for r in rows])
+    ax.set_xlim(0, 100)
+    ax.grid(axis="x", alpha=0.3)
+    ax.set_xlabel(f"success (%), {cfg.eval_episodes} episodes, 95 % Wilson interval")
+    ax.set_title(f"{task} seed {seed}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
 def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size: int = 8) -> bool:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -203,7 +231,8 @@ def make_plots(cfg, plan) -> list[Path]:
         for seed in cfg.seeds:
             for name, draw in (("coverage_separation", plot_separation), ("branch_coverage", plot_branch_coverage),
                                ("coverage_map", plot_coverage_map),
-                               ("ratio_sweep", lambda p, t, s, f: plot_ratio_sweep(cfg, p, t, s, f))):
+                               ("ratio_sweep", lambda p, t, s, f: plot_ratio_sweep(cfg, p, t, s, f)),
+                               ("success", lambda p, t, s, f: plot_success(cfg, p, t, s, f))):
                 path = out / f"{name}_{task}_seed{seed}.png"
                 try:
                     if draw(plan, task, seed, path):

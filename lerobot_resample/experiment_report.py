@@ -29,7 +29,7 @@ def condition_names(cfg) -> list[str]:
 
     names = list(cfg.conditions)
     if "resample" in cfg.conditions:
-        names += [ratio_condition(r) for r in cfg.ratio_sweep]
+        names += [ratio_condition(r) for r in cfg.ratio_sweep] + cfg.variant_conditions
     return names
 
 
@@ -115,8 +115,9 @@ def pooled(runs: list[dict], condition: str) -> dict | None:
             "per_seed": [e["success"] for e in entries]}
 
 
-def claims(table: dict) -> dict:
-    """The ablation's claims, on pooled point estimates; `separated`: the 95 % intervals do not overlap."""
+def claims(table: dict, variants: list[str] = ()) -> dict:
+    """The ablation's claims, and each variant against the main RESample setting, on pooled point
+    estimates; `separated`: the 95 % intervals do not overlap."""
     def compare(a, b):
         if a not in table or b not in table:
             return None
@@ -126,7 +127,7 @@ def claims(table: dict) -> dict:
 
     return {f"{a} > {b}": compare(a, b) for a, b in
             [("resample", "random"), ("resample", "naive"), ("resample", "refine"), ("naive", "refine"),
-             ("random", "refine"), ("refine", "base")]}
+             ("random", "refine"), ("refine", "base"), *((v, "resample") for v in variants)]}
 
 
 def markdown(cfg, results: dict) -> str:
@@ -177,7 +178,7 @@ def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
         task_runs = [r for r in runs if r["task"] == task]
         table = {name: p for name in condition_names(cfg) if (p := pooled(task_runs, name)) is not None}
         base = table.get("base")
-        tasks[task] = {"pooled": table, "claims": claims(table),
+        tasks[task] = {"pooled": table, "claims": claims(table, cfg.variant_conditions),
                        "base_in_band": None if base is None else 0.2 <= base["success"] <= 0.8}
     results = {"name": cfg.name, "config": json.loads((cfg.report_root / f"{cfg.name}.config.json").read_text()), "tasks": tasks,
                "runs": runs, "failures": failures, "wall_s_this_invocation": seconds}

@@ -184,6 +184,7 @@ def test_an_existing_output_needs_resume_or_overwrite(recovery, demo_dataset, ti
         (["--target_ratio=-0.1"], "--target_ratio is a fraction of frames in [0, 1)"),
         (["--strategy=greedy"], "--strategy must be one of"),
         (["--validity_checks=4"], "--validity_checks must be in [1, --num_candidates=3]"),
+        (["--min_episode_frames=0"], "--min_episode_frames must be >= 1"),
         (["--env.task=pick-plaec-v3"], "pick-place-v3"),
     ],
 )
@@ -331,6 +332,19 @@ def test_baseline_strategies_write_their_episodes(demo_dataset, tiny_diffusion, 
         assert [e["trigger_step"] for e in episodes] == [None, None] and all(e["length"] == 60 for e in episodes)
     else:  # random exploratory actions at the same kind of trigger, then the policy
         assert all(e["trigger_step"] >= 2 and e["length"] >= 8 for e in episodes)
+
+
+def test_branches_shorter_than_min_episode_frames_are_not_kept(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+    cfg, _ = demo_dataset
+    out = tmp_path / "out"
+    # Triggers fire at step 2 and, after the 20-step cooldown, near step 23: only the first
+    # leaves 45 steps to the 60-step limit.
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2",
+                                                       "--min_episode_frames=45"))
+    assert result.returncode == 0, result.stderr[-3000:]
+    sidecar = json.loads((out / "meta" / SIDECAR).read_text())
+    assert sidecar["episodes"] and all(e["length"] >= 45 for e in sidecar["episodes"])
+    assert sidecar["summary"]["rejected_short"] > 0 and "rejected as too short" in result.stdout
 
 
 def test_augment_that_keeps_nothing_says_so_without_a_traceback(demo_dataset, tiny_diffusion, critic_path, tmp_path):

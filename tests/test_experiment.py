@@ -57,6 +57,9 @@ augment_args: ["--num_candidates=3", "--validity_checks=3", "--exploratory_steps
 augment_budget: 0.4
 ratio: 0.2
 ratio_sweep: [0.3]
+variants:
+  k2: {{augment_args: ["--num_candidates=2", "--validity_checks=2"]}}
+  alpha0: {{critic_args: ["--critic.alpha=0"]}}
 finetune_steps: 2
 eval_episodes: 2
 """
@@ -76,7 +79,8 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
     out, _, result = micro_experiment
     results = json.loads((out / "micro.json").read_text())
     (run,) = results["runs"]
-    assert set(run["conditions"]) == {"base", "refine", "naive", "random", "resample", "resample@0.3"}
+    assert set(run["conditions"]) == {"base", "refine", "naive", "random", "resample", "resample@0.3",
+                                      "resample_k2", "resample_alpha0"}
     for name, entry in run["conditions"].items():
         assert entry["n_episodes"] == 2 and np.isfinite(entry["mmd_policy"]) and np.isfinite(entry["mmd_data"])
         assert (entry["recovery_frames"] > 0) == (name not in ("base", "refine"))
@@ -89,10 +93,22 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
     ratios = {s: next(a for a in json.loads((out / "stages" / f"pick-place-v3__seed0__mix_{s}.json").read_text())["argv"]
                       if a.startswith("--ratio=")) for s in ("naive", "random", "resample")}
     assert len(set(ratios.values())) == 1
+    # Variants: the augment flags added last; alpha0 branches with its own critic, k2 with the demo critic.
+    def argv(stage):
+        return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
+
+    assert argv("augment_resample_k2")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
+    assert "--critic.alpha=0" in argv("critic_resample_alpha0") and "--critic.alpha=0" not in argv("critic")
+    critic_of = {s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path=")) for s in
+                 ("resample", "resample_k2", "resample_alpha0")}
+    assert "/critic/" in critic_of["resample_k2"] and "/critic_resample_alpha0/" in critic_of["resample_alpha0"]
+    assert critic_of["resample"] == critic_of["resample_k2"]
+    assert argv("mix_resample_k2")[-1] == ratios["resample"]
+    assert "resample_alpha0 > resample" in (out / "micro.md").read_text()
     table = (out / "micro.md").read_text()
     assert "| resample |" in table and "resample > naive" in table
     assert "| condition | pick-place-v3 |" in result.stdout
-    for plot in ("coverage_separation", "branch_coverage", "coverage_map", "ratio_sweep"):
+    for plot in ("coverage_separation", "branch_coverage", "coverage_map", "ratio_sweep", "success"):
         assert (out / "plots" / "micro" / f"{plot}_pick-place-v3_seed0.png").stat().st_size > 5000
 
 
@@ -114,3 +130,6 @@ def test_experiment_refuses_bad_settings_before_any_work(tmp_path):
     config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nratio: 0.5\naugment_budget: 0.4\n")
     result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
     assert result.returncode == 2 and "--augment_budget" in result.stderr
+    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nvariants:\n  K-16: {{augment_args: []}}\n")
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 2 and "--variants" in result.stderr and "K-16" in result.stderr
