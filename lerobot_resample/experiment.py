@@ -81,8 +81,11 @@ class ExperimentConfig:
     augment_budget: float = 0.4
     # Recovery share of the fine-tuning data, the same for every strategy.
     ratio: float = 0.2
-    # Extra RESample mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one).
+    # Extra RESample mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one),
+    # from the recovery data of `ratio_sweep_from`: `resample`, or a variant with more source
+    # rollouts when the main run has too few frames for the larger shares.
     ratio_sweep: list[float] = field(default_factory=list)
+    ratio_sweep_from: str = "resample"
     # RESample variants by name (lower-case letters, digits, `_`), each its own condition.
     variants: dict[str, Variant] = field(default_factory=dict)
     finetune_steps: int = 1000
@@ -109,6 +112,9 @@ class ExperimentConfig:
                              f"directories and repo ids), got {bad}.")
         if self.variants and "resample" not in self.conditions:
             raise ValueError("--variants are RESample variants: add 'resample' to --conditions.")
+        if self.ratio_sweep_from not in ("resample", *self.variant_conditions):
+            raise ValueError(f"--ratio_sweep_from must be 'resample' or a variant's condition "
+                             f"{self.variant_conditions}, got {self.ratio_sweep_from!r}.")
         if not self.tasks or not self.seeds:
             raise ValueError("--tasks and --seeds need at least one entry each.")
         if self.env_type == "metaworld_state":
@@ -349,22 +355,24 @@ class Experiment:
         demo_frames = _total_frames(plan.demos(task))
         frames = {s: _total_frames(plan.recovery(task, seed, s)) for s in augmented}
         ratio = equal_budget_ratio(demo_frames, frames, cfg.ratio)
-        mixes = [(s, s, ratio) for s in augmented]
-        if "resample" in augmented:
-            mixes += [(ratio_condition(r), "resample", r) for r in cfg.ratio_sweep]
-        for condition, strategy, r in mixes:
-            self.finetune_and_eval(task, seed, condition, strategy, r)
+        for strategy in augmented:
+            self.finetune_and_eval(task, seed, strategy, strategy, ratio)
         if cfg.critic_after and "resample" in augmented and self.runner.marker(f"{prefix}/mix_resample"):
             self.attempt(plan.critic_stage(task, seed, after=True))
         if "resample" not in augmented:
             return
+        recovered = {"resample"}
         for condition in cfg.variant_conditions:
             if plan.critic(task, seed, condition=condition).name != "critic":
                 if not self.attempt(plan.critic_stage(task, seed, condition=condition)):
                     continue
             if self.attempt(plan.augment_stage(task, seed, condition)):
+                recovered.add(condition)
                 # The main conditions' budget: a variant that kept fewer frames mixes all it has.
                 self.finetune_and_eval(task, seed, condition, condition, ratio)
+        if cfg.ratio_sweep_from in recovered:
+            for r in cfg.ratio_sweep:
+                self.finetune_and_eval(task, seed, ratio_condition(r), cfg.ratio_sweep_from, r)
 
     def finetune_and_eval(self, task: str, seed: int, condition: str, recovery: str, ratio: float) -> None:
         plan = self.plan

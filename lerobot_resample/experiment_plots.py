@@ -160,7 +160,8 @@ def plot_coverage_map(plan, task, seed, path: Path, dims=(0, 1), n=41) -> bool:
 def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
     if not cfg.ratio_sweep:
         return False
-    points = [(0.0, "refine"), (cfg.ratio, "resample"), *((r, ratio_condition(r)) for r in cfg.ratio_sweep)]
+    source = cfg.ratio_sweep_from
+    points = [(0.0, "refine"), (cfg.ratio, source), *((r, ratio_condition(r)) for r in cfg.ratio_sweep)]
     xs, ys, lo, hi = [], [], [], []
     for ratio, condition in sorted(points):
         info_path = plan.eval_dir(task, seed, condition) / INFO
@@ -177,7 +178,7 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
     if len(xs) < 2:
         return False
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label="RESample mix, fine-tuned")
+    ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=f"{source} mix, fine-tuned")
     base_info = plan.eval_dir(task, seed, "base") / INFO
     if base_info.is_file():
         ax.axhline(json.loads(base_info.read_text())["aggregated"]["pc_success"], color="gray", ls="--", label="base")

@@ -57,6 +57,7 @@ augment_args: ["--num_candidates=3", "--validity_checks=3", "--exploratory_steps
 augment_budget: 0.4
 ratio: 0.2
 ratio_sweep: [0.3]
+ratio_sweep_from: resample_k2
 variants:
   k2: {{augment_args: ["--num_candidates=2", "--validity_checks=2"]}}
   alpha0: {{critic_args: ["--critic.alpha=0"]}}
@@ -98,6 +99,9 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
 
     assert argv("augment_resample_k2")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
+    k2 = json.loads((out / "pick-place-v3" / "seed0" / "recovery_resample_k2" / "meta" / "resample_augment.json").read_text())
+    assert k2["config"]["num_candidates"] == 2  # the variant's flag wins over augment_args'
+    assert any(a.endswith("/recovery_resample_k2") for a in argv("mix_resample@0.3"))  # the sweep's source
     assert "--critic.alpha=0" in argv("critic_resample_alpha0") and "--critic.alpha=0" not in argv("critic")
     critic_of = {s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path=")) for s in
                  ("resample", "resample_k2", "resample_alpha0")}
@@ -133,3 +137,6 @@ def test_experiment_refuses_bad_settings_before_any_work(tmp_path):
     config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nvariants:\n  K-16: {{augment_args: []}}\n")
     result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
     assert result.returncode == 2 and "--variants" in result.stderr and "K-16" in result.stderr
+    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nratio_sweep_from: resample_long\n")
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 2 and "--ratio_sweep_from" in result.stderr
