@@ -1,5 +1,14 @@
 """Results of an experiment: success with Wilson intervals, MMD, stage cost; JSON and markdown.
 
+Both measures standardise every dimension by its spread over demos and base-policy rollouts
+pooled: by the demos alone, a dimension the demos barely move (the object's orientation while it
+is carried upright) turns a knocked-over object into hundreds of stds and drowns the rest.
+
+How far the recovery data reaches off the demonstrations: `recovery_demo_distance`, the median
+distance of a mix's recovery frames to the nearest demo frame (observation only), beside two
+references per run: demo frames to the nearest frame of *another* demo, and the base policy's
+rollouts to the nearest demo frame.
+
 MMD (the paper's eq. 1, which it never reports) is measured two ways, on standardised
 (state, environment state, action) samples under one RBF kernel per run (median heuristic on
 demos vs base-policy rollouts, so values within a run compare):
@@ -19,7 +28,7 @@ from lerobot.datasets import LeRobotDataset
 
 from .dataset_io import read_frame_columns
 from .evaluate import INFO, load_rollouts
-from .stats import median_bandwidth, mmd2_unbiased, subsample, wilson_interval
+from .stats import median_bandwidth, mmd2_unbiased, nearest_distances, subsample, wilson_interval
 
 MMD_SAMPLES = 1500
 
@@ -33,9 +42,14 @@ def condition_names(cfg) -> list[str]:
     return names
 
 
-def _dataset_samples(repo_id: str, root: Path, keys: list[str]) -> np.ndarray:
+def _dataset_frames(repo_id: str, root: Path, keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, keys concatenated; their episode indices)."""
     columns = read_frame_columns(LeRobotDataset(repo_id, root=root), keys)
-    return np.concatenate([columns[k].reshape(len(columns[k]), -1) for k in keys], axis=1)
+    return np.concatenate([columns[k].reshape(len(columns[k]), -1) for k in keys], axis=1), columns["episode_index"]
+
+
+def _dataset_samples(repo_id: str, root: Path, keys: list[str]) -> np.ndarray:
+    return _dataset_frames(repo_id, root, keys)[0]
 
 
 def _rollout_samples(eval_dir: Path, keys: list[str]) -> np.ndarray:
@@ -43,11 +57,16 @@ def _rollout_samples(eval_dir: Path, keys: list[str]) -> np.ndarray:
     return np.concatenate([rollouts[k].reshape(len(rollouts[k]), -1) for k in keys], axis=1)
 
 
+def _pooled_scale(demos: np.ndarray, base_rollouts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    both = np.concatenate([demos, base_rollouts])
+    return both.mean(0), both.std(0) + 1e-6
+
+
 class MMDProbe:
-    """MMD² against one run's demos, standardised by the demos, one bandwidth for the run."""
+    """MMD² against one run's demos, standardised over demos and base rollouts, one bandwidth for the run."""
 
     def __init__(self, demos: np.ndarray, base_rollouts: np.ndarray, seed: int = 0):
-        self.mean, self.std = demos.mean(0), demos.std(0) + 1e-6
+        self.mean, self.std = _pooled_scale(demos, base_rollouts)
         self.rng = np.random.default_rng(seed)
         self.demos = self._prep(demos)
         self.base = self._prep(base_rollouts)
@@ -61,6 +80,26 @@ class MMDProbe:
 
     def to_base_rollouts(self, x: np.ndarray) -> float:
         return mmd2_unbiased(self._prep(x), self.base, self.bandwidth)
+
+
+class DemoDistance:
+    """Distance to the nearest demo frame, standardised like `MMDProbe`; medians, as a few far
+    frames would dominate a mean."""
+
+    def __init__(self, demos: np.ndarray, episodes: np.ndarray, base_rollouts: np.ndarray):
+        self.mean, self.std = _pooled_scale(demos, base_rollouts)
+        self.demos, self.episodes = (demos - self.mean) / self.std, episodes
+
+    def of(self, x: np.ndarray) -> float:
+        return float(np.median(nearest_distances((x - self.mean) / self.std, self.demos)))
+
+    def demos_to_other_demos(self) -> float:
+        return float(np.median(nearest_distances(self.demos, self.demos, exclude=(self.episodes, self.episodes))))
+
+
+def _mix_recovery_frames(plan, task: str, seed: int, condition: str, keys: list[str], sidecar: dict) -> np.ndarray:
+    frames, episodes = _dataset_frames(plan.repo(task, "mix_" + condition), plan.mix(task, seed, condition), keys)
+    return frames[np.isin(episodes, [e["mix_episode"] for e in sidecar["recovery_episodes"]])]
 
 
 def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
@@ -79,6 +118,11 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
         keys = [k for k in load_rollouts(base_eval) if k != "episode_index"]
         demos = _dataset_samples(plan.repo(task, "demos"), plan.demos(task), keys)
         probe = MMDProbe(demos, _rollout_samples(base_eval, keys))
+        obs_keys = [k for k in keys if k.startswith("observation.")]
+        base_obs = _rollout_samples(base_eval, obs_keys)
+        distance = DemoDistance(*_dataset_frames(plan.repo(task, "demos"), plan.demos(task), obs_keys), base_obs)
+        out["demo_distance"] = {"demos_to_other_demos": distance.demos_to_other_demos(),
+                                "base_rollouts": distance.of(base_obs)}
     for condition in condition_names(cfg):
         eval_dir = plan.eval_dir(task, seed, condition)
         if not (eval_dir / INFO).is_file():
@@ -90,9 +134,12 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
                  "recovery_frames": 0, "recovery_share": 0.0}
         mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
         if mix_sidecar.is_file():
-            summary = json.loads(mix_sidecar.read_text())["summary"]
-            entry["recovery_frames"] = summary["recovery_frames"]
-            entry["recovery_share"] = summary["achieved_ratio"]
+            mix_info = json.loads(mix_sidecar.read_text())
+            entry["recovery_frames"] = mix_info["summary"]["recovery_frames"]
+            entry["recovery_share"] = mix_info["summary"]["achieved_ratio"]
+            if probe is not None:
+                entry["recovery_demo_distance"] = distance.of(
+                    _mix_recovery_frames(plan, task, seed, condition, obs_keys, mix_info))
         if probe is not None:
             entry["mmd_policy"] = probe.to_demos(_rollout_samples(eval_dir, keys))
             if mix_sidecar.is_file():
@@ -145,13 +192,21 @@ def markdown(cfg, results: dict) -> str:
             cells.append("n/a" if p is None else
                          f"{100 * p['success']:.0f} [{100 * p['wilson_95'][0]:.0f}, {100 * p['wilson_95'][1]:.0f}]")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "Per run: recovery frames in the mix, MMD² demos vs the policy's rollouts (`mmd_policy`), "
+    lines += ["", "Per run: recovery frames in the mix, their median distance to the nearest demo frame "
+              "(`to demos`, observation only), MMD² demos vs the policy's rollouts (`mmd_policy`), "
               "training data vs base rollouts (`mmd_data`).", "",
-              "| task | seed | condition | success | recovery frames | mmd_policy | mmd_data |", "|---|---|---|---|---|---|---|"]
+              "| task | seed | condition | success | recovery frames | to demos | mmd_policy | mmd_data |",
+              "|---|---|---|---|---|---|---|---|"]
     for run in results["runs"]:
         for name, e in run["conditions"].items():
             lines.append(f"| {run['task']} | {run['seed']} | {name} | {e['successes']}/{e['n_episodes']} | "
-                         f"{e['recovery_frames']} | {_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |")
+                         f"{e['recovery_frames']} | {_fmt(e.get('recovery_demo_distance'), 2)} | "
+                         f"{_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |")
+    for run in results["runs"]:
+        if "demo_distance" in run:
+            d = run["demo_distance"]
+            lines.append(f"\n{run['task']} seed {run['seed']}, references for `to demos`: demo frames to another demo "
+                         f"{d['demos_to_other_demos']:.2f}, base-policy rollouts {d['base_rollouts']:.2f}.")
     lines += ["", "Claims (pooled point estimates; *separated* = 95 % intervals do not overlap):", ""]
     for task in tasks:
         for claim, verdict in results["tasks"][task]["claims"].items():
@@ -167,8 +222,8 @@ def markdown(cfg, results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _fmt(x) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4f}"
+def _fmt(x, digits: int = 4) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
 def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:

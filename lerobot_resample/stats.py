@@ -42,3 +42,17 @@ def mmd2_unbiased(x: np.ndarray, y: np.ndarray, bandwidth: float) -> float:
 
 def _sq_dists(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2 * a @ b.T
+
+
+def nearest_distances(x: np.ndarray, ref: np.ndarray, exclude: tuple[np.ndarray, np.ndarray] | None = None,
+                      block: int = 1024) -> np.ndarray:
+    """Distance from each row of x to its nearest row of ref. `exclude=(x_groups, ref_groups)`
+    skips ref rows of x's own group (e.g. a demo's own episode, whose neighbouring frames are
+    trivially close)."""
+    out = np.empty(len(x))
+    for start in range(0, len(x), block):
+        d = _sq_dists(x[start:start + block], ref)
+        if exclude is not None:
+            d[exclude[0][start:start + block, None] == exclude[1][None, :]] = np.inf
+        out[start:start + block] = np.sqrt(np.maximum(d.min(1), 0.0))
+    return out

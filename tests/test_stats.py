@@ -5,7 +5,7 @@ import pytest
 
 from lerobot_resample.experiment import equal_budget_ratio
 from lerobot_resample.experiment_report import claims, pooled
-from lerobot_resample.stats import median_bandwidth, mmd2_unbiased, wilson_interval
+from lerobot_resample.stats import median_bandwidth, mmd2_unbiased, nearest_distances, wilson_interval
 
 
 def test_wilson_interval_matches_the_closed_form():
@@ -53,3 +53,16 @@ def test_pooled_sums_seeds_and_claims_compare_point_estimates_and_intervals():
     verdict = claims(table)
     assert verdict["resample > naive"]["holds"] and verdict["resample > naive"]["separated"]
     assert verdict["resample > random"] is None
+
+
+def test_nearest_distances_match_brute_force_and_skip_the_own_group():
+    rng = np.random.default_rng(0)
+    x, ref = rng.normal(size=(50, 3)), rng.normal(size=(70, 3))
+    brute = np.sqrt(((x[:, None] - ref[None]) ** 2).sum(-1))
+    np.testing.assert_allclose(nearest_distances(x, ref, block=16), brute.min(1), atol=1e-9)
+    # A set against itself is at distance 0 unless its own group is excluded.
+    groups = np.repeat(np.arange(5), 10)
+    assert nearest_distances(x, x).max() < 1e-6
+    self_d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+    self_d[groups[:, None] == groups[None, :]] = np.inf
+    np.testing.assert_allclose(nearest_distances(x, x, exclude=(groups, groups), block=7), self_d.min(1), atol=1e-9)
