@@ -37,7 +37,7 @@ from .branches import Brancher, Step, branch_coverage
 from .branching import get_branching_backend
 from .cli import validate_or_exit
 from .dataset_io import DatasetRef
-from .envs import MetaworldStateEnvConfig, make_single_env
+from .envs import MetaworldStateEnvConfig, make_single_env, require_simulator
 from .interaction import InteractionConfig, TriggerSchedule, log_trigger_mode
 from .journal import RolloutJournal
 from .policy_runner import PolicyRunner
@@ -145,6 +145,7 @@ class AugmentConfig:
         return AugmentContext(meta, env, backend, runner, critic, task)
 
     def _validate_flags(self) -> None:
+        require_simulator(self.env)
         if not self.dataset.repo_id:
             raise ValueError("--dataset.repo_id is required (the demonstrations the recovery data extends).")
         if self.strategy not in STRATEGIES:

@@ -19,7 +19,7 @@ from lerobot.envs.configs import EnvConfig
 from .branching import get_branching_backend
 from .cli import validate_or_exit
 from .dataset_io import flatten_observation
-from .envs import MetaworldStateEnvConfig, make_single_env
+from .envs import MetaworldStateEnvConfig, make_single_env, require_simulator
 from .envs.experts import has_scripted_expert, make_scripted_expert
 
 CONTAMINATION_STEPS = 20
@@ -47,6 +47,7 @@ class CheckEnvConfig:
                 raise ValueError(f"{flag} must be >= {low}, got {value}.")
         if self.noise_std < 0:
             raise ValueError(f"--noise_std must be >= 0, got {self.noise_std}.")
+        require_simulator(self.env)
         get_branching_backend(self.env.type)
 
 

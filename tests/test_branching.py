@@ -63,9 +63,10 @@ def test_restore_keeps_live_views_into_mujoco_memory():
 def test_env_type_without_backend_is_refused_with_its_name():
     with pytest.raises(NoBranchingBackendError, match=r"--env.type=aloha has no simulator branching backend"):
         get_branching_backend("aloha")
-    result = run_cli("lerobot-resample", "check-env", "--env.type=aloha")
+    # LeRobot's own (pixel) Meta-World env type: installed, but no backend.
+    result = run_cli("lerobot-resample", "check-env", "--env.type=metaworld")
     assert result.returncode == 2
-    assert "--env.type=aloha has no simulator branching backend" in result.stderr
+    assert "--env.type=metaworld has no simulator branching backend" in result.stderr
 
 
 @EnvConfig.register_subclass("test_metaworld_physics_only")

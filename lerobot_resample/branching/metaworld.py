@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
+from .plain import NOT_PLAIN, copy_plain
 
 # Model arrays that Meta-World's `reset_model()` rewrites (object and goal placement).
 RESET_EDITED_MODEL_FIELDS = (
@@ -36,33 +37,6 @@ RESET_EDITED_MODEL_FIELDS = (
     "cam_pos",
 )
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
-_IMMUTABLE_TYPES = frozenset({type(None), bool, int, float, complex, str, bytes})
-NOT_PLAIN = object()
-
-
-def copy_plain(value: Any) -> Any:
-    """An independent copy of plain data (scalars, numeric arrays, and tuples, lists and dicts of
-    them), or `NOT_PLAIN` for anything else (simulator handles, spaces, RNGs, renderers).
-
-    One pass instead of `_is_plain` + `copy.deepcopy`: snapshots sit on the rollout's hot path.
-    """
-    if type(value) in _IMMUTABLE_TYPES or isinstance(value, np.generic):
-        return value
-    if isinstance(value, np.ndarray):
-        return value.copy() if value.dtype != object else NOT_PLAIN
-    if isinstance(value, (tuple, list)):
-        items = [copy_plain(item) for item in value]
-        if any(item is NOT_PLAIN for item in items):
-            return NOT_PLAIN
-        return tuple(items) if isinstance(value, tuple) else items
-    if isinstance(value, dict):
-        items = {key: copy_plain(item) for key, item in value.items()}
-        if any(item is NOT_PLAIN for item in items.values()) or not all(
-            type(key) in _IMMUTABLE_TYPES for key in items
-        ):
-            return NOT_PLAIN
-        return items
-    return NOT_PLAIN
 
 
 def _find_sim_env(unwrapped: gym.Env):
