@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import sys
 
 # command -> (module, wrapped entry point, one-line help)
@@ -51,6 +52,9 @@ def main() -> None:
         print(f"lerobot-resample: unknown command {command!r}\n\n{_usage()}", file=sys.stderr)
         sys.exit(2)
 
+    # Headless machines have no display for MuJoCo's default GLFW: render offscreen unless the
+    # user chose a backend (dm_control, used by ALOHA, reads this once at import).
+    os.environ.setdefault("MUJOCO_GL", "egl")
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.utils import init_logging
 

@@ -29,6 +29,16 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libavutil\.so'; then
   fi
 fi
 
+# EGL for offscreen MuJoCo rendering (ALOHA's cameras; MUJOCO_GL=egl). Best effort, as above.
+if ! ldconfig -p 2>/dev/null | grep -q 'libEGL\.so\.1'; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "setup: installing EGL/Mesa libraries for offscreen rendering"
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+      libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1 >/dev/null) \
+      || echo "setup: EGL libraries not installed; rendering envs (ALOHA) will fail" >&2
+  fi
+fi
+
 if [ ! -x .venv/bin/python ]; then
   py=$(find_python)
   echo "setup: creating .venv with $("$py" --version)"

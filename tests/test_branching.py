@@ -61,9 +61,9 @@ def test_restore_keeps_live_views_into_mujoco_memory():
 
 
 def test_env_type_without_backend_is_refused_with_its_name():
-    with pytest.raises(NoBranchingBackendError, match=r"--env.type=aloha has no simulator branching backend"):
-        get_branching_backend("aloha")
     # LeRobot's own (pixel) Meta-World env type: installed, but no backend.
+    with pytest.raises(NoBranchingBackendError, match=r"--env.type=metaworld has no simulator branching backend"):
+        get_branching_backend("metaworld")
     result = run_cli("lerobot-resample", "check-env", "--env.type=metaworld")
     assert result.returncode == 2
     assert "--env.type=metaworld has no simulator branching backend" in result.stderr

@@ -1,6 +1,9 @@
 """PushT (gym_pusht, pymunk) branching: exact through a rebuilt space, pixels included."""
 
+import importlib.util
 from dataclasses import dataclass
+
+import pytest
 
 from lerobot.envs.configs import EnvConfig, PushtEnv
 
@@ -51,8 +54,9 @@ def test_check_env_catches_a_restore_into_the_live_pymunk_space():
 
 
 def test_missing_simulator_package_names_the_extra_to_install():
-    for env_type, module in (("aloha", "gym_aloha"), ("libero", "libero")):
-        result = run_cli("lerobot-resample", "check-env", f"--env.type={env_type}")
-        assert result.returncode == 2 and "Traceback" not in result.stderr
-        assert f"needs the `{module}` package" in result.stderr
-        assert f"pip install 'lerobot_policy_resample[{env_type}]'" in result.stderr
+    if importlib.util.find_spec("libero") is not None:
+        pytest.skip("LIBERO is installed here; the message is for machines without it")
+    result = run_cli("lerobot-resample", "check-env", "--env.type=libero")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "--env.type=libero needs the `libero` package" in result.stderr
+    assert "pip install 'lerobot_policy_resample[libero]'" in result.stderr

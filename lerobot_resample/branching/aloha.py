@@ -1,0 +1,100 @@
+"""Exact branching for ALOHA (`gym_aloha`: a gym env around a dm_control `control.Environment`).
+
+A snapshot holds:
+1. the MuJoCo integration state of the dm_control physics (`mj_getState(mjSTATE_INTEGRATION)`:
+   time, qpos, qvel, act, warm-start accelerations, ctrl, ...); a restore writes it back with
+   `mj_setState` and then runs `mj_forward`, since dm_control steps as `mj_step2` then `mj_step1`
+   and the next step starts from the derived quantities (contacts, positions) that `mj_setState`
+   leaves stale;
+2. the plain attributes of every layer: gym wrappers, `AlohaEnv`, the dm_control environment
+   (step count, reset flag) and its task;
+3. the task's and the gym env's RNG states, and gym_aloha's module-level `BOX_POSE`, which its
+   next reset reads.
+
+`copy.deepcopy` of the env is exact as well, but costs tens of times more than this
+(`benchmarks/branching_aloha.py` measures both side by side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from . import register_branching_backend
+from .plain import NOT_PLAIN, copy_plain
+
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass(frozen=True)
+class AlohaState:
+    physics: np.ndarray
+    attributes: tuple[dict[str, Any], ...]  # outermost layer first
+    task_random: tuple
+    gym_rng: dict | None
+    box_pose: np.ndarray | None
+
+
+def _layers(env: gym.Env) -> list[Any]:
+    """Wrappers, the AlohaEnv, its dm_control environment and that environment's task."""
+    layers = []
+    obj = env
+    while isinstance(obj, gym.Wrapper):
+        layers.append(obj)
+        obj = obj.env
+    control_env = getattr(obj, "_env", None)
+    if control_env is None or not hasattr(control_env, "physics") or not hasattr(control_env, "task"):
+        raise TypeError(f"{type(obj).__name__} wraps no dm_control environment (`._env.physics`): not gym_aloha.")
+    return [*layers, obj, control_env, control_env.task]
+
+
+def _plain_attributes(layer) -> dict[str, Any]:
+    copies = {key: copy_plain(value) for key, value in vars(layer).items() if key != "env"}
+    return {key: value for key, value in copies.items() if value is not NOT_PLAIN}
+
+
+def _box_pose():
+    from gym_aloha.tasks import sim
+
+    return sim.BOX_POSE
+
+
+@register_branching_backend("aloha")
+class AlohaBackend:
+    def snapshot(self, env: gym.Env) -> AlohaState:
+        layers = _layers(env)
+        aloha, control_env, task = layers[-3:]
+        physics = control_env.physics
+        state = np.empty(mujoco.mj_stateSize(physics.model.ptr, PHYSICS_STATE), dtype=np.float64)
+        mujoco.mj_getState(physics.model.ptr, physics.data.ptr, state, PHYSICS_STATE)
+        rng = getattr(aloha, "_np_random", None)
+        box = _box_pose()[0]
+        return AlohaState(
+            physics=state,
+            attributes=tuple(_plain_attributes(layer) for layer in layers),
+            task_random=task.random.get_state(),
+            gym_rng=rng.bit_generator.state if isinstance(rng, np.random.Generator) else None,
+            box_pose=None if box is None else np.array(box, copy=True),
+        )
+
+    def restore(self, env: gym.Env, state: AlohaState) -> None:
+        layers = _layers(env)
+        if len(layers) != len(state.attributes):
+            raise ValueError(
+                f"Snapshot has {len(state.attributes)} env layers, this env has {len(layers)}: "
+                "restore into an env built the same way as the one snapshot."
+            )
+        aloha, control_env, task = layers[-3:]
+        physics = control_env.physics
+        mujoco.mj_setState(physics.model.ptr, physics.data.ptr, state.physics, PHYSICS_STATE)
+        mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
+        for layer, attributes in zip(layers, state.attributes, strict=True):
+            vars(layer).update({key: copy_plain(value) for key, value in attributes.items()})
+        task.random.set_state(state.task_random)
+        if state.gym_rng is not None:
+            aloha.np_random.bit_generator.state = state.gym_rng
+        _box_pose()[0] = None if state.box_pose is None else state.box_pose.copy()
