@@ -9,14 +9,16 @@ The last `--holdout_episodes` episodes are left out of training and used for the
 """
 
 import json
+import logging
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lerobot.configs import parser
+from lerobot.configs import FeatureType, parser
 from lerobot.configs.default import DatasetConfig, WandBConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.datasets.utils import dataset_to_policy_features
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from . import dataset_io
@@ -78,10 +80,23 @@ class TrainCriticConfig:
         return meta
 
 
-def train_pipeline_config(cfg: TrainCriticConfig, cache: Path, n_train: int) -> TrainPipelineConfig:
+def state_input_features(meta: LeRobotDatasetMetadata) -> dict:
+    """The dataset's observation features the critic reads: state and environment state. It does
+    not score images, so a pixel dataset (whose base policy sees images) trains it on the rest."""
+    features = dataset_to_policy_features(meta.features)
+    images = sorted(k for k, f in features.items() if f.type is FeatureType.VISUAL)
+    if images:
+        logging.info("coverage_critic scores state observations: leaving out %s", images)
+    return {k: f for k, f in features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)}
+
+
+def train_pipeline_config(cfg: TrainCriticConfig, cache: Path, n_train: int,
+                          meta: LeRobotDatasetMetadata | None = None) -> TrainPipelineConfig:
     """lerobot-train's config for the critic on the first `n_train` episodes."""
     cfg.critic.sample_cache = str(cache)
     cfg.critic.device = cfg.device
+    if not cfg.critic.input_features and meta is not None:
+        cfg.critic.input_features = state_input_features(meta)
     return TrainPipelineConfig(
         dataset=DatasetConfig(repo_id=cfg.dataset.repo_id, root=str(cfg.root), episodes=list(range(n_train))),
         policy=cfg.critic,
@@ -97,11 +112,11 @@ def train_pipeline_config(cfg: TrainCriticConfig, cache: Path, n_train: int) -> 
     )
 
 
-def train_pipeline(cfg: TrainCriticConfig, cache: Path, n_train: int) -> None:
+def train_pipeline(cfg: TrainCriticConfig, cache: Path, n_train: int, meta: LeRobotDatasetMetadata | None = None) -> None:
     """Train the critic with LeRobot's own `train()`."""
     from lerobot.scripts.lerobot_train import train
 
-    train_cfg = train_pipeline_config(cfg, cache, n_train)
+    train_cfg = train_pipeline_config(cfg, cache, n_train, meta)
     # lerobot-train re-reads `--policy.path` from sys.argv inside `validate()`; here that flag
     # names the *base* policy, so LeRobot must not see this command's arguments.
     argv, sys.argv = sys.argv, sys.argv[:1]
@@ -125,7 +140,7 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
         cfg.dataset.repo_id, cfg.root, policy_path, spec, Path(cfg.cache_dir), cfg.sample_batch_size, cfg.device
     )
     n_train = meta.total_episodes - cfg.holdout_episodes
-    train_pipeline(cfg, cache, n_train)
+    train_pipeline(cfg, cache, n_train, meta)
 
     checkpoint = Path(cfg.output_dir) / "checkpoints" / "last" / "pretrained_model"
     critic = CoverageCriticPolicy.from_pretrained(checkpoint)

@@ -3,6 +3,10 @@
 LeRobot's own `metaworld` env renders 480x480 pixels on every step and exposes only the 4-d
 hand state. This one builds the task without a render mode and splits the 39-d observation
 into the robot's part and the rest, so state-only diffusion/ACT policies can train and evaluate.
+With `--env.cameras=[corner2]` it also renders those cameras offscreen (`MUJOCO_GL=egl`) at
+`--env.image_size`, by default with shadows, reflections and multisampling off: on Mesa's
+software rasteriser the 4096² shadow map dominates and these settings render several times faster
+(`benchmarks/render_metaworld.py`).
 """
 
 from __future__ import annotations
@@ -16,9 +20,12 @@ import numpy as np
 from gymnasium import spaces
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
 METAWORLD_FPS = 80
+# LeRobot's `metaworld` env flips this camera's frames upside down and left-right; so do we, so
+# images from both env types look alike. Other cameras come as MuJoCo renders them.
+FLIPPED_CAMERAS = ("corner2",)
 METAWORLD_MAX_PATH_LENGTH = 500
 ACTION_DIM = 4
 # Raw Meta-World obs: hand xyz + gripper (4), objects (14), the previous frame of both (18), goal (3).
@@ -61,13 +68,20 @@ def split_raw_obs(raw_obs: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
+def camera_names(model) -> list[str]:
+    import mujoco
+
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+
+
 def join_obs(agent_pos: np.ndarray, environment_state: np.ndarray) -> np.ndarray:
     """Inverse of `split_raw_obs`, also for batches (last axis)."""
     return np.concatenate([agent_pos, environment_state], axis=-1)
 
 
 class MetaworldStateEnv(gym.Env):
-    """One Meta-World MT1 task, no rendering, obs `{"agent_pos": (4,), "environment_state": (35,)}`.
+    """One Meta-World MT1 task, obs `{"agent_pos": (4,), "environment_state": (35,)}` plus, with
+    `cameras`, `{"pixels": {camera: (image_size, image_size, 3) uint8}}`.
 
     Seeding follows LeRobot's recipe (MT1 seed 42, first train task, seeded random vector,
     `seed(s)` before each reset): `reset(seed=s)` gives the same start on any instance, any number
@@ -77,7 +91,8 @@ class MetaworldStateEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": METAWORLD_FPS}
     placeholder_frame_size = 64
 
-    def __init__(self, task: str, episode_length: int = METAWORLD_MAX_PATH_LENGTH):
+    def __init__(self, task: str, episode_length: int = METAWORLD_MAX_PATH_LENGTH, cameras: list[str] = (),
+                 image_size: int = 64, fast_render: bool = True):
         import metaworld
 
         super().__init__()
@@ -96,12 +111,22 @@ class MetaworldStateEnv(gym.Env):
         env.max_path_length = episode_length
         self._env = env
 
-        self.observation_space = spaces.Dict(
-            {
-                "agent_pos": spaces.Box(-np.inf, np.inf, (ROBOT_STATE_DIM,), np.float64),
-                "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float64),
-            }
-        )
+        self.cameras = list(cameras)
+        self.image_size = image_size
+        self.fast_render = fast_render
+        self._renderer = None  # built at the first render: a GL context costs time and memory
+        known = camera_names(env.model)
+        unknown = [c for c in self.cameras if c not in known]
+        if unknown:
+            raise ValueError(f"--env.cameras: {unknown} are not cameras of {self.task}; it has {known}.")
+        spaces_ = {
+            "agent_pos": spaces.Box(-np.inf, np.inf, (ROBOT_STATE_DIM,), np.float64),
+            "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float64),
+        }
+        if self.cameras:
+            image = spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
+            spaces_["pixels"] = spaces.Dict({camera: image for camera in self.cameras})
+        self.observation_space = spaces.Dict(spaces_)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
 
     @property
@@ -114,7 +139,7 @@ class MetaworldStateEnv(gym.Env):
         if seed is not None:
             self._env.seed(seed)
         raw_obs, _ = self._env.reset()
-        return split_raw_obs(raw_obs), {"is_success": False}
+        return self._observation(raw_obs), {"is_success": False}
 
     def step(self, action: np.ndarray):
         action = np.asarray(action, dtype=np.float32)
@@ -124,14 +149,41 @@ class MetaworldStateEnv(gym.Env):
         is_success = bool(info["success"])
         info = {key: float(value) for key, value in info.items()}
         info["is_success"] = is_success
-        return split_raw_obs(raw_obs), float(reward), is_success, bool(truncated), info
+        return self._observation(raw_obs), float(reward), is_success, bool(truncated), info
+
+    def _observation(self, raw_obs: np.ndarray) -> dict[str, Any]:
+        obs = split_raw_obs(raw_obs)
+        if self.cameras:
+            obs["pixels"] = {camera: self.render_camera(camera) for camera in self.cameras}
+        return obs
+
+    def render_camera(self, camera: str) -> np.ndarray:
+        """The current frame of one camera, rendered from the simulation's present state."""
+        import mujoco
+
+        if self._renderer is None:
+            model = self._env.model
+            if self.fast_render:
+                model.vis.quality.offsamples = 0  # read when the renderer's framebuffer is made
+            self._renderer = mujoco.Renderer(model, self.image_size, self.image_size)
+            if self.fast_render:
+                self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+                self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._renderer.update_scene(self._env.data, camera=camera)
+        image = self._renderer.render()
+        return np.flip(image, (0, 1)).copy() if camera in FLIPPED_CAMERAS else image
 
     def render(self) -> np.ndarray:
+        if self.cameras:
+            return self.render_camera(self.cameras[0])
         # lerobot-eval records videos by default; a black frame keeps state-only eval cheap.
         size = self.placeholder_frame_size
         return np.zeros((size, size, 3), dtype=np.uint8)
 
     def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
         self._env.close()
 
 
@@ -143,6 +195,12 @@ class MetaworldStateEnvConfig(EnvConfig):
     task: str | None = "pick-place-v3"
     fps: int = METAWORLD_FPS
     episode_length: int = METAWORLD_MAX_PATH_LENGTH
+    # Cameras to render into `observation.images.<camera>` (topview, corner, corner2, corner3,
+    # behindGripper, gripperPOV); none: state only, no GL context at all.
+    cameras: list[str] = field(default_factory=list)
+    image_size: int = 64
+    # Shadows, reflections and multisampling off (several times faster on a CPU rasteriser).
+    fast_render: bool = True
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
@@ -162,6 +220,12 @@ class MetaworldStateEnvConfig(EnvConfig):
         self.task = validate_metaworld_task(self.task)
         if self.episode_length <= 0:
             raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
+        if self.image_size <= 0:
+            raise ValueError(f"--env.image_size must be positive, got {self.image_size}.")
+        for camera in self.cameras:
+            raw = f"pixels/{camera}"
+            self.features[raw] = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+            self.features_map[raw] = f"{OBS_IMAGES}.{camera}"
 
     @property
     def robot_type(self) -> str:
@@ -169,7 +233,10 @@ class MetaworldStateEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict[str, Any]:
-        return {"task": self.task, "episode_length": self.episode_length}
+        kwargs = {"task": self.task, "episode_length": self.episode_length}
+        if self.cameras:  # state-only kwargs stay as before, so datasets recorded without cameras resume
+            kwargs.update(cameras=list(self.cameras), image_size=self.image_size, fast_render=self.fast_render)
+        return kwargs
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False):
         from gymnasium.vector import AutoresetMode
