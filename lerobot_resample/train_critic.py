@@ -18,7 +18,7 @@ from lerobot.configs import FeatureType, parser
 from lerobot.configs.default import DatasetConfig, WandBConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets import LeRobotDatasetMetadata
-from lerobot.datasets.utils import dataset_to_policy_features
+from lerobot.utils.feature_utils import dataset_to_policy_features
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from . import dataset_io
