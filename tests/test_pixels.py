@@ -1,0 +1,112 @@
+"""Pixels end to end: Meta-World with a rendered camera, an image diffusion policy, branching,
+a recovery dataset with images, and `lerobot-train` fine-tuning on the mix."""
+
+import json
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+
+from lerobot_resample.augment import SIDECAR
+from lerobot_resample.branching import get_branching_backend
+from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
+
+from .conftest import SMALL_DIFFUSION, run_cli
+
+PIXEL_ENV = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.cameras=[corner2]",
+             "--env.image_size=64", "--env.episode_length=60"]
+IMAGE = "observation.images.corner2"
+
+
+def test_restored_render_equals_the_original_frame():
+    env = make_single_env(MetaworldStateEnvConfig(task="pick-place-v3", cameras=["corner2", "topview"]))
+    backend = get_branching_backend("metaworld_state")
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=3)
+    for _ in range(15):
+        obs, *_ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+    state = backend.snapshot(env)
+    action = rng.uniform(-1, 1, 4).astype(np.float32)
+    expected, *_ = env.step(action)
+    for _ in range(10):  # elsewhere: the camera now sees another scene
+        moved, *_ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+    assert not np.array_equal(moved["pixels"]["corner2"], expected["pixels"]["corner2"])
+    backend.restore(env, state)
+    replayed, *_ = env.step(action)
+    for camera in ("corner2", "topview"):
+        assert replayed["pixels"][camera].shape == (64, 64, 3) and replayed["pixels"][camera].std() > 0
+        np.testing.assert_array_equal(replayed["pixels"][camera], expected["pixels"][camera])
+    env.close()
+
+
+def test_check_env_compares_camera_images_bitwise():
+    result = run_cli("lerobot-resample", "check-env", *PIXEL_ENV, "--n_branch_points=3", "--replay_steps=10",
+                     "--max_branch_step=30")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "bitwise identical" in result.stdout
+
+
+def test_unknown_camera_is_refused_with_the_list():
+    result = run_cli("lerobot-resample", "check-env", "--env.type=metaworld_state", "--env.cameras=[corner9]")
+    assert result.returncode == 2 and "corner9" in result.stderr and "corner2" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def pixel_chain(tmp_path_factory):
+    """Image demos -> image diffusion policy -> critic -> augment: each a real command."""
+    root = tmp_path_factory.mktemp("pixels")
+    demos = root / "demos"
+    result = run_cli("lerobot-resample", "collect", *PIXEL_ENV, "--dataset.repo_id=local/pixel_demos",
+                     f"--dataset.root={demos}", "--dataset.num_episodes=3")
+    assert result.returncode == 0, result.stderr[-3000:]
+    policy_dir = root / "policy"
+    result = run_cli(
+        "lerobot-train", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}", *SMALL_DIFFUSION,
+        "--policy.crop_shape=[56,56]", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1",
+        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={policy_dir}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    policy = policy_dir / "checkpoints" / "last" / "pretrained_model"
+    critic_dir = root / "critic"
+    result = run_cli(
+        "lerobot-resample", "train-critic", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}",
+        f"--policy.path={policy}", f"--output_dir={critic_dir}", "--steps=4", "--batch_size=32",
+        "--holdout_episodes=1", "--critic.n_policy_samples=2", f"--cache_dir={root / 'cache'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    recovery = root / "recovery"
+    result = run_cli(
+        "lerobot-resample", "augment", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}",
+        f"--policy.path={policy}", f"--critic.path={critic_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+        *PIXEL_ENV, "--output.repo_id=local/pixel_recovery", f"--output.root={recovery}", "--n_episodes=1",
+        "--num_candidates=3", "--validity_checks=3", "--exploratory_steps=4", "--horizon=8",
+        "--require_success=false", "--trigger.threshold=-1", "--trigger.cooldown=20",
+        "--trigger.max_triggers_per_episode=2", "--mix.ratio=0.3",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return root, demos, policy, recovery
+
+
+def test_augment_on_pixels_records_the_camera_like_the_source(pixel_chain):
+    _, demos, _, recovery = pixel_chain
+    source = LeRobotDataset("local/pixel_demos", root=demos)
+    rec = LeRobotDataset("local/pixel_recovery", root=recovery)
+    assert rec.meta.features[IMAGE] == source.meta.features[IMAGE]
+    episodes = json.loads((recovery / "meta" / SIDECAR).read_text())["episodes"]
+    assert episodes and rec.meta.total_frames == sum(e["length"] for e in episodes)
+    first, last = rec[0][IMAGE], rec[rec.meta.total_frames - 1][IMAGE]
+    assert first.shape == (3, 64, 64) and first.std() > 0
+    assert not np.array_equal(first.numpy(), last.numpy())  # the branch moves the arm in view
+
+
+def test_lerobot_train_fine_tunes_on_the_pixel_mix(pixel_chain):
+    root, _, policy, recovery = pixel_chain
+    mix = recovery.parent / f"{recovery.name}_mix"
+    assert LeRobotDataset("local/pixel_recovery_mix", root=mix).meta.video_keys == []
+    result = run_cli(
+        "lerobot-train", "--dataset.repo_id=local/pixel_recovery_mix", f"--dataset.root={mix}",
+        f"--policy.path={policy}", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1",
+        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={root / 'finetune'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert (root / "finetune" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
