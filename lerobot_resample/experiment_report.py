@@ -182,8 +182,9 @@ def markdown(cfg, results: dict) -> str:
     tasks = list(results["tasks"])
     lines = [f"# {cfg.name}", "",
              f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed "
-             f"(seeds {cfg.seeds}, pooled), recovery share {cfg.ratio:.0%} of the fine-tuning frames "
-             f"(equal frames for every strategy).", "",
+             f"(seeds {cfg.seeds}, pooled). Every strategy's mix holds the same number of recovery frames: "
+             f"the fewest any strategy kept, at most {cfg.ratio:.0%} of the fine-tuning frames "
+             f"(the share reached is in the runs' JSON).", "",
              "| condition | " + " | ".join(tasks) + " |", "|---|" + "---|" * len(tasks)]
     for name in names:
         cells = []
