@@ -12,3 +12,5 @@ augment_episodes: 30
 ratio: 0.2
 finetune_steps: 1000
 eval_episodes: 50
+# The before/after coverage map needs a second critic (~11 min a run); pick-place-v3 has one.
+critic_after: false
