@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import importlib
 import logging
-import os
 import sys
 
 # command -> (module, wrapped entry point, one-line help)
@@ -52,16 +51,28 @@ def main() -> None:
         print(f"lerobot-resample: unknown command {command!r}\n\n{_usage()}", file=sys.stderr)
         sys.exit(2)
 
-    # Headless machines have no display for MuJoCo's default GLFW: render offscreen unless the
-    # user chose a backend (dm_control, used by ALOHA, reads this once at import).
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    from draccus.utils import ParsingError
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.utils import init_logging
 
     init_logging()
     register_third_party_plugins()
     module_name, entry, _ = COMMANDS[command]
-    getattr(importlib.import_module(module_name), entry)()
+    try:
+        getattr(importlib.import_module(module_name), entry)()
+    except ParsingError as err:
+        # A config's own __post_init__ check (e.g. --env.task) reaches us wrapped by draccus.
+        cause = _root_value_error(err)
+        if cause is None:
+            raise
+        logging.error(str(cause))
+        sys.exit(2)
+
+
+def _root_value_error(err: BaseException) -> ValueError | None:
+    while err.__cause__ is not None:
+        err = err.__cause__
+    return err if isinstance(err, ValueError) else None
 
 
 if __name__ == "__main__":

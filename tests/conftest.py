@@ -7,6 +7,7 @@ from pathlib import Path
 # Nothing in the suite may reach the Hub; LeRobot reads these at import time.
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("WANDB_MODE", "disabled")
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (pixel tests); MuJoCo reads it at import
 
 import pytest  # noqa: E402
 

@@ -59,8 +59,10 @@ ratio: 0.2
 ratio_sweep: [0.3]
 ratio_sweep_from: resample_k2
 variants:
-  k2: {{augment_args: ["--num_candidates=2", "--validity_checks=2"]}}
-  alpha0: {{critic_args: ["--critic.alpha=0"]}}
+  k2:
+    augment_args: ["--num_candidates=2", "--validity_checks=2"]
+  alpha0:
+    critic_args: ["--critic.alpha=0"]
 finetune_steps: 2
 eval_episodes: 2
 """

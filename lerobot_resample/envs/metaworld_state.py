@@ -26,6 +26,8 @@ METAWORLD_FPS = 80
 # LeRobot's `metaworld` env flips this camera's frames upside down and left-right; so do we, so
 # images from both env types look alike. Other cameras come as MuJoCo renders them.
 FLIPPED_CAMERAS = ("corner2",)
+# The cameras of the Sawyer scene every v3 task builds on (the env checks its own model too).
+METAWORLD_CAMERAS = ("topview", "corner", "corner2", "corner3", "behindGripper", "gripperPOV")
 METAWORLD_MAX_PATH_LENGTH = 500
 ACTION_DIM = 4
 # Raw Meta-World obs: hand xyz + gripper (4), objects (14), the previous frame of both (18), goal (3).
@@ -195,8 +197,8 @@ class MetaworldStateEnvConfig(EnvConfig):
     task: str | None = "pick-place-v3"
     fps: int = METAWORLD_FPS
     episode_length: int = METAWORLD_MAX_PATH_LENGTH
-    # Cameras to render into `observation.images.<camera>` (topview, corner, corner2, corner3,
-    # behindGripper, gripperPOV); none: state only, no GL context at all.
+    # Cameras to render into `observation.images.<camera>` (METAWORLD_CAMERAS); none: state
+    # only, no GL context at all.
     cameras: list[str] = field(default_factory=list)
     image_size: int = 64
     # Shadows, reflections and multisampling off (several times faster on a CPU rasteriser).
@@ -222,6 +224,9 @@ class MetaworldStateEnvConfig(EnvConfig):
             raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
         if self.image_size <= 0:
             raise ValueError(f"--env.image_size must be positive, got {self.image_size}.")
+        unknown = [c for c in self.cameras if c not in METAWORLD_CAMERAS]
+        if unknown:
+            raise ValueError(f"--env.cameras: {unknown} are not Meta-World cameras; choose from {list(METAWORLD_CAMERAS)}.")
         for camera in self.cameras:
             raw = f"pixels/{camera}"
             self.features[raw] = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
