@@ -21,7 +21,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control is imported: it p
 from lerobot.envs.configs import AlohaEnv, EnvConfig  # noqa: E402
 
 from lerobot_resample.branching import register_branching_backend  # noqa: E402
-from lerobot_resample.branching.aloha import _box_pose, _layers  # noqa: E402
+from lerobot_resample.branching.aloha import _box_pose  # noqa: E402
+from lerobot_resample.branching.plain import wrapper_chain  # noqa: E402
 from lerobot_resample.check_env import CheckEnvConfig, check_env  # noqa: E402
 
 
@@ -38,12 +39,12 @@ class DeepcopyBackend:
     """The whole gym env below the wrappers, deep-copied, swapped in on restore."""
 
     def snapshot(self, env):
-        wrappers = _layers(env)[:-3]
-        return (copy.deepcopy(wrappers[-1].env), [dict(vars(w)) for w in wrappers], copy.deepcopy(_box_pose()[0]))
+        wrappers, inner = wrapper_chain(env)
+        return (copy.deepcopy(inner), [dict(vars(w)) for w in wrappers], copy.deepcopy(_box_pose()[0]))
 
     def restore(self, env, state):
         inner, wrapper_vars, box = state
-        wrappers = _layers(env)[:-3]
+        wrappers, _ = wrapper_chain(env)
         for wrapper, saved in zip(wrappers, wrapper_vars, strict=True):
             vars(wrapper).update({k: v for k, v in saved.items() if k != "env"})
         wrappers[-1].env = copy.deepcopy(inner)

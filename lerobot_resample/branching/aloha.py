@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
-from .plain import NOT_PLAIN, copy_plain
+from .plain import copy_plain, plain_attributes, wrapper_chain
 
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -41,20 +41,11 @@ class AlohaState:
 
 def _layers(env: gym.Env) -> list[Any]:
     """Wrappers, the AlohaEnv, its dm_control environment and that environment's task."""
-    layers = []
-    obj = env
-    while isinstance(obj, gym.Wrapper):
-        layers.append(obj)
-        obj = obj.env
+    layers, obj = wrapper_chain(env)
     control_env = getattr(obj, "_env", None)
     if control_env is None or not hasattr(control_env, "physics") or not hasattr(control_env, "task"):
         raise TypeError(f"{type(obj).__name__} wraps no dm_control environment (`._env.physics`): not gym_aloha.")
     return [*layers, obj, control_env, control_env.task]
-
-
-def _plain_attributes(layer) -> dict[str, Any]:
-    copies = {key: copy_plain(value) for key, value in vars(layer).items() if key != "env"}
-    return {key: value for key, value in copies.items() if value is not NOT_PLAIN}
 
 
 def _box_pose():
@@ -75,7 +66,7 @@ class AlohaBackend:
         box = _box_pose()[0]
         return AlohaState(
             physics=state,
-            attributes=tuple(_plain_attributes(layer) for layer in layers),
+            attributes=tuple(plain_attributes(layer) for layer in layers),
             task_random=task.random.get_state(),
             gym_rng=rng.bit_generator.state if isinstance(rng, np.random.Generator) else None,
             box_pose=None if box is None else np.array(box, copy=True),

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
-from .plain import NOT_PLAIN, copy_plain
+from .plain import NOT_PLAIN, copy_plain, wrapper_chain
 
 # Model arrays that Meta-World's `reset_model()` rewrites (object and goal placement).
 RESET_EDITED_MODEL_FIELDS = (
@@ -54,11 +54,7 @@ def _find_sim_env(unwrapped: gym.Env):
 def _layers(env: gym.Env) -> tuple[list[Any], Any]:
     """Every object whose attributes define the env's future (outermost first), and the one
     holding the MuJoCo model and data."""
-    layers = []
-    obj = env
-    while isinstance(obj, gym.Wrapper):
-        layers.append(obj)
-        obj = obj.env
+    layers, obj = wrapper_chain(env)
     layers.append(obj)
     sim = _find_sim_env(obj)
     if sim is not obj:

@@ -1,7 +1,8 @@
-"""Plain-data copies of env attributes, shared by the branching backends."""
+"""Plain-data copies of env attributes and the gym wrapper chain, shared by the branching backends."""
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 _IMMUTABLE_TYPES = frozenset({type(None), bool, int, float, complex, str, bytes})
@@ -31,3 +32,18 @@ def copy_plain(value: Any) -> Any:
             return NOT_PLAIN
         return items
     return NOT_PLAIN
+
+
+def wrapper_chain(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
+    """The wrappers around an env, outermost first, and the env they wrap."""
+    wrappers = []
+    while isinstance(env, gym.Wrapper):
+        wrappers.append(env)
+        env = env.env
+    return wrappers, env
+
+
+def plain_attributes(layer) -> dict[str, Any]:
+    """Copies of a layer's plain attributes, without the wrapper chain's `env` link."""
+    copies = {key: copy_plain(value) for key, value in vars(layer).items() if key != "env"}
+    return {key: value for key, value in copies.items() if value is not NOT_PLAIN}

@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import register_branching_backend
-from .plain import NOT_PLAIN, copy_plain
+from .plain import copy_plain, plain_attributes, wrapper_chain
 
 BODIES = ("agent", "block")
 # Angle before position: pymunk keeps the centre of gravity fixed when the angle changes, so
@@ -35,19 +35,10 @@ class PushTState:
 
 
 def _layers(env: gym.Env) -> list[Any]:
-    layers = []
-    obj = env
-    while isinstance(obj, gym.Wrapper):
-        layers.append(obj)
-        obj = obj.env
+    layers, obj = wrapper_chain(env)
     if not all(hasattr(obj, name) for name in ("_setup", "space", *BODIES)):
         raise TypeError(f"{type(obj).__name__} is not gym_pusht's PushTEnv (no _setup/space/agent/block).")
     return [*layers, obj]
-
-
-def _plain_attributes(layer) -> dict[str, Any]:
-    copies = {key: copy_plain(value) for key, value in vars(layer).items() if key != "env"}
-    return {key: value for key, value in copies.items() if value is not NOT_PLAIN}
 
 
 @register_branching_backend("pusht")
@@ -58,7 +49,7 @@ class PushTBackend:
         rng = getattr(pusht, "_np_random", None)
         state = PushTState(
             bodies={name: tuple(_copy_field(getattr(getattr(pusht, name), f)) for f in BODY_FIELDS) for name in BODIES},
-            attributes=tuple(_plain_attributes(layer) for layer in layers),
+            attributes=tuple(plain_attributes(layer) for layer in layers),
             rng_state=rng.bit_generator.state if isinstance(rng, np.random.Generator) else None,
         )
         self.restore(env, state)
