@@ -10,7 +10,8 @@ from lerobot_resample.branching import (
     get_branching_backend,
     register_branching_backend,
 )
-from lerobot_resample.branching.metaworld import PHYSICS_STATE, _mujoco_arrays
+from lerobot_resample.branching.metaworld import PHYSICS_STATE
+from lerobot_resample.branching.plain import mujoco_arrays
 from lerobot_resample.check_env import CheckEnvConfig, check_env
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 from lerobot_resample.envs.experts import make_scripted_expert
@@ -52,7 +53,7 @@ def test_restore_keeps_live_views_into_mujoco_memory():
     env, backend = make_single_env(cfg), get_branching_backend(cfg.type)
     env.reset(seed=0)
     sim = env.unwrapped.sim_env
-    arrays = _mujoco_arrays(sim)
+    arrays = mujoco_arrays(sim)
     assert any(np.shares_memory(sim.init_left_pad, a) for a in arrays)
     state = backend.snapshot(env)
     env.step(np.ones(4, dtype=np.float32))

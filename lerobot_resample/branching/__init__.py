@@ -59,7 +59,7 @@ def get_branching_backend(env_type: str, flag: str = "--env.type") -> BranchingB
     return _BACKENDS[env_type]()
 
 
-from . import aloha, metaworld, pusht  # noqa: E402,F401  (registers the built-in backends)
+from . import aloha, metaworld, pusht, robosuite  # noqa: E402,F401  (registers the built-in backends)
 
 __all__ = [
     "BranchingBackend",

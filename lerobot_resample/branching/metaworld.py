@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
-from .plain import NOT_PLAIN, copy_plain, wrapper_chain
+from .plain import AttributeSelector, copy_plain, wrapper_chain
 
 # Model arrays that Meta-World's `reset_model()` rewrites (object and goal placement).
 RESET_EDITED_MODEL_FIELDS = (
@@ -62,21 +62,6 @@ def _layers(env: gym.Env) -> tuple[list[Any], Any]:
     return layers, sim
 
 
-def _mujoco_arrays(sim) -> list[np.ndarray]:
-    arrays = []
-    for struct in (sim.data, sim.model):
-        for name in dir(struct):
-            if name.startswith("_"):
-                continue
-            try:
-                value = getattr(struct, name)
-            except Exception:  # some MjData properties raise for this model (e.g. plugins)
-                continue
-            if isinstance(value, np.ndarray) and value.size:
-                arrays.append(value)
-    return arrays
-
-
 @dataclass(frozen=True)
 class MujocoEnvState:
     physics: np.ndarray
@@ -85,51 +70,14 @@ class MujocoEnvState:
     rng_state: dict | None
 
 
-class _AttributeSelector:
-    """Captures the attributes of a layer that belong in a snapshot: plain data that is not a
-    live view into MuJoCo memory.
-
-    The decision is cached per (layer, attribute, type): alias scanning costs milliseconds and
-    snapshots sit on the rollout's hot path.
-    """
-
-    def __init__(self, sim):
-        self._mujoco_arrays = _mujoco_arrays(sim)
-        self._decisions: weakref.WeakKeyDictionary[Any, dict[str, tuple[type, bool]]] = (
-            weakref.WeakKeyDictionary()
-        )
-
-    def _include(self, key: str, value: Any) -> bool:
-        if key == "env":  # the wrapper chain link: each layer is captured on its own
-            return False
-        if isinstance(value, np.ndarray) and any(np.shares_memory(value, a) for a in self._mujoco_arrays):
-            return False
-        return copy_plain(value) is not NOT_PLAIN
-
-    def capture(self, layer) -> dict[str, Any]:
-        decisions = self._decisions.get(layer)
-        if decisions is None:
-            decisions = self._decisions[layer] = {}
-        attributes = {}
-        for key, value in vars(layer).items():
-            known = decisions.get(key)
-            if known is None or known[0] is not type(value):
-                known = decisions[key] = (type(value), self._include(key, value))
-            if known[1]:
-                copied = copy_plain(value)
-                if copied is not NOT_PLAIN:
-                    attributes[key] = copied
-        return attributes
-
-
 @register_branching_backend("metaworld_state")
 class MujocoGymBackend:
     def __init__(self):
-        self._selectors: weakref.WeakKeyDictionary[Any, _AttributeSelector] = weakref.WeakKeyDictionary()
+        self._selectors: weakref.WeakKeyDictionary[Any, AttributeSelector] = weakref.WeakKeyDictionary()
 
-    def _selector(self, sim) -> _AttributeSelector:
+    def _selector(self, sim) -> AttributeSelector:
         if sim not in self._selectors:
-            self._selectors[sim] = _AttributeSelector(sim)
+            self._selectors[sim] = AttributeSelector(sim)
         return self._selectors[sim]
 
     def snapshot(self, env: gym.Env) -> MujocoEnvState:

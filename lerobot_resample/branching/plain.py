@@ -1,5 +1,7 @@
-"""Plain-data copies of env attributes and the gym wrapper chain, shared by the branching backends."""
+"""Plain-data copies of env attributes, the gym wrapper chain, and the selector that leaves live
+views into MuJoCo memory alone: what the branching backends share."""
 
+import weakref
 from typing import Any
 
 import gymnasium as gym
@@ -47,3 +49,55 @@ def plain_attributes(layer) -> dict[str, Any]:
     """Copies of a layer's plain attributes, without the wrapper chain's `env` link."""
     copies = {key: copy_plain(value) for key, value in vars(layer).items() if key != "env"}
     return {key: value for key, value in copies.items() if value is not NOT_PLAIN}
+
+
+def mujoco_arrays(sim) -> list[np.ndarray]:
+    arrays = []
+    for struct in (sim.data, sim.model):
+        for name in dir(struct):
+            if name.startswith("_"):
+                continue
+            try:
+                value = getattr(struct, name)
+            except Exception:  # some MjData properties raise for this model (e.g. plugins)
+                continue
+            if isinstance(value, np.ndarray) and value.size:
+                arrays.append(value)
+    return arrays
+
+
+class AttributeSelector:
+    """Captures the attributes of a layer that belong in a snapshot: plain data that is not a
+    live view into MuJoCo memory.
+
+    The decision is cached per (layer, attribute, type): alias scanning costs milliseconds and
+    snapshots sit on the rollout's hot path.
+    """
+
+    def __init__(self, sim):
+        self._mujoco_arrays = mujoco_arrays(sim)
+        self._decisions: weakref.WeakKeyDictionary[Any, dict[str, tuple[type, bool]]] = (
+            weakref.WeakKeyDictionary()
+        )
+
+    def _include(self, key: str, value: Any) -> bool:
+        if key == "env":  # the wrapper chain link: each layer is captured on its own
+            return False
+        if isinstance(value, np.ndarray) and any(np.shares_memory(value, a) for a in self._mujoco_arrays):
+            return False
+        return copy_plain(value) is not NOT_PLAIN
+
+    def capture(self, layer) -> dict[str, Any]:
+        decisions = self._decisions.get(layer)
+        if decisions is None:
+            decisions = self._decisions[layer] = {}
+        attributes = {}
+        for key, value in vars(layer).items():
+            known = decisions.get(key)
+            if known is None or known[0] is not type(value):
+                known = decisions[key] = (type(value), self._include(key, value))
+            if known[1]:
+                copied = copy_plain(value)
+                if copied is not NOT_PLAIN:
+                    attributes[key] = copied
+        return attributes
