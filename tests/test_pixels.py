@@ -62,7 +62,8 @@ def pixel_chain(tmp_path_factory):
     policy_dir = root / "policy"
     result = run_cli(
         "lerobot-train", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}", *SMALL_DIFFUSION,
-        "--policy.crop_shape=[56,56]", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1",
+        "--policy.crop_shape=[56,56]", "--policy.pretrained_backbone_weights=null",  # no ImageNet download
+        "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1",
         "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={policy_dir}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
