@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
-from .plain import copy_plain, plain_attributes, wrapper_chain
+from .plain import check_same_layers, plain_attributes, restore_plain, wrapper_chain
 
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -74,17 +74,12 @@ class AlohaBackend:
 
     def restore(self, env: gym.Env, state: AlohaState) -> None:
         layers = _layers(env)
-        if len(layers) != len(state.attributes):
-            raise ValueError(
-                f"Snapshot has {len(state.attributes)} env layers, this env has {len(layers)}: "
-                "restore into an env built the same way as the one snapshot."
-            )
+        check_same_layers(layers, state.attributes)
         aloha, control_env, task = layers[-3:]
         physics = control_env.physics
         mujoco.mj_setState(physics.model.ptr, physics.data.ptr, state.physics, PHYSICS_STATE)
         mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
-        for layer, attributes in zip(layers, state.attributes, strict=True):
-            vars(layer).update({key: copy_plain(value) for key, value in attributes.items()})
+        restore_plain(layers, state.attributes)
         task.random.set_state(state.task_random)
         if state.gym_rng is not None:
             aloha.np_random.bit_generator.state = state.gym_rng

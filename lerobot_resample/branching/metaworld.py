@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
-from .plain import AttributeSelector, copy_plain, wrapper_chain
+from .plain import AttributeSelector, check_same_layers, restore_plain, wrapper_chain
 
 # Model arrays that Meta-World's `reset_model()` rewrites (object and goal placement).
 RESET_EDITED_MODEL_FIELDS = (
@@ -96,11 +96,7 @@ class MujocoGymBackend:
 
     def restore(self, env: gym.Env, state: MujocoEnvState) -> None:
         layers, sim = _layers(env)
-        if len(layers) != len(state.attributes):
-            raise ValueError(
-                f"Snapshot has {len(state.attributes)} env layers, this env has {len(layers)}: "
-                "restore into an env built the same way as the one snapshot."
-            )
+        check_same_layers(layers, state.attributes)
         model, data = sim.model, sim.data
         for name, saved in state.model_fields.items():
             np.copyto(getattr(model, name), saved)
@@ -108,7 +104,6 @@ class MujocoGymBackend:
         # Derived quantities (site positions, contacts) are stale after mj_setState; forward
         # recomputes them from the integration state exactly as the env's own step() ends.
         mujoco.mj_forward(model, data)
-        for layer, attributes in zip(layers, state.attributes, strict=True):
-            vars(layer).update({key: copy_plain(value) for key, value in attributes.items()})
+        restore_plain(layers, state.attributes)
         if state.rng_state is not None:
             sim.np_random.bit_generator.state = state.rng_state

@@ -45,6 +45,18 @@ def wrapper_chain(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
     return wrappers, env
 
 
+def check_same_layers(layers: list, saved: tuple, what: str = "env layers") -> None:
+    if len(layers) != len(saved):
+        raise ValueError(f"Snapshot has {len(saved)} {what}, this env has {len(layers)}: "
+                         "restore into an env built the same way as the one snapshot.")
+
+
+def restore_plain(layers: list, saved: tuple) -> None:
+    """Write snapshot copies of plain attributes back, fresh copies so a snapshot restores again."""
+    for layer, attributes in zip(layers, saved, strict=True):
+        vars(layer).update({key: copy_plain(value) for key, value in attributes.items()})
+
+
 def plain_attributes(layer) -> dict[str, Any]:
     """Copies of a layer's plain attributes, without the wrapper chain's `env` link."""
     copies = {key: copy_plain(value) for key, value in vars(layer).items() if key != "env"}

@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import register_branching_backend
-from .plain import copy_plain, plain_attributes, wrapper_chain
+from .plain import check_same_layers, plain_attributes, restore_plain, wrapper_chain
 
 BODIES = ("agent", "block")
 # Angle before position: pymunk keeps the centre of gravity fixed when the angle changes, so
@@ -57,19 +57,14 @@ class PushTBackend:
 
     def restore(self, env: gym.Env, state: PushTState) -> None:
         layers = _layers(env)
-        if len(layers) != len(state.attributes):
-            raise ValueError(
-                f"Snapshot has {len(state.attributes)} env layers, this env has {len(layers)}: "
-                "restore into an env built the same way as the one snapshot."
-            )
+        check_same_layers(layers, state.attributes)
         pusht = layers[-1]
         pusht._setup()
         for name, values in state.bodies.items():
             body = getattr(pusht, name)
             for field, value in zip(BODY_FIELDS, values, strict=True):
                 setattr(body, field, value)
-        for layer, attributes in zip(layers, state.attributes, strict=True):
-            vars(layer).update({key: copy_plain(value) for key, value in attributes.items()})
+        restore_plain(layers, state.attributes)
         if state.rng_state is not None:
             pusht.np_random.bit_generator.state = state.rng_state
 

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from . import register_branching_backend
-from .plain import AttributeSelector, copy_plain, plain_attributes, wrapper_chain
+from .plain import AttributeSelector, check_same_layers, plain_attributes, restore_plain, wrapper_chain
 
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 # Objects of these packages carry simulation state worth walking into ...
@@ -123,9 +123,7 @@ class RobosuiteBackend:
 
     def restore(self, env: gym.Env, state: RobosuiteState) -> None:
         wrappers, inner = wrapper_chain(env)
-        if len(wrappers) != len(state.wrappers):
-            raise ValueError(f"Snapshot has {len(state.wrappers)} wrappers, this env has {len(wrappers)}: "
-                             "restore into an env built the same way as the one snapshot.")
+        check_same_layers(wrappers, state.wrappers, "wrappers")
         objects = _walk(inner)
         sim = _simulator(objects)
         model, data = sim.model._model, sim.data._data
@@ -139,10 +137,7 @@ class RobosuiteBackend:
                 np.copyto(live[name], saved)
         mujoco.mj_setState(model, data, state.physics, PHYSICS_STATE)
         mujoco.mj_forward(model, data)
-        for wrapper, attributes in zip(wrappers, state.wrappers, strict=True):
-            vars(wrapper).update({k: copy_plain(v) for k, v in attributes.items()})
-        for path, obj in objects:
-            saved = state.objects.get(path)
-            if saved is not None:
-                vars(obj).update({k: copy_plain(v) for k, v in saved.items()})
+        restore_plain(wrappers, state.wrappers)
+        known = [(obj, state.objects[path]) for path, obj in objects if path in state.objects]
+        restore_plain([obj for obj, _ in known], tuple(saved for _, saved in known))
         np.random.set_state(state.global_rng)
