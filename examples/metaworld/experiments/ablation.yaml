@@ -3,7 +3,7 @@
 name: ablation
 output_dir: outputs/experiments/metaworld
 report_dir: docs/results
-tasks: [pick-place-v3, push-v3]
+tasks: [pick-place-v3, push-v3, sweep-into-v3]
 seeds: [0]
 demos: 50
 base_steps: 3000

@@ -3,7 +3,7 @@
 name: screen
 output_dir: outputs/experiments/metaworld
 report_dir: docs/results
-tasks: [pick-place-v3, push-v3, shelf-place-v3, peg-insert-side-v3]
+tasks: [pick-place-v3, push-v3, shelf-place-v3, peg-insert-side-v3, sweep-into-v3]
 seeds: [0]
 conditions: [base]
 demos: 50
