@@ -227,13 +227,17 @@ def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size
 def make_plots(cfg, plan) -> list[Path]:
     out = cfg.report_root / "plots" / cfg.name
     out.mkdir(parents=True, exist_ok=True)
+    figures = [("success", lambda p, t, s, f: plot_success(cfg, p, t, s, f))]
+    # The coverage figures read RESample's outputs: an experiment without it (a task screen) would
+    # only redraw another experiment's.
+    if "resample" in cfg.conditions:
+        figures += [("coverage_separation", plot_separation), ("branch_coverage", plot_branch_coverage),
+                    ("coverage_map", plot_coverage_map),
+                    ("ratio_sweep", lambda p, t, s, f: plot_ratio_sweep(cfg, p, t, s, f))]
     made = []
     for task in cfg.tasks:
         for seed in cfg.seeds:
-            for name, draw in (("coverage_separation", plot_separation), ("branch_coverage", plot_branch_coverage),
-                               ("coverage_map", plot_coverage_map),
-                               ("ratio_sweep", lambda p, t, s, f: plot_ratio_sweep(cfg, p, t, s, f)),
-                               ("success", lambda p, t, s, f: plot_success(cfg, p, t, s, f))):
+            for name, draw in figures:
                 path = out / f"{name}_{task}_seed{seed}.png"
                 try:
                     if draw(plan, task, seed, path):
