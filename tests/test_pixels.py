@@ -111,3 +111,14 @@ def test_lerobot_train_fine_tunes_on_the_pixel_mix(pixel_chain):
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert (root / "finetune" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_lerobot_eval_runs_the_image_policy_on_the_rendered_env(pixel_chain, tmp_path):
+    _, _, policy, _ = pixel_chain
+    eval_dir = tmp_path / "eval"
+    result = run_cli(
+        "lerobot-eval", f"--policy.path={policy}", *PIXEL_ENV[:-1], "--env.episode_length=20",
+        "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={eval_dir}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert json.loads((eval_dir / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
