@@ -2,8 +2,8 @@
 # The same settings as ablation.yaml, so its stages (demos, base, critic, the main strategies)
 # are reused; each variant re-runs augment (and, with critic_args, its critic), then mix at the
 # main conditions' frame budget, fine-tune and eval. METHOD.md defaults: K=8, H_e=8, H=32,
-# alpha=1, trigger threshold 0.5, every branch kept whatever its length. Next to add: alpha (a
-# variant with critic_args: ["--critic.alpha=3"] trains its own critic, about 11 min more).
+# alpha=1, trigger threshold 0.5, every branch kept whatever its length. A variant with
+# critic_args trains its own critic (about 11 min more).
 name: investigate
 output_dir: outputs/experiments/metaworld
 report_dir: docs/results
@@ -21,3 +21,4 @@ variants:
   he4: {augment_args: ["--exploratory_steps=4"]}        # H_e: half the exploratory segment (8 is the chunk's limit)
   thr08: {augment_args: ["--trigger.threshold=0.8"]}    # trigger only on slower, gripper-engaged steps
   minlen16: {augment_args: ["--min_episode_frames=16"]} # drop the near-success 1- and 5-frame branches
+  alpha3: {critic_args: ["--critic.alpha=3"]}           # alpha: a more conservative critic scores the candidates
