@@ -1,8 +1,11 @@
 """Env types registered with LeRobot and helpers to build single (branchable) envs from them."""
 
 import importlib.util
+import os
+from pathlib import Path
 
 import gymnasium as gym
+import yaml
 from lerobot.envs.configs import EnvConfig
 
 from .metaworld_state import MetaworldStateEnv, MetaworldStateEnvConfig
@@ -24,6 +27,41 @@ def require_simulator(env_cfg: EnvConfig, flag: str = "--env.type") -> None:
     if module is not None and importlib.util.find_spec(module) is None:
         how = f"pip install 'lerobot_policy_resample[{extra}]'" if extra else "pip install lerobot_policy_resample"
         raise ValueError(f"{flag}={env_cfg.type} needs the `{module}` package, which is not installed: {how}.")
+    if env_cfg.type == "libero":
+        problem = libero_assets_problem(libero_assets_dir())
+        if problem:
+            raise ValueError(f"{flag}=libero: {problem}")
+
+
+LIBERO_ASSETS_REPO = "lerobot/libero-assets"
+
+
+def libero_assets_dir() -> Path:
+    """Where LIBERO reads its scene assets: its config.yaml's `assets`, else inside the package.
+
+    Found without importing `libero`, whose first import asks a question on stdin when its config
+    is missing.
+    """
+    config = Path(os.environ.get("LIBERO_CONFIG_PATH", Path.home() / ".libero")) / "config.yaml"
+    if config.is_file():
+        assets = (yaml.safe_load(config.read_text()) or {}).get("assets")
+        if assets:
+            return Path(assets)
+    package = Path(importlib.util.find_spec("libero").submodule_search_locations[0])
+    return package / "libero" / "assets"
+
+
+def libero_assets_problem(assets: Path) -> str | None:
+    """Why LIBERO cannot build a scene from `assets`, or None. LIBERO's wheels ship no scenes and
+    fetch them from the Hub at run time, which fails offline with a bare FileNotFoundError."""
+    scenes = assets / "scenes"
+    if scenes.is_dir() and any(scenes.glob("*.xml")):
+        return None
+    return (
+        f"LIBERO's scene assets are missing (no scene XML in {scenes}). LIBERO downloads them from the "
+        f"Hub dataset {LIBERO_ASSETS_REPO} at run time, which fails offline. On a machine with network: "
+        f"`hf download {LIBERO_ASSETS_REPO} --repo-type dataset --local-dir {assets}`."
+    )
 
 
 def make_single_env(env_cfg: EnvConfig) -> gym.Env:
@@ -37,4 +75,7 @@ def make_single_env(env_cfg: EnvConfig) -> gym.Env:
     return vec.envs[0]
 
 
-__all__ = ["MetaworldStateEnv", "MetaworldStateEnvConfig", "make_single_env", "require_simulator"]
+__all__ = [
+    "MetaworldStateEnv", "MetaworldStateEnvConfig", "libero_assets_dir", "libero_assets_problem", "make_single_env",
+    "require_simulator",
+]
