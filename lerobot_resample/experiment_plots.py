@@ -162,8 +162,8 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
         return False
     source = cfg.ratio_sweep_from
     points = [(0.0, "refine"), (cfg.ratio, source), *((r, ratio_condition(r)) for r in cfg.ratio_sweep)]
-    xs, ys, lo, hi = [], [], [], []
-    for ratio, condition in sorted(points):
+    measured = []
+    for ratio, condition in points:
         info_path = plan.eval_dir(task, seed, condition) / INFO
         if not info_path.is_file():
             continue
@@ -171,12 +171,13 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
         mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
         if mix_sidecar.is_file():  # the share reached, which falls short when recovery frames ran out
             ratio = json.loads(mix_sidecar.read_text())["summary"]["achieved_ratio"]
-        xs.append(100 * ratio)
-        ys.append(agg["pc_success"])
-        lo.append(agg["pc_success"] - 100 * agg["wilson_95"][0])
-        hi.append(100 * agg["wilson_95"][1] - agg["pc_success"])
-    if len(xs) < 2:
+        measured.append((100 * ratio, agg["pc_success"], 100 * agg["wilson_95"][0], 100 * agg["wilson_95"][1]))
+    if len(measured) < 2:
         return False
+    # Ordered by the share reached: the equal-budget point can lie below a nominally smaller one.
+    xs, ys, low, high = zip(*sorted(measured))
+    lo = [y - w for y, w in zip(ys, low)]
+    hi = [w - y for y, w in zip(ys, high)]
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=f"{source} mix, fine-tuned")
     base_info = plan.eval_dir(task, seed, "base") / INFO
