@@ -100,6 +100,32 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
     assert per_sample[2].item() == pytest.approx((c_last - 1) ** 2 + alpha * (c_pi_last - c_last), rel=1e-5)
 
 
+def test_uniform_samples_add_their_push_down_within_the_demo_action_range(tmp_path):
+    gamma, alpha, n_uniform = 0.5, 2.0, 3
+    actions = torch.tensor([[0.5, -1.0], [1.0, 0.0], [-0.5, 2.0], [0.0, 1.0]])
+    save_file({SAMPLES_KEY: torch.randn(4, 2, 1, 2), "demo.observation.state": torch.randn(4, 2),
+               "demo.observation.environment_state": torch.randn(4, 1), "demo.action": actions,
+               "demo.episode_index": torch.tensor([0, 0, 0, 0])}, str(tmp_path / "cache.safetensors"))
+    common = dict(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), sample_cache=str(tmp_path / "cache.safetensors"))
+    cfg = _config(**common, uniform_samples=n_uniform)
+    cfg.output_features["action"] = PolicyFeature(type=FeatureType.ACTION, shape=(2,))
+    plain_cfg = _config(**common)
+    plain_cfg.output_features["action"] = PolicyFeature(type=FeatureType.ACTION, shape=(2,))
+    policy, plain = CoverageCriticPolicy(cfg), CoverageCriticPolicy(plain_cfg)
+    plain.load_state_dict(policy.state_dict())
+    index = torch.tensor([0, 1, 3])
+    torch.manual_seed(7)
+    loss, info = policy.forward({"index": index})
+    torch.manual_seed(7)  # the uniform draw is the forward's only random operation
+    low, high = actions.amin(0), actions.amax(0)  # (-0.5, -1.0), (1.0, 2.0)
+    uniform = low + (high - low) * torch.rand(3, n_uniform, 1, 2)
+    state = {k: v[index] for k, v in policy._demo.observation.items()}
+    by_hand = alpha * policy._value(policy.net, state, uniform).mean(-1)
+    plain_loss, _ = plain.forward({"index": index})
+    assert loss.item() == pytest.approx(plain_loss.item() + by_hand.mean().item(), rel=1e-5)
+    assert info["c_uniform"] == pytest.approx(by_hand.mean().item() / alpha * (1 - gamma), rel=1e-5)
+
+
 def test_coverage_is_bounded_and_polyak_moves_the_target(tmp_path):
     policy = CoverageCriticPolicy(_config(tau=0.5, hidden_dims=(8,)))
     obs = {"observation.state": torch.randn(4, 2) * 100, "observation.environment_state": torch.randn(4, 1)}
@@ -131,6 +157,7 @@ def test_save_load_round_trip_gives_identical_scores(tmp_path):
         ({"n_policy_samples": 0}, "--policy.n_policy_samples"),
         ({"terminal_value": "one"}, "--policy.terminal_value"),
         ({"tau": 0.0}, "--policy.tau"),
+        ({"uniform_samples": -1}, "--policy.uniform_samples"),
     ],
 )
 def test_bad_hyperparameters_are_refused_naming_the_flag(overrides, flag):

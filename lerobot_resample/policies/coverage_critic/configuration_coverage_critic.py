@@ -15,7 +15,7 @@ class CoverageCriticConfig(PreTrainedConfig):
 
     Trained on demonstration transitions (s, a, s') with
 
-        L = (C(s,a) - y)^2 + alpha * (mean_{ã~π(s)} C(s,ã) - C(s,a)),
+        L = (C(s,a) - y)^2 + alpha * (mean_{ã~π(s)} C(s,ã) - C(s,a)) [+ alpha * mean_{u~U} C(s,u)],
         y = 1 + gamma * mean_{a'~π(s')} C_target(s', a'),
 
     where the base-policy samples ã, a' come from a cache (`sample_cache`) built once by
@@ -31,6 +31,11 @@ class CoverageCriticConfig(PreTrainedConfig):
     tau: float = 0.005
     # M: base-policy action samples per dataset frame, drawn once into the cache.
     n_policy_samples: int = 8
+    # U: uniform random action chunks per state (within the demo actions' range), pushed down
+    # with weight alpha as well, as CQL does with its uniform proposal. 0 is the paper's eq. 3,
+    # whose push-down only sees base-policy samples: then C is unconstrained at actions far from
+    # both the demos and the policy, where an MLP extrapolates.
+    uniform_samples: int = 0
     # Bootstrap at the end of a demo (success): "absorbing" uses the maximal value 1/(1-gamma),
     # "zero" gives y = 1.
     terminal_value: str = "absorbing"
@@ -64,6 +69,8 @@ class CoverageCriticConfig(PreTrainedConfig):
             raise ValueError(f"--policy.tau must be in (0, 1], got {self.tau}.")
         if self.n_policy_samples < 1:
             raise ValueError(f"--policy.n_policy_samples (M) must be >= 1, got {self.n_policy_samples}.")
+        if self.uniform_samples < 0:
+            raise ValueError(f"--policy.uniform_samples must be >= 0, got {self.uniform_samples}.")
         if self.chunk_length < 1:
             raise ValueError(f"--policy.chunk_length must be >= 1, got {self.chunk_length}.")
         if self.terminal_value not in TERMINAL_VALUES:

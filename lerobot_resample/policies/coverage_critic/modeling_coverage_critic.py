@@ -63,6 +63,7 @@ class CoverageCriticPolicy(PreTrainedPolicy):
         # Training data, loaded from the sample cache on the first forward.
         self._policy_samples: Tensor | None = None
         self._demo = None
+        self._action_low = self._action_high = None
 
     # ---- scoring -------------------------------------------------------------------------
 
@@ -122,6 +123,8 @@ class CoverageCriticPolicy(PreTrainedPolicy):
             raise ValueError(f"--policy.sample_cache={cfg.sample_cache} lacks the demo columns {missing}: rebuild it "
                              "with `lerobot-resample train-critic`.")
         self._policy_samples = samples
+        flat_actions = columns[ACTION].float()
+        self._action_low, self._action_high = flat_actions.amin(0), flat_actions.amax(0)
         observation = {k: columns[k].float() for k in self.observation_keys}
         self._demo = DemoTransitions(observation, columns[ACTION].float(), columns["episode_index"], cfg.chunk_length)
 
@@ -152,6 +155,12 @@ class CoverageCriticPolicy(PreTrainedPolicy):
         policy_value = self._value(self.net, state, samples_here).mean(-1)
         td_loss = (value - target) ** 2
         conservative = cfg.alpha * (policy_value - value)
+        if cfg.uniform_samples:
+            shape = (len(index), cfg.uniform_samples, cfg.chunk_length, self.action_dim)
+            low, high = self._action_low.to(device), self._action_high.to(device)
+            uniform = low + (high - low) * torch.rand(shape, device=device)
+            uniform_value = self._value(self.net, state, uniform).mean(-1)
+            conservative = conservative + cfg.alpha * uniform_value
         loss = td_loss + conservative
         info = {
             "td_loss": td_loss.mean().item(),
@@ -159,6 +168,8 @@ class CoverageCriticPolicy(PreTrainedPolicy):
             "c_demo": value.mean().item() / cfg.max_value,
             "c_policy": policy_value.mean().item() / cfg.max_value,
         }
+        if cfg.uniform_samples:
+            info["c_uniform"] = uniform_value.mean().item() / cfg.max_value
         return (loss if reduction == "none" else loss.mean()), info
 
     @torch.no_grad()
