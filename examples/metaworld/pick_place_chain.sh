@@ -3,7 +3,10 @@
 #   scripted demos -> diffusion base policy (lerobot-train) -> coverage critic (train-critic,
 #   report) -> recovery episodes (augment) -> demos + 20 % recovery (mix) -> LeRobot reads it
 #   (lerobot-edit-dataset info) -> fine-tune the base policy on it (lerobot-train).
-# Knobs (environment variables): TASK, OUT, DEMOS, BASE_STEPS, CRITIC_STEPS, ROLLOUTS, FINETUNE_STEPS.
+# Knobs (environment variables): TASK, OUT, DEMOS, BASE_STEPS, CRITIC_STEPS, HOLDOUT (episodes the
+# critic report holds out), CRITIC_FLAGS (extra train-critic flags), ROLLOUTS, FINETUNE_STEPS, and
+# UNTIL=critic to stop after the critic report. Outputs are reused by path, so a changed knob needs
+# a fresh OUT.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 bash scripts/setup.sh >/dev/null
@@ -16,6 +19,8 @@ base_steps=${BASE_STEPS:-3000}
 critic_steps=${CRITIC_STEPS:-10000}
 rollouts=${ROLLOUTS:-30}
 finetune_steps=${FINETUNE_STEPS:-200}
+holdout=${HOLDOUT:-5}
+read -r -a critic_flags <<< "${CRITIC_FLAGS:-}"
 repo=local/${task//-/_}
 mkdir -p "$out"
 
@@ -41,10 +46,14 @@ if [ ! -f "$out/critic/critic_report.json" ]; then
   rm -rf "$out/critic"
   $bin/lerobot-resample train-critic --dataset.repo_id="$repo" --dataset.root="$out/demos" \
     --policy.path="$base" --output_dir="$out/critic" --steps="$critic_steps" --batch_size=256 \
-    --critic.optimizer_lr=1e-3 --holdout_episodes=5 --log_freq=1000 \
-    --cache_dir="$out/cache"
+    --critic.optimizer_lr=1e-3 --holdout_episodes="$holdout" --log_freq=1000 \
+    --cache_dir="$out/cache" "${critic_flags[@]}"
 else
   cat "$out/critic/critic_report.json"
+fi
+if [ "${UNTIL:-}" = critic ]; then
+  echo "stopped after the critic (UNTIL=critic): $out/{demos,diffusion,critic}"
+  exit 0
 fi
 
 echo "== 4/6 recovery episodes and the 20 % mix: $out/recovery, $out/mix"
