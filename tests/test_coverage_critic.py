@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -109,9 +110,7 @@ def test_uniform_samples_add_their_push_down_within_the_demo_action_range(tmp_pa
     common = dict(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), sample_cache=str(tmp_path / "cache.safetensors"))
     cfg = _config(**common, uniform_samples=n_uniform)
     cfg.output_features["action"] = PolicyFeature(type=FeatureType.ACTION, shape=(2,))
-    plain_cfg = _config(**common)
-    plain_cfg.output_features["action"] = PolicyFeature(type=FeatureType.ACTION, shape=(2,))
-    policy, plain = CoverageCriticPolicy(cfg), CoverageCriticPolicy(plain_cfg)
+    policy, plain = CoverageCriticPolicy(cfg), CoverageCriticPolicy(dataclasses.replace(cfg, uniform_samples=0))
     plain.load_state_dict(policy.state_dict())
     index = torch.tensor([0, 1, 3])
     torch.manual_seed(7)

@@ -123,10 +123,10 @@ class CoverageCriticPolicy(PreTrainedPolicy):
             raise ValueError(f"--policy.sample_cache={cfg.sample_cache} lacks the demo columns {missing}: rebuild it "
                              "with `lerobot-resample train-critic`.")
         self._policy_samples = samples
-        flat_actions = columns[ACTION].float()
-        self._action_low, self._action_high = flat_actions.amin(0), flat_actions.amax(0)
+        demo_actions = columns[ACTION].float()
+        self._action_low, self._action_high = demo_actions.amin(0), demo_actions.amax(0)
         observation = {k: columns[k].float() for k in self.observation_keys}
-        self._demo = DemoTransitions(observation, columns[ACTION].float(), columns["episode_index"], cfg.chunk_length)
+        self._demo = DemoTransitions(observation, demo_actions, columns["episode_index"], cfg.chunk_length)
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         """Loss of paper eq. 3 on the demo transitions starting at the batch's frame `index`es.
