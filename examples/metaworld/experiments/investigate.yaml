@@ -22,3 +22,4 @@ variants:
   thr08: {augment_args: ["--trigger.threshold=0.8"]}    # trigger only on slower, gripper-engaged steps
   minlen16: {augment_args: ["--min_episode_frames=16"]} # drop the near-success 1- and 5-frame branches
   alpha3: {critic_args: ["--critic.alpha=3"]}           # alpha: a more conservative critic scores the candidates
+  recipe: {critic_args: ["--critic.gamma=0.9", "--critic.uniform_samples=8"]}  # the best held-out critic recipe (README "Measured") at 50 demos
