@@ -26,6 +26,11 @@ COMMANDS = {
 }
 
 
+# A nested config's own checks name its flags as `lerobot-train` spells them; under these commands
+# the same config sits at another flag prefix.
+NESTED_FLAG_PREFIXES = {"train-critic": ("--policy.", "--critic.")}
+
+
 def _usage() -> str:
     lines = ["usage: lerobot-resample <command> [--flag=value ...]", "", "commands:"]
     lines += [f"  {name:<12} {help_}" for name, (_, _, help_) in COMMANDS.items()]
@@ -65,7 +70,10 @@ def main() -> None:
         cause = _root_value_error(err)
         if cause is None:
             raise
-        logging.error(str(cause))
+        message = str(cause)
+        if command in NESTED_FLAG_PREFIXES:
+            message = message.replace(*NESTED_FLAG_PREFIXES[command])
+        logging.error(message)
         sys.exit(2)
 
 

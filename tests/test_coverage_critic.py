@@ -234,8 +234,9 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--critic.alpha=-1"], "--policy.alpha must be >= 0"),
-        (["--critic.gamma=1.5"], "--policy.gamma must be in [0, 1)"),
+        (["--critic.alpha=-1"], "--critic.alpha must be >= 0"),
+        (["--critic.gamma=1.5"], "--critic.gamma must be in [0, 1)"),
+        (["--critic.uniform_samples=-2"], "--critic.uniform_samples must be >= 0"),
         (["--dataset.root=/nonexistent/ds"], "holds no LeRobotDataset"),
     ],
 )
