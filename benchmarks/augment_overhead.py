@@ -23,10 +23,12 @@ import torch  # noqa: E402
 from lerobot.envs.factory import make_env_pre_post_processors  # noqa: E402
 from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
 
-from lerobot_resample.augment import AugmentConfig, Explorer  # noqa: E402
-from lerobot_resample.dataset_io import DatasetRef  # noqa: E402
+from lerobot_resample.algorithm.exploration import Explorer
+from lerobot_resample.configs.augment import AugmentConfig  # noqa: E402
+from lerobot_resample.datasets.outputs import DatasetRef  # noqa: E402
 from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
-from lerobot_resample.timing import Timers  # noqa: E402
+from lerobot_resample.scripts.augment import load_context
+from lerobot_resample.utils.timing import Timers  # noqa: E402
 
 
 def plain_rollouts(cfg: AugmentConfig, ctx, seeds: list[int]) -> tuple[float, int]:
@@ -46,7 +48,9 @@ def plain_rollouts(cfg: AugmentConfig, ctx, seeds: list[int]) -> tuple[float, in
     return seconds, steps
 
 
-def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeats: int = 3) -> tuple[float, float]:
+def candidate_phase_seconds(
+    explorer: Explorer, seeds: list[int], k: int, repeats: int = 3
+) -> tuple[float, float]:
     """Mean time of (sampling K chunks, sampling them and running the K lockstep branches), at the
     state each seed reaches after 40 policy steps (the same states for every K)."""
     cfg, ctx, brancher = explorer.cfg, explorer.ctx, explorer.brancher
@@ -76,7 +80,9 @@ def candidate_phase_seconds(explorer: Explorer, seeds: list[int], k: int, repeat
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--dataset-root", required=True)
     parser.add_argument("--repo-id", default="local/pick_place")
     parser.add_argument("--policy", required=True)
@@ -85,10 +91,14 @@ def main() -> None:
     parser.add_argument("--rollouts", type=int, default=5)
     args = parser.parse_args()
 
-    cfg = AugmentConfig(dataset=DatasetRef(args.repo_id, args.dataset_root), env=MetaworldStateEnvConfig(task=args.task),
-                        output=DatasetRef("local/benchmark", "/nonexistent/benchmark"), policy_path=args.policy,
-                        critic_path=args.critic)
-    ctx = cfg.validate()
+    cfg = AugmentConfig(
+        dataset=DatasetRef(args.repo_id, args.dataset_root),
+        env=MetaworldStateEnvConfig(task=args.task),
+        output=DatasetRef("local/benchmark", "/nonexistent/benchmark"),
+        policy_path=args.policy,
+        critic_path=args.critic,
+    )
+    ctx = load_context(cfg, cfg.validate())
     explorer = Explorer(cfg, ctx)
     seeds = [cfg.seed + i for i in range(args.rollouts)]
 
@@ -105,16 +115,24 @@ def main() -> None:
     k1 = candidate_phase_seconds(explorer, seeds, 1)
 
     plain_ms, aug_ms = 1e3 * plain_s / plain_steps, 1e3 * aug_s / aug_steps
-    print(f"policy {ctx.runner.cfg.type}, env {cfg.env.type}/{cfg.env.task}, {args.rollouts} rollouts, "
-          f"torch threads {torch.get_num_threads()}")
+    print(
+        f"policy {ctx.runner.cfg.type}, env {cfg.env.type}/{cfg.env.task}, {args.rollouts} rollouts, "
+        f"torch threads {torch.get_num_threads()}"
+    )
     print(f"plain LeRobot rollout   {plain_steps:6d} env steps  {plain_ms:7.2f} ms/step")
-    print(f"augment (K={8}, H_e={cfg.exploratory_steps}, H={cfg.horizon})  {aug_steps:6d} env steps  "
-          f"{aug_ms:7.2f} ms/step  ({kept} kept)")
+    print(
+        f"augment (K={8}, H_e={cfg.exploratory_steps}, H={cfg.horizon})  {aug_steps:6d} env steps  "
+        f"{aug_ms:7.2f} ms/step  ({kept} kept)"
+    )
     print(f"  ratio augment / plain per env step  {aug_ms / plain_ms:.2f}   (goal <= 1.15)")
-    print(f"K chunks from one batched call  K=8 {k8[0] * 1e3:7.1f} ms   K=1 {k1[0] * 1e3:7.1f} ms   "
-          f"ratio {k8[0] / k1[0]:.2f}   (goal <= 2)")
-    print(f"whole candidate phase (sampling + K x H lockstep steps)  K=8 {k8[1] * 1e3:7.1f} ms   "
-          f"K=1 {k1[1] * 1e3:7.1f} ms   ratio {k8[1] / k1[1]:.2f}")
+    print(
+        f"K chunks from one batched call  K=8 {k8[0] * 1e3:7.1f} ms   K=1 {k1[0] * 1e3:7.1f} ms   "
+        f"ratio {k8[0] / k1[0]:.2f}   (goal <= 2)"
+    )
+    print(
+        f"whole candidate phase (sampling + K x H lockstep steps)  K=8 {k8[1] * 1e3:7.1f} ms   "
+        f"K=1 {k1[1] * 1e3:7.1f} ms   ratio {k8[1] / k1[1]:.2f}"
+    )
     breakdown = ", ".join(f"{name} {100 * s / aug_s:.1f}%" for name, s in sorted(timers.seconds.items()))
     print(f"augment time: {breakdown}, other {100 * (1 - sum(timers.seconds.values()) / aug_s):.1f}%")
 

@@ -23,7 +23,7 @@ from lerobot.envs.configs import AlohaEnv, EnvConfig  # noqa: E402
 from lerobot_resample.branching import register_branching_backend  # noqa: E402
 from lerobot_resample.branching.aloha import _box_pose  # noqa: E402
 from lerobot_resample.branching.plain import wrapper_chain  # noqa: E402
-from lerobot_resample.check_env import CheckEnvConfig, check_env  # noqa: E402
+from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env  # noqa: E402
 
 
 @EnvConfig.register_subclass("bench_aloha_deepcopy")
@@ -52,7 +52,9 @@ class DeepcopyBackend:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--n_branch_points", type=int, default=20)
     parser.add_argument("--replay_steps", type=int, default=5)
     parser.add_argument("--max_branch_step", type=int, default=20)
@@ -60,19 +62,32 @@ def main() -> int:
     args = parser.parse_args()
     warnings.filterwarnings("ignore")
 
-    header = f"{'backend':<24} {'points':>6} {'restores':>8} {'replayed':>8} {'exact':>6} " \
-             f"{'snap ms':>8} {'rest ms':>8} {'step ms':>8} {'(s+r)/step':>10}"
+    header = (
+        f"{'backend':<24} {'points':>6} {'restores':>8} {'replayed':>8} {'exact':>6} "
+        f"{'snap ms':>8} {'rest ms':>8} {'step ms':>8} {'(s+r)/step':>10}"
+    )
     print(header)
     print("-" * len(header))
     all_exact = True
-    for name, env in (("mj_getState + mj_forward", AlohaEnv(task=args.task)),
-                      ("copy.deepcopy", DeepcopyAlohaConfig(task=args.task))):
-        report = check_env(CheckEnvConfig(env=env, n_branch_points=args.n_branch_points,
-                                          replay_steps=args.replay_steps, max_branch_step=args.max_branch_step))
+    for name, env in (
+        ("mj_getState + mj_forward", AlohaEnv(task=args.task)),
+        ("copy.deepcopy", DeepcopyAlohaConfig(task=args.task)),
+    ):
+        report = check_env(
+            CheckEnvConfig(
+                env=env,
+                n_branch_points=args.n_branch_points,
+                replay_steps=args.replay_steps,
+                max_branch_step=args.max_branch_step,
+            )
+        )
         all_exact &= report.exact
-        print(f"{name:<24} {report.branch_points:>6} {report.restores:>8} {report.replayed_steps:>8} "
-              f"{str(report.exact):>6} {report.snapshot_s * 1e3:>8.3f} {report.restore_s * 1e3:>8.3f} "
-              f"{report.step_s * 1e3:>8.1f} {report.branch_cost_in_steps:>10.4f}", flush=True)
+        print(
+            f"{name:<24} {report.branch_points:>6} {report.restores:>8} {report.replayed_steps:>8} "
+            f"{str(report.exact):>6} {report.snapshot_s * 1e3:>8.3f} {report.restore_s * 1e3:>8.3f} "
+            f"{report.step_s * 1e3:>8.1f} {report.branch_cost_in_steps:>10.4f}",
+            flush=True,
+        )
         for mismatch in report.mismatches[:3]:
             print(f"    {mismatch}")
     return 0 if all_exact else 1

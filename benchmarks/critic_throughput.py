@@ -27,19 +27,31 @@ import torch  # noqa: E402
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata  # noqa: E402
 from lerobot.datasets.factory import resolve_delta_timestamps  # noqa: E402
 
-from lerobot_resample.sample_cache import SampleSpec, build_or_load_cache, load_base_policy  # noqa: E402
-from lerobot_resample.dataset_io import DatasetRef  # noqa: E402
-from lerobot_resample.train_critic import TrainCriticConfig, train_pipeline  # noqa: E402
+from lerobot_resample.datasets.outputs import DatasetRef  # noqa: E402
+from lerobot_resample.policies.coverage_critic.sample_cache import (  # noqa: E402
+    SampleSpec,
+    build_or_load_cache,
+    load_base_policy,
+)
+from lerobot_resample.scripts.train_critic import TrainCriticConfig, train_pipeline  # noqa: E402
 
 
-def plain_inference_seconds(repo_id: str, root: Path, policy_path: Path, n_samples: int, batch_size: int) -> float:
+def plain_inference_seconds(
+    repo_id: str, root: Path, policy_path: Path, n_samples: int, batch_size: int
+) -> float:
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     cfg, policy, pre, post = load_base_policy(policy_path, meta, "cpu")
-    delta = {k: v for k, v in (resolve_delta_timestamps(cfg, meta) or {}).items() if k.startswith("observation.")}
+    delta = {
+        k: v for k, v in (resolve_delta_timestamps(cfg, meta) or {}).items() if k.startswith("observation.")
+    }
     dataset = LeRobotDataset(repo_id, root=root, delta_timestamps=delta or None)
     batches = [
-        {k: v.repeat_interleave(n_samples, 0) for k, v in b.items() if k.startswith("observation.")
-         and not k.endswith("_is_pad")} | {"task": [t for t in b["task"] for _ in range(n_samples)]}
+        {
+            k: v.repeat_interleave(n_samples, 0)
+            for k, v in b.items()
+            if k.startswith("observation.") and not k.endswith("_is_pad")
+        }
+        | {"task": [t for t in b["task"] for _ in range(n_samples)]}
         for b in torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False)
     ]
     start = time.perf_counter()
@@ -50,18 +62,33 @@ def plain_inference_seconds(repo_id: str, root: Path, policy_path: Path, n_sampl
     return time.perf_counter() - start
 
 
-def lerobot_train_seconds(repo_id: str, root: Path, policy_path: Path, cache: Path, n_samples: int, steps: int,
-                          batch: int, out: Path) -> float:
-    cfg = TrainCriticConfig(dataset=DatasetRef(repo_id, str(root)), output_dir=str(out), steps=steps,
-                            batch_size=batch, log_freq=10 * steps, base_policy_path=str(policy_path))
+def lerobot_train_seconds(
+    repo_id: str,
+    root: Path,
+    policy_path: Path,
+    cache: Path,
+    n_samples: int,
+    steps: int,
+    batch: int,
+    out: Path,
+) -> float:
+    cfg = TrainCriticConfig(
+        dataset=DatasetRef(repo_id, str(root)),
+        output_dir=str(out),
+        steps=steps,
+        batch_size=batch,
+        log_freq=10 * steps,
+        base_policy_path=str(policy_path),
+    )
     cfg.critic.n_policy_samples = n_samples
     start = time.perf_counter()
     train_pipeline(cfg, cache, LeRobotDatasetMetadata(repo_id, root=root).total_episodes)
     return time.perf_counter() - start
 
 
-def in_memory_transitions_per_second(cache: Path, repo_id: str, root: Path, n_samples: int, steps: int,
-                                     batch: int) -> float:
+def in_memory_transitions_per_second(
+    cache: Path, repo_id: str, root: Path, n_samples: int, steps: int, batch: int
+) -> float:
     from lerobot.utils.feature_utils import dataset_to_policy_features
 
     from lerobot_resample.policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
@@ -70,7 +97,9 @@ def in_memory_transitions_per_second(cache: Path, repo_id: str, root: Path, n_sa
     features = dataset_to_policy_features(meta.features)
     cfg = CoverageCriticConfig(
         input_features={k: v for k, v in features.items() if k.startswith("observation.")},
-        output_features={"action": features["action"]}, device="cpu", sample_cache=str(cache),
+        output_features={"action": features["action"]},
+        device="cpu",
+        sample_cache=str(cache),
         n_policy_samples=n_samples,
     )
     critic = CoverageCriticPolicy(cfg, dataset_stats=meta.stats)
@@ -88,7 +117,9 @@ def in_memory_transitions_per_second(cache: Path, repo_id: str, root: Path, n_sa
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--dataset-root", type=Path, required=True)
     parser.add_argument("--repo-id", default="local/pick_place")
     parser.add_argument("--policy", type=Path, required=True)
@@ -104,25 +135,48 @@ def main() -> None:
         tmp = Path(tmp)
         spec = SampleSpec(n_samples=args.samples, chunk_length=1)
         start = time.perf_counter()
-        cache = build_or_load_cache(args.repo_id, args.dataset_root, args.policy, spec, tmp / "cache",
-                                    args.sample_batch_size)
+        cache = build_or_load_cache(
+            args.repo_id, args.dataset_root, args.policy, spec, tmp / "cache", args.sample_batch_size
+        )
         build = time.perf_counter() - start
-        plain = plain_inference_seconds(args.repo_id, args.dataset_root, args.policy, args.samples,
-                                        args.sample_batch_size)
-        short = lerobot_train_seconds(args.repo_id, args.dataset_root, args.policy, cache, args.samples, 50, args.batch_size,
-                                      tmp / "short")
-        long = lerobot_train_seconds(args.repo_id, args.dataset_root, args.policy, cache, args.samples,
-                                     50 + args.steps, args.batch_size, tmp / "long")
-        in_memory = in_memory_transitions_per_second(cache, args.repo_id, args.dataset_root, args.samples,
-                                                     args.steps, args.batch_size)
+        plain = plain_inference_seconds(
+            args.repo_id, args.dataset_root, args.policy, args.samples, args.sample_batch_size
+        )
+        short = lerobot_train_seconds(
+            args.repo_id,
+            args.dataset_root,
+            args.policy,
+            cache,
+            args.samples,
+            50,
+            args.batch_size,
+            tmp / "short",
+        )
+        long = lerobot_train_seconds(
+            args.repo_id,
+            args.dataset_root,
+            args.policy,
+            cache,
+            args.samples,
+            50 + args.steps,
+            args.batch_size,
+            tmp / "long",
+        )
+        in_memory = in_memory_transitions_per_second(
+            cache, args.repo_id, args.dataset_root, args.samples, args.steps, args.batch_size
+        )
 
     frames = LeRobotDatasetMetadata(args.repo_id, root=args.dataset_root).total_frames
-    print(f"dataset {args.dataset_root}: {frames} frames, M={args.samples}, torch threads {torch.get_num_threads()}")
+    print(
+        f"dataset {args.dataset_root}: {frames} frames, M={args.samples}, torch threads {torch.get_num_threads()}"
+    )
     print(f"cache build            {build:8.1f} s  ({frames * args.samples / build:.0f} samples/s)")
     print(f"plain inference pass   {plain:8.1f} s  ({frames * args.samples / plain:.0f} samples/s)")
     print(f"  ratio build / plain  {build / plain:8.2f}   (goal <= 1.2)")
     through_train = args.steps * args.batch_size / (long - short)
-    print(f"critic via lerobot-train  {through_train:8.0f} transitions/s  (batch {args.batch_size}, goal >= 5000)")
+    print(
+        f"critic via lerobot-train  {through_train:8.0f} transitions/s  (batch {args.batch_size}, goal >= 5000)"
+    )
     print(f"critic in-memory loop     {in_memory:8.0f} transitions/s  (forward/backward/step/Polyak only)")
 
 

@@ -37,7 +37,9 @@ def steps_per_second(cfg: MetaworldStateEnvConfig, steps: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--task", default="pick-place-v3")
     parser.add_argument("--sizes", type=int, nargs="*", default=[64, 128, 256])
@@ -50,9 +52,19 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     for size in args.sizes:
-        rates = [steps_per_second(MetaworldStateEnvConfig(task=args.task, cameras=["corner2"], image_size=size,
-                                                          fast_render=fast), args.steps) for fast in (False, True)]
-        print(f"{size:>4}x{size:<2} {rates[0]:>16.1f} {rates[1]:>13.1f} {rates[1] / rates[0]:>15.1f}", flush=True)
+        rates = [
+            steps_per_second(
+                MetaworldStateEnvConfig(
+                    task=args.task, cameras=["corner2"], image_size=size, fast_render=fast
+                ),
+                args.steps,
+            )
+            for fast in (False, True)
+        ]
+        print(
+            f"{size:>4}x{size:<2} {rates[0]:>16.1f} {rates[1]:>13.1f} {rates[1] / rates[0]:>15.1f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

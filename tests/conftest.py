@@ -13,6 +13,16 @@ import pytest  # noqa: E402
 
 VENV_BIN = Path(sys.executable).parent
 
+# Fixtures that train a real policy (or run the micro experiment): every test that uses one,
+# directly or through another fixture, is in the slow tier (`-m "not slow"` skips it).
+SLOW_FIXTURES = {"tiny_diffusion", "tiny_critic", "micro_experiment", "pixel_chain"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
 
 def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run an installed console script (`lerobot-resample`, `lerobot-train`, ...) for real."""
@@ -29,8 +39,8 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subpro
 @pytest.fixture(scope="session")
 def demo_dataset(tmp_path_factory):
     """A real 6-episode pick-place-v3 LeRobotDataset written by `collect`."""
-    from lerobot_resample.collect import CollectConfig, CollectDatasetConfig, collect
     from lerobot_resample.envs import MetaworldStateEnvConfig
+    from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
 
     root = tmp_path_factory.mktemp("demos") / "pick_place"
     cfg = CollectConfig(
@@ -57,9 +67,18 @@ SMALL_DIFFUSION = [
 
 def lerobot_train(dataset_cfg, output_dir, *flags, steps=6):
     return run_cli(
-        "lerobot-train", f"--dataset.repo_id={dataset_cfg.repo_id}", f"--dataset.root={dataset_cfg.root}",
-        *flags, "--batch_size=8", f"--steps={steps}", f"--save_freq={steps}", "--log_freq=3",
-        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={output_dir}",
+        "lerobot-train",
+        f"--dataset.repo_id={dataset_cfg.repo_id}",
+        f"--dataset.root={dataset_cfg.root}",
+        *flags,
+        "--batch_size=8",
+        f"--steps={steps}",
+        f"--save_freq={steps}",
+        "--log_freq=3",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        "--env_eval_freq=0",
+        f"--output_dir={output_dir}",
     )
 
 
@@ -79,10 +98,18 @@ def tiny_critic(demo_dataset, tiny_diffusion, tmp_path_factory):
     cfg, _ = demo_dataset
     out = tmp_path_factory.mktemp("critic") / "critic"
     result = run_cli(
-        "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}",
-        f"--dataset.root={cfg.root}", f"--policy.path={tiny_diffusion}", f"--output_dir={out}",
-        "--steps=10", "--batch_size=32", "--log_freq=5", "--holdout_episodes=2",
-        "--critic.n_policy_samples=3", f"--cache_dir={out.parent / 'cache'}",
+        "lerobot-resample",
+        "train-critic",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={tiny_diffusion}",
+        f"--output_dir={out}",
+        "--steps=10",
+        "--batch_size=32",
+        "--log_freq=5",
+        "--holdout_episodes=2",
+        "--critic.n_policy_samples=3",
+        f"--cache_dir={out.parent / 'cache'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     return out, result

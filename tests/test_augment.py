@@ -5,34 +5,56 @@ validity to "finite, in-bounds actions up to the time limit" (`--require_success
 episodes at 60 steps and trigger on every allowed step (`--trigger.threshold=-1`).
 """
 
+import dataclasses
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
 import time
+from dataclasses import dataclass
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
 from lerobot.datasets import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
 
-from lerobot_resample.augment import SIDECAR, work_dir
+from lerobot_resample.configs.augment import MixOptions
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
+from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
+from lerobot_resample.scripts.augment import work_dir
 
 from .conftest import VENV_BIN, edited_checkpoint, lerobot_train, run_cli
 
 FAST = [
-    "--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60",
-    "--num_candidates=3", "--validity_checks=3", "--exploratory_steps=4", "--horizon=8", "--require_success=false",
-    "--trigger.threshold=-1", "--trigger.cooldown=20", "--trigger.max_triggers_per_episode=2",
+    "--env.type=metaworld_state",
+    "--env.task=pick-place-v3",
+    "--env.episode_length=60",
+    "--num_candidates=3",
+    "--validity_checks=3",
+    "--exploratory_steps=4",
+    "--horizon=8",
+    "--require_success=false",
+    "--trigger.threshold=-1",
+    "--trigger.cooldown=20",
+    "--trigger.max_triggers_per_episode=2",
 ]
 
 
 def augment_args(demo_cfg, policy, critic, out, *extra):
     return [
-        "augment", f"--dataset.repo_id={demo_cfg.dataset.repo_id}", f"--dataset.root={demo_cfg.root}",
-        f"--policy.path={policy}", f"--critic.path={critic}", "--output.repo_id=local/recovery",
-        f"--output.root={out}", *FAST, *extra,
+        "augment",
+        f"--dataset.repo_id={demo_cfg.dataset.repo_id}",
+        f"--dataset.root={demo_cfg.root}",
+        f"--policy.path={policy}",
+        f"--critic.path={critic}",
+        "--output.repo_id=local/recovery",
+        f"--output.root={out}",
+        *FAST,
+        *extra,
     ]
 
 
@@ -45,13 +67,17 @@ def critic_path(tiny_critic):
 def recovery(demo_dataset, tiny_diffusion, critic_path, tmp_path_factory):
     cfg, _ = demo_dataset
     out = tmp_path_factory.mktemp("augment") / "recovery"
-    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3"))
+    result = run_cli(
+        "lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3")
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return out, result
 
 
 def _data(root):
-    return pd.concat([pd.read_parquet(p) for p in sorted((root / "data").rglob("*.parquet"))], ignore_index=True)
+    return pd.concat(
+        [pd.read_parquet(p) for p in sorted((root / "data").rglob("*.parquet"))], ignore_index=True
+    )
 
 
 def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset):
@@ -71,7 +97,9 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     for prov, length in zip(episodes, lengths, strict=True):
         assert prov["strategy"] == "resample" and prov["length"] == length
         assert prov["seed"] >= 100_000 and prov["trigger_step"] >= 2
-        assert 0 <= prov["candidate"] < 3 and prov["score"] == pytest.approx(min(prov["j_dev"], prov["j_rec"]))
+        assert 0 <= prov["candidate"] < 3 and prov["score"] == pytest.approx(
+            min(prov["j_dev"], prov["j_rec"])
+        )
         assert length >= 8  # H steps, then the policy to the time limit
     assert not work_dir(out).exists()
 
@@ -90,9 +118,15 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     cfg, _ = demo_dataset
     mixed = tmp_path / "mix"
     result = run_cli(
-        "lerobot-resample", "mix", f"--demos.repo_id={cfg.dataset.repo_id}", f"--demos.root={cfg.root}",
-        "--recovery.repo_id=local/recovery", f"--recovery.root={out}", "--output.repo_id=local/mix",
-        f"--output.root={mixed}", "--ratio=0.2",
+        "lerobot-resample",
+        "mix",
+        f"--demos.repo_id={cfg.dataset.repo_id}",
+        f"--demos.root={cfg.root}",
+        "--recovery.repo_id=local/recovery",
+        f"--recovery.root={out}",
+        "--output.repo_id=local/mix",
+        f"--output.root={mixed}",
+        "--ratio=0.2",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     record = json.loads((mixed / "meta" / "resample_mix.json").read_text())["summary"]
@@ -104,8 +138,16 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     assert abs(record["achieved_ratio"] - 0.2) < 0.2 and record["recovery_episodes"] >= 1
 
     info = subprocess.run(
-        [str(VENV_BIN / "lerobot-edit-dataset"), "--repo_id=local/mix", f"--root={mixed}", "--operation.type=info"],
-        capture_output=True, text=True, timeout=300, env={**os.environ, "HF_HUB_OFFLINE": "1"},
+        [
+            str(VENV_BIN / "lerobot-edit-dataset"),
+            "--repo_id=local/mix",
+            f"--root={mixed}",
+            "--operation.type=info",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
     )
     assert info.returncode == 0, info.stderr[-3000:]
     assert str(mix.meta.total_frames) in info.stdout + info.stderr
@@ -113,8 +155,9 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     class _Mix:
         repo_id, root = "local/mix", mixed
 
-    tuned = lerobot_train(_Mix, tmp_path / "tuned", f"--policy.path={tiny_diffusion}", "--policy.push_to_hub=false",
-                          steps=2)
+    tuned = lerobot_train(
+        _Mix, tmp_path / "tuned", f"--policy.path={tiny_diffusion}", "--policy.push_to_hub=false", steps=2
+    )
     assert tuned.returncode == 0, tuned.stderr[-3000:]
     assert (tmp_path / "tuned" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
@@ -123,9 +166,16 @@ def test_mix_dry_run_push_writes_the_card_and_lists_the_upload(recovery, demo_da
     out, _ = recovery
     cfg, _ = demo_dataset
     mixed = tmp_path / "mix"
-    base = ["lerobot-resample", "mix", f"--demos.repo_id={cfg.dataset.repo_id}", f"--demos.root={cfg.root}",
-            "--recovery.repo_id=local/recovery", f"--recovery.root={out}", "--output.repo_id=local/mix",
-            f"--output.root={mixed}"]
+    base = [
+        "lerobot-resample",
+        "mix",
+        f"--demos.repo_id={cfg.dataset.repo_id}",
+        f"--demos.root={cfg.root}",
+        "--recovery.repo_id=local/recovery",
+        f"--recovery.root={out}",
+        "--output.repo_id=local/mix",
+        f"--output.root={mixed}",
+    ]
     refused = run_cli(*base, "--push_to_hub=true")
     assert refused.returncode == 2 and "--repo_id=<user>/<name>" in refused.stderr and not mixed.exists()
 
@@ -141,12 +191,20 @@ def test_mix_dry_run_push_writes_the_card_and_lists_the_upload(recovery, demo_da
 def test_kill_9_then_rerun_equals_an_uninterrupted_run(demo_dataset, tiny_diffusion, critic_path, tmp_path):
     cfg, _ = demo_dataset
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
-    assert run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, whole,
-                                                     "--n_episodes=4")).returncode == 0
+    assert (
+        run_cli(
+            "lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, whole, "--n_episodes=4")
+        ).returncode
+        == 0
+    )
 
     args = augment_args(cfg, tiny_diffusion, critic_path, resumed, "--n_episodes=4")
-    proc = subprocess.Popen([str(VENV_BIN / "lerobot-resample"), *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    proc = subprocess.Popen(
+        [str(VENV_BIN / "lerobot-resample"), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )
     deadline = time.time() + 300
     while not list(work_dir(resumed).glob("rollout_*.npz")) and time.time() < deadline:
         time.sleep(0.05)
@@ -168,33 +226,61 @@ def test_kill_9_then_rerun_equals_an_uninterrupted_run(demo_dataset, tiny_diffus
 def test_an_existing_output_needs_resume_or_overwrite(recovery, demo_dataset, tiny_diffusion, critic_path):
     out, _ = recovery
     cfg, _ = demo_dataset
-    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3"))
+    result = run_cli(
+        "lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3")
+    )
     assert result.returncode == 2 and "--resume=true" in result.stderr
-    again = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3",
-                                                      "--resume=true"))
+    again = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3", "--resume=true"),
+    )
     assert again.returncode == 0 and "complete for these settings" in again.stderr
 
 
+# In-process equivalents of FAST (K=3, H_e=4, H=8, ...), for refusals that need no model.
+FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps": 4, "horizon": 8}
+
+
 @pytest.mark.parametrize(
-    "extra, message",
+    "overrides, message",
     [
-        (["--num_candidates=0"], "--num_candidates (K) must be >= 1"),
-        (["--exploratory_steps=8", "--horizon=8"], "1 <= --exploratory_steps (H_e) < --horizon (H)"),
-        (["--mix.ratio=1.5"], "--mix.ratio is a fraction of frames in [0, 1)"),
-        (["--target_ratio=-0.1"], "--target_ratio is a fraction of frames in [0, 1)"),
-        (["--strategy=greedy"], "--strategy must be one of"),
-        (["--validity_checks=4"], "--validity_checks must be in [1, --num_candidates=3]"),
-        (["--min_episode_frames=0"], "--min_episode_frames must be >= 1"),
-        (["--env.task=pick-plaec-v3"], "pick-place-v3"),
+        ({"num_candidates": 0}, "--num_candidates (K) must be >= 1"),
+        ({"exploratory_steps": 8, "horizon": 8}, "1 <= --exploratory_steps (H_e) < --horizon (H)"),
+        ({"mix": MixOptions(ratio=1.5)}, "--mix.ratio is a fraction of frames in [0, 1)"),
+        ({"target_ratio": -0.1}, "--target_ratio is a fraction of frames in [0, 1)"),
+        ({"strategy": "greedy"}, "--strategy must be one of"),
+        ({"validity_checks": 4}, "--validity_checks must be in [1, --num_candidates=3]"),
+        ({"min_episode_frames": 0}, "--min_episode_frames must be >= 1"),
     ],
 )
-def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tiny_diffusion, critic_path, tmp_path,
-                                                      extra, message):
+def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tmp_path, overrides, message):
     cfg, _ = demo_dataset
-    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out", *extra))
-    assert result.returncode != 0
-    assert message in result.stderr
+    aug = _config(
+        cfg,
+        tmp_path / "no_policy",
+        tmp_path / "no_critic",
+        tmp_path / "out",
+        MetaworldStateEnvConfig(task="pick-place-v3"),
+    )
+    aug = dataclasses.replace(aug, **{**FAST_SETTINGS, **overrides})
+    with pytest.raises(ValueError, match=re.escape(message)):
+        aug.validate()
     assert not (tmp_path / "out").exists() and not work_dir(tmp_path / "out").exists()
+
+
+def test_a_misspelt_task_is_refused_with_the_near_miss():
+    with pytest.raises(ValueError, match="pick-place-v3"):
+        MetaworldStateEnvConfig(task="pick-plaec-v3")
+
+
+def test_augment_cli_exits_2_with_the_message_and_writes_nothing(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    out = tmp_path / "out"
+    args = augment_args(cfg, tmp_path / "no_policy", tmp_path / "no_critic", out, "--num_candidates=0")
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 2 and "--num_candidates (K) must be >= 1" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not out.exists() and not work_dir(out).exists()
 
 
 def test_augment_refuses_models_that_do_not_fit_the_env(demo_dataset, tiny_diffusion, critic_path, tmp_path):
@@ -232,12 +318,6 @@ def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tiny_diffusion
 
 # Throw-away env types for refusals that need an env of a particular kind (registries are
 # process-global: the names are unique to this module).
-from dataclasses import dataclass  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-from lerobot.envs.configs import EnvConfig  # noqa: E402
-
-from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig  # noqa: E402
 
 
 @EnvConfig.register_subclass("test_metaworld_unbranchable")
@@ -260,24 +340,34 @@ class _NoSuccessInfo(gym.Wrapper):
 @dataclass
 class NoSuccessEnvConfig(MetaworldStateEnvConfig):
     def create_envs(self, n_envs, use_async_envs=False):
-        vec = gym.vector.SyncVectorEnv([lambda: _NoSuccessInfo(MetaworldStateEnv(**self.gym_kwargs))] * n_envs)
+        vec = gym.vector.SyncVectorEnv(
+            [lambda: _NoSuccessInfo(MetaworldStateEnv(**self.gym_kwargs))] * n_envs
+        )
         return {self.task: {0: vec}}
 
 
 def _config(demo_cfg, policy, critic, out, env):
-    from lerobot_resample.augment import AugmentConfig
-    from lerobot_resample.dataset_io import DatasetRef
+    from lerobot_resample.configs.augment import AugmentConfig
+    from lerobot_resample.datasets.outputs import DatasetRef
 
-    return AugmentConfig(dataset=DatasetRef(demo_cfg.dataset.repo_id, str(demo_cfg.root)), env=env,
-                         output=DatasetRef("local/recovery", str(out)), policy_path=str(policy),
-                         critic_path=str(critic))
+    return AugmentConfig(
+        dataset=DatasetRef(demo_cfg.dataset.repo_id, str(demo_cfg.root)),
+        env=env,
+        output=DatasetRef("local/recovery", str(out)),
+        policy_path=str(policy),
+        critic_path=str(critic),
+    )
 
 
-def test_augment_refuses_an_env_without_branching_backend(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+def test_augment_refuses_an_env_without_branching_backend(
+    demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
     cfg, _ = demo_dataset
     aug = _config(cfg, tiny_diffusion, critic_path, tmp_path / "out", UnbranchableEnvConfig())
-    with pytest.raises(ValueError, match="--env.type=test_metaworld_unbranchable has no simulator branching "
-                                         "backend.*check-env"):
+    with pytest.raises(
+        ValueError,
+        match="--env.type=test_metaworld_unbranchable has no simulator branching backend.*check-env",
+    ):
         aug.validate()
     aug.strategy = "naive"  # plain rollouts need no branching
     aug.validate()
@@ -288,18 +378,28 @@ def test_augment_refuses_an_env_without_success_signal(demo_dataset, tiny_diffus
     aug = _config(cfg, tiny_diffusion, critic_path, tmp_path / "out", NoSuccessEnvConfig())
     from lerobot_resample.branching import register_branching_backend
     from lerobot_resample.branching.metaworld import MujocoGymBackend
+    from lerobot_resample.scripts.augment import load_context
 
     register_branching_backend("test_metaworld_no_success")(MujocoGymBackend)
+    meta = aug.validate()  # the flags are fine: the env is found lacking when it is built
     with pytest.raises(ValueError, match="no `is_success`.*--require_success=false"):
-        aug.validate()
+        load_context(aug, meta)
     aug.require_success = False
-    aug.validate()
+    load_context(aug, meta)
 
 
 SMALL_ACT = [
-    "--policy.type=act", "--policy.dim_model=32", "--policy.n_heads=2", "--policy.dim_feedforward=64",
-    "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.n_vae_encoder_layers=1",
-    "--policy.latent_dim=8", "--policy.chunk_size=8", "--policy.n_action_steps=8", "--policy.device=cpu",
+    "--policy.type=act",
+    "--policy.dim_model=32",
+    "--policy.n_heads=2",
+    "--policy.dim_feedforward=64",
+    "--policy.n_encoder_layers=1",
+    "--policy.n_decoder_layers=1",
+    "--policy.n_vae_encoder_layers=1",
+    "--policy.latent_dim=8",
+    "--policy.chunk_size=8",
+    "--policy.n_action_steps=8",
+    "--policy.device=cpu",
     "--policy.push_to_hub=false",
 ]
 
@@ -320,37 +420,52 @@ def test_augment_with_a_deterministic_act_policy_warns_and_adds_noise(demo_datas
 
 
 @pytest.mark.parametrize("strategy", ["naive", "random"])
-def test_baseline_strategies_write_their_episodes(demo_dataset, tiny_diffusion, critic_path, tmp_path, strategy):
+def test_baseline_strategies_write_their_episodes(
+    demo_dataset, tiny_diffusion, critic_path, tmp_path, strategy
+):
     cfg, _ = demo_dataset
     out = tmp_path / strategy
-    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2",
-                                                       f"--strategy={strategy}"))
+    result = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2", f"--strategy={strategy}"),
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     episodes = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
     assert episodes and all(e["strategy"] == strategy for e in episodes)
     if strategy == "naive":  # whole plain rollouts, from reset to the 60-step time limit
-        assert [e["trigger_step"] for e in episodes] == [None, None] and all(e["length"] == 60 for e in episodes)
+        assert [e["trigger_step"] for e in episodes] == [None, None] and all(
+            e["length"] == 60 for e in episodes
+        )
     else:  # random exploratory actions at the same kind of trigger, then the policy
         assert all(e["trigger_step"] >= 2 and e["length"] >= 8 for e in episodes)
 
 
-def test_branches_shorter_than_min_episode_frames_are_not_kept(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+def test_branches_shorter_than_min_episode_frames_are_not_kept(
+    demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
     cfg, _ = demo_dataset
     out = tmp_path / "out"
     # Triggers fire at step 2 and, after the 20-step cooldown, near step 23: only the first
     # leaves 45 steps to the 60-step limit.
-    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2",
-                                                       "--min_episode_frames=45"))
+    result = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2", "--min_episode_frames=45"),
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     sidecar = json.loads((out / "meta" / SIDECAR).read_text())
     assert sidecar["episodes"] and all(e["length"] >= 45 for e in sidecar["episodes"])
     assert sidecar["summary"]["rejected_short"] > 0 and "rejected as too short" in result.stdout
 
 
-def test_augment_that_keeps_nothing_says_so_without_a_traceback(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+def test_augment_that_keeps_nothing_says_so_without_a_traceback(
+    demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
     cfg, _ = demo_dataset
-    args = [a for a in augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out", "--n_episodes=1")
-            if a != "--require_success=false"]
+    args = [
+        a
+        for a in augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out", "--n_episodes=1")
+        if a != "--require_success=false"
+    ]
     result = run_cli("lerobot-resample", *args)  # a policy trained for 6 steps never succeeds
     assert result.returncode == 1
     assert "No recovery episode was kept" in result.stderr and "Traceback" not in result.stderr

@@ -12,9 +12,9 @@ from lerobot_resample.branching import (
 )
 from lerobot_resample.branching.metaworld import PHYSICS_STATE
 from lerobot_resample.branching.plain import mujoco_arrays
-from lerobot_resample.check_env import CheckEnvConfig, check_env
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 from lerobot_resample.envs.experts import make_scripted_expert
+from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 from .conftest import run_cli
 
@@ -63,7 +63,9 @@ def test_restore_keeps_live_views_into_mujoco_memory():
 
 def test_env_type_without_backend_is_refused_with_its_name():
     # LeRobot's own (pixel) Meta-World env type: installed, but no backend.
-    with pytest.raises(NoBranchingBackendError, match=r"--env.type=metaworld has no simulator branching backend"):
+    with pytest.raises(
+        NoBranchingBackendError, match=r"--env.type=metaworld has no simulator branching backend"
+    ):
         get_branching_backend("metaworld")
     result = run_cli("lerobot-resample", "check-env", "--env.type=metaworld")
     assert result.returncode == 2
@@ -106,7 +108,10 @@ def test_check_env_reports_exact_and_cheap_branching():
 
 def test_check_env_cli_exits_zero_and_prints_the_verdict():
     result = run_cli(
-        "lerobot-resample", "check-env", "--env.type=metaworld_state", "--env.task=door-open-v3",
+        "lerobot-resample",
+        "check-env",
+        "--env.type=metaworld_state",
+        "--env.task=door-open-v3",
         "--n_branch_points=3",
     )
     assert result.returncode == 0, result.stderr

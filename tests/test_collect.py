@@ -1,12 +1,15 @@
 import json
+import re
 
 import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
+from lerobot.envs.configs import AlohaEnv
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
-from lerobot_resample.collect import SIDECAR, CollectConfig, CollectDatasetConfig, collect
+from lerobot_resample.datasets.outputs import COLLECT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
+from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
 
 from .conftest import run_cli
 
@@ -41,7 +44,8 @@ def test_collected_dataset_reloads_with_features_seeds_and_only_successes(demo_d
 
 def _cfg(root, **overrides):
     dataset = CollectDatasetConfig(repo_id="local/t", root=str(root), num_episodes=overrides.pop("n", 2))
-    return CollectConfig(env=MetaworldStateEnvConfig(task="reach-v3"), dataset=dataset, **overrides)
+    env = overrides.pop("env", MetaworldStateEnvConfig(task="reach-v3"))
+    return CollectConfig(env=env, dataset=dataset, **overrides)
 
 
 def test_resume_adds_episodes_and_equals_one_uninterrupted_run(tmp_path):
@@ -71,22 +75,31 @@ def test_overwrite_replaces_and_a_stale_partial_folder_is_discarded(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "flags, message",
+    "overrides, message",
     [
-        (["--env.task=pick-place-v9"], "--env.task='pick-place-v9' is not a Meta-World v3 task"),
-        (["--dataset.num_episodes=0"], "--dataset.num_episodes must be positive"),
-        (["--noise_std=-0.1"], "--noise_std must be >= 0"),
-        (["--env.type=aloha"], "--env.type=aloha has no scripted expert"),
+        ({"n": 0}, "--dataset.num_episodes must be positive"),
+        ({"noise_std": -0.1}, "--noise_std must be >= 0"),
+        ({"env": AlohaEnv()}, "--env.type=aloha has no scripted expert"),
     ],
 )
-def test_bad_input_is_refused_before_any_work(tmp_path, flags, message):
+def test_bad_input_is_refused_before_any_work(tmp_path, overrides, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        collect(_cfg(tmp_path / "out", **overrides))
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_misspelt_task_ends_the_command_with_exit_2_before_any_work(tmp_path):
     root = tmp_path / "out"
     result = run_cli(
-        "lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=reach-v3",
-        "--dataset.repo_id=local/x", f"--dataset.root={root}", *flags,
+        "lerobot-resample",
+        "collect",
+        "--env.type=metaworld_state",
+        "--env.task=pick-place-v9",
+        "--dataset.repo_id=local/x",
+        f"--dataset.root={root}",
     )
-    assert result.returncode != 0
-    assert message in result.stderr
+    assert result.returncode == 2
+    assert "--env.task='pick-place-v9' is not a Meta-World v3 task" in result.stderr
     assert not root.exists() and not any(tmp_path.iterdir())
 
 
@@ -94,8 +107,13 @@ def test_existing_dataset_is_refused_unless_resume_or_overwrite(demo_dataset, tm
     cfg, _ = demo_dataset
     info = (cfg.root / "meta" / "info.json").read_text()
     result = run_cli(
-        "lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=pick-place-v3",
-        "--dataset.repo_id=local/pick_place", f"--dataset.root={cfg.root}", "--dataset.num_episodes=1",
+        "lerobot-resample",
+        "collect",
+        "--env.type=metaworld_state",
+        "--env.task=pick-place-v3",
+        "--dataset.repo_id=local/pick_place",
+        f"--dataset.root={cfg.root}",
+        "--dataset.num_episodes=1",
     )
     assert result.returncode == 2
     assert "already holds a dataset. Pass --resume=true" in result.stderr

@@ -10,14 +10,16 @@ import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from safetensors.torch import load_file, save_file
 
+from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
-from lerobot_resample.sample_cache import (
+from lerobot_resample.policies.coverage_critic.sample_cache import (
     SAMPLES_KEY,
     SampleSpec,
     build_or_load_cache,
     cache_key,
     load_policy_samples,
 )
+from lerobot_resample.scripts.train_critic import TrainCriticConfig
 
 from .conftest import edited_checkpoint, lerobot_train
 
@@ -64,18 +66,31 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
     # the next frame) and 3, the last frame of episode 0 (terminal).
     samples = torch.randn(5, 2, 1, 1)
     state, env_state, actions = torch.randn(5, 2), torch.randn(5, 1), torch.randn(5, 1)
-    save_file({SAMPLES_KEY: samples, "demo.observation.state": state, "demo.observation.environment_state": env_state,
-               "demo.action": actions, "demo.episode_index": torch.tensor([0, 0, 0, 0, 1])},
-              str(tmp_path / "cache.safetensors"))
+    save_file(
+        {
+            SAMPLES_KEY: samples,
+            "demo.observation.state": state,
+            "demo.observation.environment_state": env_state,
+            "demo.action": actions,
+            "demo.episode_index": torch.tensor([0, 0, 0, 0, 1]),
+        },
+        str(tmp_path / "cache.safetensors"),
+    )
     policy.config.sample_cache = str(tmp_path / "cache.safetensors")
     index = torch.tensor([0, 2, 3])
     terminal = [False, False, True]
     batch = {"index": index}
     loss, info = policy.forward(batch)
 
-    def C(net, s, e, a):  # by hand: standardise, concatenate (env_state before state: sorted keys), MLP, bound
-        x = torch.cat([(e - 0.5) / (1.0 + 1e-6), (s - torch.tensor([1.0, -1.0])) / (torch.tensor([2.0, 0.5]) + 1e-6),
-                       (a - 0.1) / (0.2 + 1e-6)])
+    def C(net, s, e, a):  # noqa: N802 (the paper's C).
+        # by hand: standardise, concatenate (env_state before state: sorted keys), MLP, bound
+        x = torch.cat(
+            [
+                (e - 0.5) / (1.0 + 1e-6),
+                (s - torch.tensor([1.0, -1.0])) / (torch.tensor([2.0, 0.5]) + 1e-6),
+                (a - 0.1) / (0.2 + 1e-6),
+            ]
+        )
         return torch.sigmoid(net(x)).item() / (1 - gamma)
 
     expected = []
@@ -104,13 +119,29 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
 def test_uniform_samples_add_their_push_down_within_the_demo_action_range(tmp_path):
     gamma, alpha, n_uniform = 0.5, 2.0, 3
     actions = torch.tensor([[0.5, -1.0], [1.0, 0.0], [-0.5, 2.0], [0.0, 1.0]])
-    save_file({SAMPLES_KEY: torch.randn(4, 2, 1, 2), "demo.observation.state": torch.randn(4, 2),
-               "demo.observation.environment_state": torch.randn(4, 1), "demo.action": actions,
-               "demo.episode_index": torch.tensor([0, 0, 0, 0])}, str(tmp_path / "cache.safetensors"))
-    common = dict(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), sample_cache=str(tmp_path / "cache.safetensors"))
+    save_file(
+        {
+            SAMPLES_KEY: torch.randn(4, 2, 1, 2),
+            "demo.observation.state": torch.randn(4, 2),
+            "demo.observation.environment_state": torch.randn(4, 1),
+            "demo.action": actions,
+            "demo.episode_index": torch.tensor([0, 0, 0, 0]),
+        },
+        str(tmp_path / "cache.safetensors"),
+    )
+    common = {
+        "gamma": gamma,
+        "alpha": alpha,
+        "n_policy_samples": 2,
+        "hidden_dims": (4,),
+        "sample_cache": str(tmp_path / "cache.safetensors"),
+    }
     cfg = _config(**common, uniform_samples=n_uniform)
     cfg.output_features["action"] = PolicyFeature(type=FeatureType.ACTION, shape=(2,))
-    policy, plain = CoverageCriticPolicy(cfg), CoverageCriticPolicy(dataclasses.replace(cfg, uniform_samples=0))
+    policy, plain = (
+        CoverageCriticPolicy(cfg),
+        CoverageCriticPolicy(dataclasses.replace(cfg, uniform_samples=0)),
+    )
     plain.load_state_dict(policy.state_dict())
     index = torch.tensor([0, 1, 3])
     torch.manual_seed(7)
@@ -208,15 +239,20 @@ def test_lerobot_train_trains_the_critic_from_a_cache(sample_cache, tmp_path):
     cfg, spec, _, path = sample_cache
     out = tmp_path / "critic"
     result = lerobot_train(
-        cfg.dataset, out, "--policy.type=coverage_critic", f"--policy.sample_cache={path}",
-        "--policy.n_policy_samples=4", "--policy.device=cpu", steps=4,
+        cfg.dataset,
+        out,
+        "--policy.type=coverage_critic",
+        f"--policy.sample_cache={path}",
+        "--policy.n_policy_samples=4",
+        "--policy.device=cpu",
+        steps=4,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
     assert critic.config.sample_cache == str(path)
     obs = {"observation.state": torch.zeros(2, 4), "observation.environment_state": torch.zeros(2, 35)}
     c = critic.coverage(obs, torch.zeros(2, 4))
-    assert c.shape == (2,) and ((0 <= c) & (c <= 1)).all()
+    assert c.shape == (2,) and ((c >= 0) & (c <= 1)).all()
 
 
 def test_train_critic_command_trains_and_reports(tiny_critic):
@@ -224,7 +260,14 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
     assert "critic report on 2 held-out episodes" in result.stdout
     report = json.loads((out / "critic_report.json").read_text())
     assert report["episodes"] == [4, 5]
-    for key in ("c_demo", "c_policy", "c_noisy", "c_random", "auroc_demo_vs_noisy", "paired_win_demo_vs_noisy"):
+    for key in (
+        "c_demo",
+        "c_policy",
+        "c_noisy",
+        "c_random",
+        "auroc_demo_vs_noisy",
+        "paired_win_demo_vs_noisy",
+    ):
         assert 0.0 <= report[key] <= 1.0
     assert (out / "coverage_separation.png").stat().st_size > 1000
     critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
@@ -232,29 +275,42 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
 
 
 @pytest.mark.parametrize(
-    "flags, message",
+    "flag, message",
     [
-        (["--critic.alpha=-1"], "--critic.alpha must be >= 0"),
-        (["--critic.gamma=1.5"], "--critic.gamma must be in [0, 1)"),
-        (["--critic.uniform_samples=-2"], "--critic.uniform_samples must be >= 0"),
-        (["--dataset.root=/nonexistent/ds"], "holds no LeRobotDataset"),
+        ("--critic.alpha=-1", "--critic.alpha must be >= 0"),
+        ("--critic.gamma=1.5", "--critic.gamma must be in [0, 1)"),
+        ("--critic.uniform_samples=-2", "--critic.uniform_samples must be >= 0"),
     ],
 )
-def test_train_critic_refuses_bad_input(demo_dataset, tiny_diffusion, tmp_path, flags, message):
+def test_train_critic_cli_names_the_critic_flag_it_refuses(demo_dataset, tmp_path, flag, message):
     from .conftest import run_cli
 
     cfg, _ = demo_dataset
-    args = {f.split("=")[0]: f for f in [
-        f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.root}",
-        f"--policy.path={tiny_diffusion}", f"--output_dir={tmp_path / 'out'}", *flags]}
-    result = run_cli("lerobot-resample", "train-critic", *args.values())
-    assert result.returncode != 0
-    assert message in result.stderr
+    result = run_cli(
+        "lerobot-resample",
+        "train-critic",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={tmp_path / 'no_policy'}",
+        f"--output_dir={tmp_path / 'out'}",
+        flag,
+    )
+    assert result.returncode == 2 and message in result.stderr and "--policy." not in result.stderr
     assert not (tmp_path / "out").exists()
 
 
+def test_train_critic_refuses_a_folder_without_a_dataset(tmp_path):
+    cfg = TrainCriticConfig(
+        dataset=DatasetRef("local/x", "/nonexistent/ds"),
+        base_policy_path=str(tmp_path),
+        output_dir=str(tmp_path / "out"),
+    )
+    with pytest.raises(ValueError, match="--dataset.root=/nonexistent/ds holds no LeRobotDataset"):
+        cfg.validate()
+
+
 def test_auroc_matches_pairwise_definition():
-    from lerobot_resample.critic_report import auroc
+    from lerobot_resample.policies.coverage_critic.report import auroc
 
     pos, neg = np.array([0.9, 0.8, 0.5, 0.5]), np.array([0.5, 0.1, 0.85])
     pairwise = np.mean([(p > n) + 0.5 * (p == n) for p in pos for n in neg])
@@ -284,8 +340,13 @@ def test_train_critic_refuses_a_base_policy_that_does_not_fit_the_dataset(
     cfg, _ = demo_dataset
     policy = edited_checkpoint(tiny_diffusion, tmp_path / "policy", edit)
     result = run_cli(
-        "lerobot-resample", "train-critic", f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.root}",
-        f"--policy.path={policy}", f"--output_dir={tmp_path / 'out'}", f"--cache_dir={tmp_path / 'cache'}",
+        "lerobot-resample",
+        "train-critic",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={policy}",
+        f"--output_dir={tmp_path / 'out'}",
+        f"--cache_dir={tmp_path / 'cache'}",
     )
     assert result.returncode == 2
     assert f"--policy.path={policy}" in result.stderr and message in result.stderr
@@ -293,7 +354,7 @@ def test_train_critic_refuses_a_base_policy_that_does_not_fit_the_dataset(
 
 
 def test_demo_transitions_follow_episode_boundaries():
-    from lerobot_resample.transitions import chunk_indices, next_indices
+    from lerobot_resample.algorithm.transitions import chunk_indices, next_indices
 
     episodes = np.array([0, 0, 0, 1, 1])
     np.testing.assert_array_equal(chunk_indices(episodes, 2), [[0, 1], [1, 2], [2, 2], [3, 4], [4, 4]])
@@ -305,7 +366,7 @@ def test_demo_transitions_follow_episode_boundaries():
 def test_cache_stores_the_demo_columns_it_was_drawn_on(sample_cache):
     from lerobot.datasets import LeRobotDataset
 
-    from lerobot_resample.sample_cache import load_cache
+    from lerobot_resample.policies.coverage_critic.sample_cache import load_cache
 
     cfg, _, _, path = sample_cache
     samples, columns = load_cache(path)

@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from lerobot_resample.evaluate import INFO, load_rollouts
+from lerobot_resample.experiment.config import ExperimentConfig, Variant
+from lerobot_resample.experiment.evaluation import INFO, load_rollouts
 
 from .conftest import SMALL_DIFFUSION, run_cli
 
@@ -16,7 +17,9 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
     runs = []
     for name in ("a", "b"):
         out = tmp_path / name
-        result = run_cli("lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={out}")
+        result = run_cli(
+            "lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={out}"
+        )
         assert result.returncode == 0, result.stderr[-3000:]
         assert "95 % Wilson" in result.stdout
         runs.append((json.loads((out / INFO).read_text()), load_rollouts(out)))
@@ -30,10 +33,17 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
     lo, hi = info["aggregated"]["wilson_95"]
     assert 0 <= lo <= info["aggregated"]["pc_success"] / 100 <= hi <= 1
 
-    again = run_cli("lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={tmp_path / 'a'}")
+    again = run_cli(
+        "lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={tmp_path / 'a'}"
+    )
     assert again.returncode == 2 and "--overwrite=true" in again.stderr
-    missing = run_cli("lerobot-resample", "eval", f"--policy.path={tmp_path / 'nope'}", *EVAL,
-                      f"--output_dir={tmp_path / 'c'}")
+    missing = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={tmp_path / 'nope'}",
+        *EVAL,
+        f"--output_dir={tmp_path / 'c'}",
+    )
     assert missing.returncode == 2 and "--policy.path" in missing.stderr
 
 
@@ -82,32 +92,65 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
     out, _, result = micro_experiment
     results = json.loads((out / "micro.json").read_text())
     (run,) = results["runs"]
-    assert set(run["conditions"]) == {"base", "refine", "naive", "random", "resample", "resample@0.3",
-                                      "resample_k2", "resample_alpha0"}
+    assert set(run["conditions"]) == {
+        "base",
+        "refine",
+        "naive",
+        "random",
+        "resample",
+        "resample@0.3",
+        "resample_k2",
+        "resample_alpha0",
+    }
     for name, entry in run["conditions"].items():
-        assert entry["n_episodes"] == 2 and np.isfinite(entry["mmd_policy"]) and np.isfinite(entry["mmd_data"])
+        assert (
+            entry["n_episodes"] == 2 and np.isfinite(entry["mmd_policy"]) and np.isfinite(entry["mmd_data"])
+        )
         assert (entry["recovery_frames"] > 0) == (name not in ("base", "refine"))
     # The demos-only conditions train on the demos: their data MMD is the same number.
     assert run["conditions"]["base"]["mmd_data"] == run["conditions"]["refine"]["mmd_data"]
-    for stage in ("demos", "base", "critic", "critic_after", "augment_resample", "mix_naive", "finetune_refine",
-                  "eval_resample"):
+    for stage in (
+        "demos",
+        "base",
+        "critic",
+        "critic_after",
+        "augment_resample",
+        "mix_naive",
+        "finetune_refine",
+        "eval_resample",
+    ):
         assert run["stages"][stage]["seconds"] > 0 and run["stages"][stage]["max_rss_mb"] > 100
     # Every strategy got the same frame budget.
-    ratios = {s: next(a for a in json.loads((out / "stages" / f"pick-place-v3__seed0__mix_{s}.json").read_text())["argv"]
-                      if a.startswith("--ratio=")) for s in ("naive", "random", "resample")}
+    ratios = {
+        s: next(
+            a
+            for a in json.loads((out / "stages" / f"pick-place-v3__seed0__mix_{s}.json").read_text())["argv"]
+            if a.startswith("--ratio=")
+        )
+        for s in ("naive", "random", "resample")
+    }
     assert len(set(ratios.values())) == 1
+
     # Variants: the augment flags added last; alpha0 branches with its own critic, k2 with the demo critic.
     def argv(stage):
         return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
 
     assert argv("augment_resample_k2")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
-    k2 = json.loads((out / "pick-place-v3" / "seed0" / "recovery_resample_k2" / "meta" / "resample_augment.json").read_text())
+    k2 = json.loads(
+        (
+            out / "pick-place-v3" / "seed0" / "recovery_resample_k2" / "meta" / "resample_augment.json"
+        ).read_text()
+    )
     assert k2["config"]["num_candidates"] == 2  # the variant's flag wins over augment_args'
     assert any(a.endswith("/recovery_resample_k2") for a in argv("mix_resample@0.3"))  # the sweep's source
     assert "--critic.alpha=0" in argv("critic_resample_alpha0") and "--critic.alpha=0" not in argv("critic")
-    critic_of = {s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path=")) for s in
-                 ("resample", "resample_k2", "resample_alpha0")}
-    assert "/critic/" in critic_of["resample_k2"] and "/critic_resample_alpha0/" in critic_of["resample_alpha0"]
+    critic_of = {
+        s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path="))
+        for s in ("resample", "resample_k2", "resample_alpha0")
+    }
+    assert (
+        "/critic/" in critic_of["resample_k2"] and "/critic_resample_alpha0/" in critic_of["resample_alpha0"]
+    )
     assert critic_of["resample"] == critic_of["resample_k2"]
     assert argv("mix_resample_k2")[-1] == ratios["resample"]
     assert "resample_alpha0 > resample" in (out / "micro.md").read_text()
@@ -128,17 +171,23 @@ def test_experiment_rerun_skips_every_finished_stage(micro_experiment):
     assert result.stderr.count("up to date, skipped") == len(before)
 
 
-def test_experiment_refuses_bad_settings_before_any_work(tmp_path):
+def test_experiment_cli_refuses_bad_settings_before_any_work(tmp_path):
     config = tmp_path / "bad.yaml"
     config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\ntasks: [pick-place-v9]\n")
     result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
     assert result.returncode == 2 and "pick-place-v9" in result.stderr and not (tmp_path / "out").exists()
-    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nratio: 0.5\naugment_budget: 0.4\n")
-    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
-    assert result.returncode == 2 and "--augment_budget" in result.stderr
-    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nvariants:\n  K-16: {{augment_args: []}}\n")
-    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
-    assert result.returncode == 2 and "--variants" in result.stderr and "K-16" in result.stderr
-    config.write_text(f"name: bad\noutput_dir: {tmp_path / 'out'}\nratio_sweep_from: resample_long\n")
-    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
-    assert result.returncode == 2 and "--ratio_sweep_from" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        ({"ratio": 0.5, "augment_budget": 0.4}, "--augment_budget"),
+        ({"variants": {"K-16": Variant()}}, "--variants.*K-16"),
+        ({"ratio_sweep_from": "resample_long"}, "--ratio_sweep_from"),
+    ],
+)
+def test_experiment_refuses_bad_settings(tmp_path, settings, message):
+    cfg = ExperimentConfig(name="bad", output_dir=str(tmp_path / "out"), **settings)
+    with pytest.raises(ValueError, match=message):
+        cfg.validate()
+    assert not (tmp_path / "out").exists()

@@ -35,7 +35,7 @@ def test_expert_reaches_success_reported_as_termination():
     cfg = MetaworldStateEnvConfig(task="pick-place-v3")
     env, expert = make_single_env(cfg), make_scripted_expert(cfg)
     obs, _ = env.reset(seed=0)
-    for step in range(cfg.episode_length):
+    for step in range(cfg.episode_length):  # noqa: B007 (the step count is checked below)
         obs, reward, terminated, truncated, info = env.step(expert(obs))
         assert "is_success" in info and isinstance(reward, float)
         if terminated:

@@ -7,17 +7,23 @@ import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
 
-from lerobot_resample.augment import SIDECAR
 from lerobot_resample.branching import get_branching_backend
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 
 from .conftest import SMALL_DIFFUSION, run_cli
 
-PIXEL_ENV = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.cameras=[corner2]",
-             "--env.image_size=64", "--env.episode_length=60"]
+PIXEL_ENV = [
+    "--env.type=metaworld_state",
+    "--env.task=pick-place-v3",
+    "--env.cameras=[corner2]",
+    "--env.image_size=64",
+    "--env.episode_length=60",
+]
 IMAGE = "observation.images.corner2"
 
 
+@pytest.mark.slow
 def test_restored_render_equals_the_original_frame():
     env = make_single_env(MetaworldStateEnvConfig(task="pick-place-v3", cameras=["corner2", "topview"]))
     backend = get_branching_backend("metaworld_state")
@@ -39,16 +45,23 @@ def test_restored_render_equals_the_original_frame():
     env.close()
 
 
+@pytest.mark.slow
 def test_check_env_compares_camera_images_bitwise():
-    result = run_cli("lerobot-resample", "check-env", *PIXEL_ENV, "--n_branch_points=3", "--replay_steps=10",
-                     "--max_branch_step=30")
+    result = run_cli(
+        "lerobot-resample",
+        "check-env",
+        *PIXEL_ENV,
+        "--n_branch_points=3",
+        "--replay_steps=10",
+        "--max_branch_step=30",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert "bitwise identical" in result.stdout
 
 
 def test_unknown_camera_is_refused_with_the_list():
-    result = run_cli("lerobot-resample", "check-env", "--env.type=metaworld_state", "--env.cameras=[corner9]")
-    assert result.returncode == 2 and "corner9" in result.stderr and "corner2" in result.stderr
+    with pytest.raises(ValueError, match=r"corner9.*corner2"):
+        MetaworldStateEnvConfig(task="pick-place-v3", cameras=["corner9"])
 
 
 @pytest.fixture(scope="module")
@@ -56,33 +69,70 @@ def pixel_chain(tmp_path_factory):
     """Image demos -> image diffusion policy -> critic -> augment: each a real command."""
     root = tmp_path_factory.mktemp("pixels")
     demos = root / "demos"
-    result = run_cli("lerobot-resample", "collect", *PIXEL_ENV, "--dataset.repo_id=local/pixel_demos",
-                     f"--dataset.root={demos}", "--dataset.num_episodes=3")
+    result = run_cli(
+        "lerobot-resample",
+        "collect",
+        *PIXEL_ENV,
+        "--dataset.repo_id=local/pixel_demos",
+        f"--dataset.root={demos}",
+        "--dataset.num_episodes=3",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     policy_dir = root / "policy"
     result = run_cli(
-        "lerobot-train", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}", *SMALL_DIFFUSION,
-        "--policy.crop_shape=[56,56]", "--policy.pretrained_backbone_weights=null",  # no ImageNet download
-        "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1",
-        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={policy_dir}",
+        "lerobot-train",
+        "--dataset.repo_id=local/pixel_demos",
+        f"--dataset.root={demos}",
+        *SMALL_DIFFUSION,
+        "--policy.crop_shape=[56,56]",
+        "--policy.pretrained_backbone_weights=null",  # no ImageNet download
+        "--batch_size=4",
+        "--steps=2",
+        "--save_freq=2",
+        "--log_freq=1",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        "--env_eval_freq=0",
+        f"--output_dir={policy_dir}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     policy = policy_dir / "checkpoints" / "last" / "pretrained_model"
     critic_dir = root / "critic"
     result = run_cli(
-        "lerobot-resample", "train-critic", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}",
-        f"--policy.path={policy}", f"--output_dir={critic_dir}", "--steps=4", "--batch_size=32",
-        "--holdout_episodes=1", "--critic.n_policy_samples=2", f"--cache_dir={root / 'cache'}",
+        "lerobot-resample",
+        "train-critic",
+        "--dataset.repo_id=local/pixel_demos",
+        f"--dataset.root={demos}",
+        f"--policy.path={policy}",
+        f"--output_dir={critic_dir}",
+        "--steps=4",
+        "--batch_size=32",
+        "--holdout_episodes=1",
+        "--critic.n_policy_samples=2",
+        f"--cache_dir={root / 'cache'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     recovery = root / "recovery"
     result = run_cli(
-        "lerobot-resample", "augment", "--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}",
-        f"--policy.path={policy}", f"--critic.path={critic_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
-        *PIXEL_ENV, "--output.repo_id=local/pixel_recovery", f"--output.root={recovery}", "--n_episodes=1",
-        "--num_candidates=3", "--validity_checks=3", "--exploratory_steps=4", "--horizon=8",
-        "--require_success=false", "--trigger.threshold=-1", "--trigger.cooldown=20",
-        "--trigger.max_triggers_per_episode=2", "--mix.ratio=0.3",
+        "lerobot-resample",
+        "augment",
+        "--dataset.repo_id=local/pixel_demos",
+        f"--dataset.root={demos}",
+        f"--policy.path={policy}",
+        f"--critic.path={critic_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+        *PIXEL_ENV,
+        "--output.repo_id=local/pixel_recovery",
+        f"--output.root={recovery}",
+        "--n_episodes=1",
+        "--num_candidates=3",
+        "--validity_checks=3",
+        "--exploratory_steps=4",
+        "--horizon=8",
+        "--require_success=false",
+        "--trigger.threshold=-1",
+        "--trigger.cooldown=20",
+        "--trigger.max_triggers_per_episode=2",
+        "--mix.ratio=0.3",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     return root, demos, policy, recovery
@@ -105,9 +155,18 @@ def test_lerobot_train_fine_tunes_on_the_pixel_mix(pixel_chain):
     mix = recovery.parent / f"{recovery.name}_mix"
     assert LeRobotDataset("local/pixel_recovery_mix", root=mix).meta.video_keys == []
     result = run_cli(
-        "lerobot-train", "--dataset.repo_id=local/pixel_recovery_mix", f"--dataset.root={mix}",
-        f"--policy.path={policy}", "--batch_size=4", "--steps=2", "--save_freq=2", "--log_freq=1",
-        "--num_workers=0", "--wandb.enable=false", "--env_eval_freq=0", f"--output_dir={root / 'finetune'}",
+        "lerobot-train",
+        "--dataset.repo_id=local/pixel_recovery_mix",
+        f"--dataset.root={mix}",
+        f"--policy.path={policy}",
+        "--batch_size=4",
+        "--steps=2",
+        "--save_freq=2",
+        "--log_freq=1",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        "--env_eval_freq=0",
+        f"--output_dir={root / 'finetune'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert (root / "finetune" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
@@ -117,8 +176,14 @@ def test_lerobot_eval_runs_the_image_policy_on_the_rendered_env(pixel_chain, tmp
     _, _, policy, _ = pixel_chain
     eval_dir = tmp_path / "eval"
     result = run_cli(
-        "lerobot-eval", f"--policy.path={policy}", *PIXEL_ENV[:-1], "--env.episode_length=20",
-        "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={eval_dir}",
+        "lerobot-eval",
+        f"--policy.path={policy}",
+        *PIXEL_ENV[:-1],
+        "--env.episode_length=20",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        f"--output_dir={eval_dir}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads((eval_dir / "eval_info.json").read_text())["overall"]["n_episodes"] == 1

@@ -1,23 +1,28 @@
 """PushT (gym_pusht, pymunk) branching: exact through a rebuilt space, pixels included."""
 
 import importlib.util
+import re
 from dataclasses import dataclass
 
 import pytest
-
-from lerobot.envs.configs import EnvConfig, PushtEnv
+from lerobot.envs.configs import EnvConfig, LiberoEnv, PushtEnv
 
 from lerobot_resample.branching import register_branching_backend
 from lerobot_resample.branching.pusht import BODY_FIELDS, PushTBackend, _layers
-from lerobot_resample.check_env import CheckEnvConfig, check_env
+from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 from .conftest import run_cli
 
 
 def test_check_env_on_pusht_pixels_is_bitwise_and_the_render_matches():
     result = run_cli(
-        "lerobot-resample", "check-env", "--env.type=pusht", "--env.obs_type=pixels_agent_pos",
-        "--env.observation_height=96", "--env.observation_width=96", "--n_branch_points=5",
+        "lerobot-resample",
+        "check-env",
+        "--env.type=pusht",
+        "--env.obs_type=pixels_agent_pos",
+        "--env.observation_height=96",
+        "--env.observation_width=96",
+        "--n_branch_points=5",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     # Observations include the 96x96 render: every replayed frame equals the original pixel for pixel.
@@ -48,15 +53,17 @@ class LiveSpaceBackend(PushTBackend):
 
 
 def test_check_env_catches_a_restore_into_the_live_pymunk_space():
-    report = check_env(CheckEnvConfig(env=LiveSpacePushtConfig(obs_type="environment_state_agent_pos"),
-                                      n_branch_points=10))
+    report = check_env(
+        CheckEnvConfig(env=LiveSpacePushtConfig(obs_type="environment_state_agent_pos"), n_branch_points=10)
+    )
     assert not report.exact and report.max_abs_obs_diff > 1.0
 
 
 def test_missing_simulator_package_names_the_extra_to_install():
     if importlib.util.find_spec("libero") is not None:
         pytest.skip("LIBERO is installed here; the message is for machines without it")
-    result = run_cli("lerobot-resample", "check-env", "--env.type=libero")
-    assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert "--env.type=libero needs the `libero` package" in result.stderr
-    assert "pip install 'lerobot_policy_resample[libero]'" in result.stderr
+    with pytest.raises(
+        ValueError, match=re.escape("--env.type=libero needs the `libero` package")
+    ) as refused:
+        CheckEnvConfig(env=LiberoEnv()).validate()
+    assert "pip install 'lerobot_policy_resample[libero]'" in str(refused.value)

@@ -13,8 +13,8 @@ from lerobot.envs.configs import EnvConfig, LiberoEnv
 
 from lerobot_resample.branching import register_branching_backend
 from lerobot_resample.branching.robosuite import PHYSICS_STATE, RobosuiteBackend
-from lerobot_resample.check_env import CheckEnvConfig, check_env
 from lerobot_resample.envs import LIBERO_ASSETS_REPO, libero_assets_dir, libero_assets_problem
+from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 suite = pytest.importorskip("robosuite")
 
@@ -23,14 +23,23 @@ class LiftEnv(gym.Env):
     """robosuite's Lift with a Panda arm under its default controller, as a gym env."""
 
     def __init__(self, horizon: int = 200):
-        self._env = suite.make("Lift", robots="Panda", has_renderer=False, has_offscreen_renderer=False,
-                               use_camera_obs=False, control_freq=20, horizon=horizon)
+        self._env = suite.make(
+            "Lift",
+            robots="Panda",
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            use_camera_obs=False,
+            control_freq=20,
+            horizon=horizon,
+        )
         low, high = self._env.action_spec
         self.action_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32))
-        self.observation_space = gym.spaces.Dict({
-            "agent_pos": gym.spaces.Box(-np.inf, np.inf, (32,), np.float64),
-            "environment_state": gym.spaces.Box(-np.inf, np.inf, (10,), np.float64),
-        })
+        self.observation_space = gym.spaces.Dict(
+            {
+                "agent_pos": gym.spaces.Box(-np.inf, np.inf, (32,), np.float64),
+                "environment_state": gym.spaces.Box(-np.inf, np.inf, (10,), np.float64),
+            }
+        )
 
     def _obs(self, raw):
         return {"agent_pos": raw["robot0_proprio-state"], "environment_state": raw["object-state"]}
@@ -51,11 +60,13 @@ class LiftEnv(gym.Env):
 @dataclass
 class LiftConfig(EnvConfig):
     task: str | None = "Lift"
-    features: dict = field(default_factory=lambda: {
-        "action": PolicyFeature(type=FeatureType.ACTION, shape=(8,)),  # 7 joint velocities, gripper
-        "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(32,)),
-        "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(10,)),
-    })
+    features: dict = field(
+        default_factory=lambda: {
+            "action": PolicyFeature(type=FeatureType.ACTION, shape=(8,)),  # 7 joint velocities, gripper
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(32,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(10,)),
+        }
+    )
 
     @property
     def gym_kwargs(self) -> dict:
@@ -91,13 +102,17 @@ class SimStateOnlyBackend:
 def test_robosuite_branching_is_bitwise_across_hard_resets_too():
     # In-episode restores, and restores across a hard reset that compiled a new model (Lift
     # draws a new cube size: mass, inertia and geometry differ).
-    report = check_env(CheckEnvConfig(env=LiftConfig(), n_branch_points=20, replay_steps=20, max_branch_step=40))
+    report = check_env(
+        CheckEnvConfig(env=LiftConfig(), n_branch_points=20, replay_steps=20, max_branch_step=40)
+    )
     assert report.exact, report.mismatches[:3]
     assert report.restores == 40 and report.replayed_steps == 800
 
 
 def test_libero_style_sim_state_restore_alone_is_not_exact():
-    report = check_env(CheckEnvConfig(env=SimStateOnlyConfig(), n_branch_points=5, replay_steps=30, max_branch_step=60))
+    report = check_env(
+        CheckEnvConfig(env=SimStateOnlyConfig(), n_branch_points=5, replay_steps=30, max_branch_step=60)
+    )
     assert not report.exact
 
 
@@ -113,7 +128,9 @@ def test_missing_libero_assets_name_the_hub_dataset_and_the_folder(tmp_path):
     problem = libero_assets_problem(tmp_path / "assets")
     assert LIBERO_ASSETS_REPO in problem and f"--local-dir {tmp_path / 'assets'}" in problem
     (tmp_path / "assets" / "scenes").mkdir(parents=True)
-    assert libero_assets_problem(tmp_path / "assets") is not None  # an empty scenes folder, as LIBERO's wheel ships
+    assert (
+        libero_assets_problem(tmp_path / "assets") is not None
+    )  # an empty scenes folder, as LIBERO's wheel ships
     (tmp_path / "assets" / "scenes" / "libero_tabletop_base_style.xml").write_text("<mujoco/>")
     assert libero_assets_problem(tmp_path / "assets") is None
 
@@ -123,5 +140,7 @@ def test_check_env_branches_libero_exactly():
         pytest.skip("LIBERO is not installed: pip install 'lerobot_policy_resample[libero]'")
     if problem := libero_assets_problem(libero_assets_dir()):
         pytest.skip(problem)
-    report = check_env(CheckEnvConfig(env=LiberoEnv(), n_branch_points=5, replay_steps=10, max_branch_step=30))
+    report = check_env(
+        CheckEnvConfig(env=LiberoEnv(), n_branch_points=5, replay_steps=10, max_branch_step=30)
+    )
     assert report.exact, report.mismatches[:3]

@@ -1,30 +1,39 @@
 import numpy as np
 import pytest
 
-from lerobot_resample.interaction import InteractionConfig, TriggerSchedule, interaction_score
-from lerobot_resample.mix import select_recovery_episodes
-from lerobot_resample.scoring import actions_valid, candidate_scores, segment_means, select_candidate
+from lerobot_resample.algorithm.scoring import actions_valid, candidate_scores, segment_means, selection_order
+from lerobot_resample.algorithm.triggers import InteractionConfig, TriggerSchedule, interaction_score
+from lerobot_resample.datasets.mixing import select_recovery_episodes
 
 NAN = np.nan
 
 
+def select_candidate(j_dev, j_rec, valid):
+    """The first valid candidate in selection order, as `augment` checks them (or None)."""
+    return next((int(k) for k in selection_order(j_dev, j_rec) if valid[k]), None)
+
+
 def test_segment_means_split_at_h_e_and_treat_an_early_success_as_covered():
-    coverage = np.array([
-        [0.2, 0.4, 0.9, 0.7],  # dip then rise
-        [0.9, 0.9, 0.8, 0.8],  # stays on the demos
-        [0.1, NAN, NAN, NAN],  # reached success during exploration
-    ])
+    coverage = np.array(
+        [
+            [0.2, 0.4, 0.9, 0.7],  # dip then rise
+            [0.9, 0.9, 0.8, 0.8],  # stays on the demos
+            [0.1, NAN, NAN, NAN],  # reached success during exploration
+        ]
+    )
     dev, rec = segment_means(coverage, exploratory_steps=2)
     np.testing.assert_allclose(dev, [0.3, 0.9, 0.1])
     np.testing.assert_allclose(rec, [0.8, 0.8, 1.0])
 
 
 def test_affine_selection_prefers_a_deviation_that_recovers():
-    coverage = np.array([
-        [0.8, 0.8, 0.9, 0.9],  # never leaves the demos: J_dev 0.2
-        [0.2, 0.2, 0.1, 0.1],  # leaves and never comes back: J_rec 0.1
-        [0.3, 0.3, 0.8, 0.8],  # dip then rise: min(0.7, 0.8)
-    ])
+    coverage = np.array(
+        [
+            [0.8, 0.8, 0.9, 0.9],  # never leaves the demos: J_dev 0.2
+            [0.2, 0.2, 0.1, 0.1],  # leaves and never comes back: J_rec 0.1
+            [0.3, 0.3, 0.8, 0.8],  # dip then rise: min(0.7, 0.8)
+        ]
+    )
     j_dev, j_rec = candidate_scores(coverage, 2, "affine")
     np.testing.assert_allclose(j_dev, [0.2, 0.8, 0.7])
     np.testing.assert_allclose(j_rec, [0.9, 0.1, 0.8])

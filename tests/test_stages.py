@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from lerobot_resample.stages import Stage, StageFailed, StageRunner
+from lerobot_resample.experiment.stages import Stage, StageFailed, StageRunner
 
 
 def write(path, text):

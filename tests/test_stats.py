@@ -3,9 +3,14 @@
 import numpy as np
 import pytest
 
-from lerobot_resample.experiment import equal_budget_ratio
-from lerobot_resample.experiment_report import claims, pooled
-from lerobot_resample.stats import median_bandwidth, mmd2_unbiased, nearest_distances, wilson_interval
+from lerobot_resample.experiment.report import claims, pooled
+from lerobot_resample.experiment.runner import equal_budget_ratio
+from lerobot_resample.experiment.stats import (
+    median_bandwidth,
+    mmd2_unbiased,
+    nearest_distances,
+    wilson_interval,
+)
 
 
 def test_wilson_interval_matches_the_closed_form():
@@ -42,8 +47,15 @@ def test_equal_budget_ratio_gives_every_strategy_the_fewest_frames_capped_by_the
 
 
 def test_pooled_sums_seeds_and_claims_compare_point_estimates_and_intervals():
-    runs = [{"conditions": {"resample": {"successes": 40, "n_episodes": 50}, "naive": {"successes": 10, "n_episodes": 50}}},
-            {"conditions": {"resample": {"successes": 30, "n_episodes": 50}}}]
+    runs = [
+        {
+            "conditions": {
+                "resample": {"successes": 40, "n_episodes": 50},
+                "naive": {"successes": 10, "n_episodes": 50},
+            }
+        },
+        {"conditions": {"resample": {"successes": 30, "n_episodes": 50}}},
+    ]
     for run in runs:
         for e in run["conditions"].values():
             e["success"] = e["successes"] / e["n_episodes"]
@@ -65,4 +77,6 @@ def test_nearest_distances_match_brute_force_and_skip_the_own_group():
     assert nearest_distances(x, x).max() < 1e-6
     self_d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
     self_d[groups[:, None] == groups[None, :]] = np.inf
-    np.testing.assert_allclose(nearest_distances(x, x, exclude=(groups, groups), block=7), self_d.min(1), atol=1e-9)
+    np.testing.assert_allclose(
+        nearest_distances(x, x, exclude=(groups, groups), block=7), self_d.min(1), atol=1e-9
+    )

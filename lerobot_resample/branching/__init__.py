@@ -6,60 +6,15 @@ observations, rewards and success flags. Backends are keyed by LeRobot env type
 (`EnvConfig.type`); a plugin env registers its own with `@register_branching_backend("my_env")`.
 """
 
-from __future__ import annotations
-
-from collections.abc import Callable
-from typing import Any, Protocol
-
-import gymnasium as gym
-
-
-class BranchingBackend(Protocol):
-    def snapshot(self, env: gym.Env) -> Any: ...
-
-    def restore(self, env: gym.Env, state: Any) -> None: ...
-
-
-class NoBranchingBackendError(ValueError):
-    pass
-
-
-_BACKENDS: dict[str, Callable[[], BranchingBackend]] = {}
-
-
-def register_branching_backend(env_type: str):
-    """Class decorator: `@register_branching_backend("my_env") class MyBackend: ...`."""
-
-    def decorator(factory: Callable[[], BranchingBackend]):
-        if env_type in _BACKENDS:
-            raise ValueError(f"A branching backend for env type {env_type!r} is already registered.")
-        _BACKENDS[env_type] = factory
-        return factory
-
-    return decorator
-
-
-def available_backends() -> list[str]:
-    return sorted(_BACKENDS)
-
-
-def has_branching_backend(env_type: str) -> bool:
-    return env_type in _BACKENDS
-
-
-def get_branching_backend(env_type: str, flag: str = "--env.type") -> BranchingBackend:
-    if env_type not in _BACKENDS:
-        raise NoBranchingBackendError(
-            f"{flag}={env_type} has no simulator branching backend, so its states cannot be "
-            f"snapshot and restored. Env types with a backend: {', '.join(available_backends())}. "
-            "A plugin env can add one with "
-            "`lerobot_resample.branching.register_branching_backend(env_type)` and verify it "
-            "with `lerobot-resample check-env`."
-        )
-    return _BACKENDS[env_type]()
-
-
-from . import aloha, metaworld, pusht, robosuite  # noqa: E402,F401  (registers the built-in backends)
+from . import aloha, metaworld, pusht, robosuite  # noqa: F401  (registers the built-in backends)
+from .registry import (
+    BranchingBackend,
+    NoBranchingBackendError,
+    available_backends,
+    get_branching_backend,
+    has_branching_backend,
+    register_branching_backend,
+)
 
 __all__ = [
     "BranchingBackend",

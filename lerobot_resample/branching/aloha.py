@@ -24,8 +24,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from . import register_branching_backend
 from .plain import check_same_layers, plain_attributes, restore_plain, wrapper_chain
+from .registry import register_branching_backend
 
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -44,7 +44,9 @@ def _layers(env: gym.Env) -> list[Any]:
     layers, obj = wrapper_chain(env)
     control_env = getattr(obj, "_env", None)
     if control_env is None or not hasattr(control_env, "physics") or not hasattr(control_env, "task"):
-        raise TypeError(f"{type(obj).__name__} wraps no dm_control environment (`._env.physics`): not gym_aloha.")
+        raise TypeError(
+            f"{type(obj).__name__} wraps no dm_control environment (`._env.physics`): not gym_aloha."
+        )
     return [*layers, obj, control_env, control_env.task]
 
 

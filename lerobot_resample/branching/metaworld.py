@@ -22,8 +22,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from . import register_branching_backend
 from .plain import AttributeSelector, check_same_layers, restore_plain, wrapper_chain
+from .registry import register_branching_backend
 
 # Model arrays that Meta-World's `reset_model()` rewrites (object and goal placement).
 RESET_EDITED_MODEL_FIELDS = (

@@ -47,8 +47,10 @@ def wrapper_chain(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
 
 def check_same_layers(layers: list, saved: tuple, what: str = "env layers") -> None:
     if len(layers) != len(saved):
-        raise ValueError(f"Snapshot has {len(saved)} {what}, this env has {len(layers)}: "
-                         "restore into an env built the same way as the one snapshot.")
+        raise ValueError(
+            f"Snapshot has {len(saved)} {what}, this env has {len(layers)}: "
+            "restore into an env built the same way as the one snapshot."
+        )
 
 
 def restore_plain(layers: list, saved: tuple) -> None:

@@ -18,8 +18,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import register_branching_backend
 from .plain import check_same_layers, plain_attributes, restore_plain, wrapper_chain
+from .registry import register_branching_backend
 
 BODIES = ("agent", "block")
 # Angle before position: pymunk keeps the centre of gravity fixed when the angle changes, so
@@ -48,7 +48,10 @@ class PushTBackend:
         pusht = layers[-1]
         rng = getattr(pusht, "_np_random", None)
         state = PushTState(
-            bodies={name: tuple(_copy_field(getattr(getattr(pusht, name), f)) for f in BODY_FIELDS) for name in BODIES},
+            bodies={
+                name: tuple(_copy_field(getattr(getattr(pusht, name), f)) for f in BODY_FIELDS)
+                for name in BODIES
+            },
             attributes=tuple(plain_attributes(layer) for layer in layers),
             rng_state=rng.bit_generator.state if isinstance(rng, np.random.Generator) else None,
         )

@@ -30,8 +30,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from . import register_branching_backend
 from .plain import AttributeSelector, check_same_layers, plain_attributes, restore_plain, wrapper_chain
+from .registry import register_branching_backend
 
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 # Objects of these packages carry simulation state worth walking into ...
@@ -67,8 +67,13 @@ def _walk(root) -> list[tuple[tuple, Any]]:
         found.append((path, obj))
         children = []
         for key, value in sorted(vars(obj).items()):
-            items = (value.items() if isinstance(value, dict)
-                     else enumerate(value) if isinstance(value, (list, tuple)) else [(None, value)])
+            items = (
+                value.items()
+                if isinstance(value, dict)
+                else enumerate(value)
+                if isinstance(value, (list, tuple))
+                else [(None, value)]
+            )
             for index, item in items:
                 if _stateful(item):
                     children.append(((*path, key) if index is None else (*path, key, index), item))
@@ -88,7 +93,9 @@ def _model_arrays(model: mujoco.MjModel, copy: bool = True) -> dict[str, np.ndar
 def _simulator(objects: list[tuple[tuple, Any]]):
     for _, obj in objects:
         sim = getattr(obj, "sim", None)
-        if sim is not None and isinstance(getattr(getattr(sim, "model", None), "_model", None), mujoco.MjModel):
+        if sim is not None and isinstance(
+            getattr(getattr(sim, "model", None), "_model", None), mujoco.MjModel
+        ):
             return sim
     raise TypeError("Found no robosuite simulator (`.sim` with MuJoCo model and data) under this env.")
 
@@ -130,9 +137,12 @@ class RobosuiteBackend:
         if state.sim() is not sim:
             live = _model_arrays(model, copy=False)
             if live.keys() != state.model_arrays.keys() or any(
-                    live[k].shape != v.shape for k, v in state.model_arrays.items()):
-                raise ValueError("The env's model changed structure since the snapshot (another task or "
-                                 "robot?): it cannot be restored into this env.")
+                live[k].shape != v.shape for k, v in state.model_arrays.items()
+            ):
+                raise ValueError(
+                    "The env's model changed structure since the snapshot (another task or "
+                    "robot?): it cannot be restored into this env."
+                )
             for name, saved in state.model_arrays.items():
                 np.copyto(live[name], saved)
         mujoco.mj_setState(model, data, state.physics, PHYSICS_STATE)

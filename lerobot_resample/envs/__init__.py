@@ -10,7 +10,6 @@ from lerobot.envs.configs import EnvConfig
 
 from .metaworld_state import MetaworldStateEnv, MetaworldStateEnvConfig
 
-
 # The simulator package each LeRobot env type imports, and this package's extra that installs it.
 SIMULATOR_PACKAGES = {
     "pusht": ("gym_pusht", "pusht"),
@@ -25,8 +24,14 @@ def require_simulator(env_cfg: EnvConfig, flag: str = "--env.type") -> None:
     """A clear error, before any work, when the env type's simulator package is not installed."""
     module, extra = SIMULATOR_PACKAGES.get(env_cfg.type, (None, None))
     if module is not None and importlib.util.find_spec(module) is None:
-        how = f"pip install 'lerobot_policy_resample[{extra}]'" if extra else "pip install lerobot_policy_resample"
-        raise ValueError(f"{flag}={env_cfg.type} needs the `{module}` package, which is not installed: {how}.")
+        how = (
+            f"pip install 'lerobot_policy_resample[{extra}]'"
+            if extra
+            else "pip install lerobot_policy_resample"
+        )
+        raise ValueError(
+            f"{flag}={env_cfg.type} needs the `{module}` package, which is not installed: {how}."
+        )
     if env_cfg.type == "libero":
         problem = libero_assets_problem(libero_assets_dir())
         if problem:
@@ -64,6 +69,11 @@ def libero_assets_problem(assets: Path) -> str | None:
     )
 
 
+def env_record(env_cfg: EnvConfig) -> dict:
+    """What identifies an env config in a provenance record: its type, task and gym kwargs."""
+    return {"type": env_cfg.type, "task": env_cfg.task, "gym_kwargs": env_cfg.gym_kwargs}
+
+
 def make_single_env(env_cfg: EnvConfig) -> gym.Env:
     """One in-process env built through the config's own `create_envs`, as lerobot-eval builds it.
 
@@ -76,6 +86,11 @@ def make_single_env(env_cfg: EnvConfig) -> gym.Env:
 
 
 __all__ = [
-    "MetaworldStateEnv", "MetaworldStateEnvConfig", "libero_assets_dir", "libero_assets_problem", "make_single_env",
+    "MetaworldStateEnv",
+    "MetaworldStateEnvConfig",
+    "env_record",
+    "libero_assets_dir",
+    "libero_assets_problem",
+    "make_single_env",
     "require_simulator",
 ]

@@ -50,10 +50,7 @@ def validate_metaworld_task(task: str | None, flag: str = "--env.task") -> str:
         return task
     close = difflib.get_close_matches(str(task), names, n=3)
     hint = f" Did you mean {', '.join(close)}?" if close else ""
-    raise ValueError(
-        f"{flag}={task!r} is not a Meta-World v3 task.{hint} "
-        f"Known tasks: {', '.join(names)}."
-    )
+    raise ValueError(f"{flag}={task!r} is not a Meta-World v3 task.{hint} Known tasks: {', '.join(names)}.")
 
 
 def scripted_expert(task: str):
@@ -93,8 +90,14 @@ class MetaworldStateEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": METAWORLD_FPS}
     placeholder_frame_size = 64
 
-    def __init__(self, task: str, episode_length: int = METAWORLD_MAX_PATH_LENGTH, cameras: list[str] = (),
-                 image_size: int = 64, fast_render: bool = True):
+    def __init__(
+        self,
+        task: str,
+        episode_length: int = METAWORLD_MAX_PATH_LENGTH,
+        cameras: list[str] = (),
+        image_size: int = 64,
+        fast_render: bool = True,
+    ):
         import metaworld
 
         super().__init__()
@@ -127,7 +130,7 @@ class MetaworldStateEnv(gym.Env):
         }
         if self.cameras:
             image = spaces.Box(0, 255, (image_size, image_size, 3), np.uint8)
-            spaces_["pixels"] = spaces.Dict({camera: image for camera in self.cameras})
+            spaces_["pixels"] = spaces.Dict(dict.fromkeys(self.cameras, image))
         self.observation_space = spaces.Dict(spaces_)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
 
@@ -226,10 +229,14 @@ class MetaworldStateEnvConfig(EnvConfig):
             raise ValueError(f"--env.image_size must be positive, got {self.image_size}.")
         unknown = [c for c in self.cameras if c not in METAWORLD_CAMERAS]
         if unknown:
-            raise ValueError(f"--env.cameras: {unknown} are not Meta-World cameras; choose from {list(METAWORLD_CAMERAS)}.")
+            raise ValueError(
+                f"--env.cameras: {unknown} are not Meta-World cameras; choose from {list(METAWORLD_CAMERAS)}."
+            )
         for camera in self.cameras:
             raw = f"pixels/{camera}"
-            self.features[raw] = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3))
+            self.features[raw] = PolicyFeature(
+                type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3)
+            )
             self.features_map[raw] = f"{OBS_IMAGES}.{camera}"
 
     @property
@@ -240,7 +247,9 @@ class MetaworldStateEnvConfig(EnvConfig):
     def gym_kwargs(self) -> dict[str, Any]:
         kwargs = {"task": self.task, "episode_length": self.episode_length}
         if self.cameras:  # state-only kwargs stay as before, so datasets recorded without cameras resume
-            kwargs.update(cameras=list(self.cameras), image_size=self.image_size, fast_render=self.fast_render)
+            kwargs.update(
+                cameras=list(self.cameras), image_size=self.image_size, fast_render=self.fast_render
+            )
         return kwargs
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False):

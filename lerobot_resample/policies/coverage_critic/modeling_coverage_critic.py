@@ -45,7 +45,9 @@ class CoverageCriticPolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         self.observation_keys = sorted(
-            key for key, ft in config.input_features.items() if ft.type in (FeatureType.STATE, FeatureType.ENV)
+            key
+            for key, ft in config.input_features.items()
+            if ft.type in (FeatureType.STATE, FeatureType.ENV)
         )
         self.action_dim = config.action_feature.shape[0]
         stats = dataset_stats or {}
@@ -100,8 +102,8 @@ class CoverageCriticPolicy(PreTrainedPolicy):
     # ---- training ------------------------------------------------------------------------
 
     def _load_training_cache(self) -> None:
-        from lerobot_resample.sample_cache import load_cache
-        from lerobot_resample.transitions import DemoTransitions
+        from ...algorithm.transitions import DemoTransitions
+        from .sample_cache import load_cache
 
         cfg = self.config
         if cfg.sample_cache is None:
@@ -120,8 +122,10 @@ class CoverageCriticPolicy(PreTrainedPolicy):
             )
         missing = [k for k in (*self.observation_keys, ACTION, "episode_index") if k not in columns]
         if missing:
-            raise ValueError(f"--policy.sample_cache={cfg.sample_cache} lacks the demo columns {missing}: rebuild it "
-                             "with `lerobot-resample train-critic`.")
+            raise ValueError(
+                f"--policy.sample_cache={cfg.sample_cache} lacks the demo columns {missing}: rebuild it "
+                "with `lerobot-resample train-critic`."
+            )
         self._policy_samples = samples
         demo_actions = columns[ACTION].float()
         self._action_low, self._action_high = demo_actions.amin(0), demo_actions.amax(0)
@@ -151,7 +155,9 @@ class CoverageCriticPolicy(PreTrainedPolicy):
         with torch.no_grad():
             next_value = self._value(self.target_net, next_state, samples_next).mean(-1)
             terminal_bootstrap = cfg.max_value if cfg.terminal_value == "absorbing" else 0.0
-            target = 1.0 + cfg.gamma * torch.where(terminal, torch.full_like(next_value, terminal_bootstrap), next_value)
+            target = 1.0 + cfg.gamma * torch.where(
+                terminal, torch.full_like(next_value, terminal_bootstrap), next_value
+            )
         policy_value = self._value(self.net, state, samples_here).mean(-1)
         td_loss = (value - target) ** 2
         conservative = cfg.alpha * (policy_value - value)

@@ -1,0 +1,3 @@
+"""RESample's core: the exploration loop (paper Alg. 1), candidate branches from one snapshot,
+coverage scoring and selection (eqs. 4-6), interaction triggers, and the policy as a branchable
+controller. Pure of I/O: commands in `scripts/` load the models and write the datasets."""

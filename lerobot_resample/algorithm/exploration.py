@@ -1,0 +1,206 @@
+"""The exploration loop of RESample (paper Alg. 1): source rollouts, branches at triggers, selection.
+
+Source rollout `i` runs the policy from `reset(seed=seed + i)`. At interaction-critical states
+(`triggers.py`) it snapshots simulator and policy together, draws K candidate chunks in one
+batched call, executes each for H_e steps (the exploratory segment) and lets the policy recover
+for H - H_e steps (the recovery segment), all from the same snapshot (`candidates.py`). The
+critic scores every step of every candidate; the candidates are ranked by min(J_dev, J_rec)
+(`scoring.py`, eqs. 4-6) and continued in that order to the time limit until one is valid
+(finite in-bounds actions and, by default, task success). That branch, from the trigger state to
+success, is a recovery episode. The main rollout then goes on from the snapshot along the
+policy's own path, so later triggers lie where the policy itself goes.
+
+Baselines (paper Table III): `naive` keeps successful plain rollouts; `random` replaces the
+candidate chunks by random actions and picks among the valid branches at random.
+See docs/method.md for every choice made here.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from ..datasets.frames import make_frame
+from ..utils.timing import Timers
+from .candidates import Brancher, Step, branch_coverage
+from .scoring import actions_valid, candidate_scores, selection_order
+from .triggers import TriggerSchedule
+
+if TYPE_CHECKING:
+    from ..configs.augment import AugmentConfig
+    from ..scripts.augment import AugmentContext
+
+
+class Explorer:
+    """Runs source rollouts and returns, per rollout, its kept episodes and counters."""
+
+    def __init__(self, cfg: AugmentConfig, ctx: AugmentContext):
+        self.cfg, self.ctx = cfg, ctx
+        self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, Timers())
+        space = ctx.env.action_space
+        self.low, self.high = space.low, space.high
+        self.trigger_cfg = cfg.trigger.resolved(cfg.env.type)
+
+    @property
+    def timers(self) -> Timers:
+        return self.brancher.timers
+
+    def rollout(self, index: int) -> tuple[dict, list[dict]]:
+        cfg, brancher = self.cfg, self.brancher
+        seed = cfg.seed + index
+        torch.manual_seed(seed)  # the policy's sampling noise
+        rng = np.random.default_rng(seed)
+        brancher.timers = Timers()  # this rollout's time split, stored in its record
+        counts = {
+            "triggers": 0,
+            "candidates": 0,
+            "checked": 0,
+            "rejected_invalid": 0,
+            "rejected_short": 0,
+            "env_steps": 0,
+        }
+        kept: list[tuple[list[Step], dict]] = []
+        schedule = TriggerSchedule(self.trigger_cfg)
+        self.ctx.runner.reset()
+        with self.timers("env"):
+            raw_obs, _ = self.ctx.env.reset(seed=seed)
+        main: list[Step] = []
+        while True:
+            obs = brancher.observe(raw_obs)
+            if cfg.strategy != "naive" and schedule(len(main), obs):
+                counts["triggers"] += 1
+                branch = self._branch(raw_obs, obs, rng, counts)
+                if branch is not None:
+                    steps, provenance = branch
+                    prefix = main[max(0, len(main) - cfg.prefix_steps) :] if cfg.prefix_steps else []
+                    kept.append(([*prefix, *steps], {**provenance, "trigger_step": len(main), "seed": seed}))
+            step, raw_obs = brancher.step(raw_obs, obs)
+            main.append(step)
+            counts["env_steps"] += 1
+            if step.done:
+                break
+        succeeded = main[-1].success or not cfg.require_success
+        if cfg.strategy == "naive" and succeeded and self._valid(main):
+            kept.append((main, {"seed": seed, "trigger_step": None, "strategy": "naive"}))
+        with self.timers("writing"):
+            episodes = [self._episode_arrays(steps) for steps, _ in kept]
+        record = {
+            "seed": seed,
+            "rollout_success": main[-1].success,
+            "rollout_steps": len(main),
+            **counts,
+            "episodes": [{**prov, "length": len(steps)} for steps, prov in kept],
+            "seconds": dict(self.timers.seconds),
+        }
+        return record, episodes
+
+    def _branch(self, raw_obs: dict, obs: dict, rng: np.random.Generator, counts: dict):
+        """Alg. 1 at one trigger state: K candidates from one snapshot, scored, and the first valid
+        one in selection order (by min(J_dev, J_rec), or at random for `random`) kept.
+
+        Returns (the steps from the trigger to the episode's end, provenance), or None. The env
+        and the runner are back at the trigger state afterwards.
+        """
+        cfg = self.cfg
+        trigger = self.brancher.snapshot()
+        segments = self.brancher.run_candidates(trigger, raw_obs, obs, self._first_actions(rng), cfg.horizon)
+        counts["env_steps"] += sum(len(s.steps) for s in segments)
+        counts["candidates"] += len(segments)
+        coverage, j_dev, j_rec = self._score(segments)
+        order = (
+            selection_order(j_dev, j_rec) if cfg.strategy == "resample" else rng.permutation(len(segments))
+        )
+        chosen = self._first_valid(segments, order[: cfg.validity_checks], counts)
+        self.brancher.restore(*trigger)
+        if chosen is None:
+            return None
+        k, steps = chosen
+        return steps, self._provenance(k, coverage, j_dev, j_rec)
+
+    def _score(self, segments: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K, H) coverage c along each candidate and its (J_dev, J_rec); NaN without a critic."""
+        cfg = self.cfg
+        if self.ctx.critic is None:
+            nan = np.full(len(segments), np.nan)
+            return np.full((len(segments), cfg.horizon), np.nan), nan, nan
+        coverage = branch_coverage(self.ctx.critic, segments, cfg.horizon, self.timers)
+        return coverage, *candidate_scores(coverage, cfg.exploratory_steps, cfg.score)
+
+    def _first_valid(self, segments: list, order: np.ndarray, counts: dict) -> tuple[int, list[Step]] | None:
+        """Candidates in `order`, each run on to the episode's end: the first valid one that is at
+        least `min_episode_frames` long, as (its index, its steps)."""
+        for k in order:
+            counts["checked"] += 1
+            steps, success = self._continued(segments[k], counts)
+            if not (self._valid(steps) and (success or not self.cfg.require_success)):
+                counts["rejected_invalid"] += 1
+            elif len(steps) < self.cfg.min_episode_frames:
+                counts["rejected_short"] += 1
+            else:
+                return int(k), steps
+        return None
+
+    def _continued(self, segment, counts: dict) -> tuple[list[Step], bool]:
+        """The candidate's steps, run on with the policy to the episode's end unless they already
+        ended it or left the action space, and whether they reached success."""
+        steps = list(segment.steps)
+        if segment.done or not self._valid(steps):
+            return steps, segment.success
+        rest = self.brancher.continue_segment(segment)
+        counts["env_steps"] += len(rest.steps)
+        return steps + rest.steps, rest.success
+
+    def _valid(self, steps: list[Step]) -> bool:
+        return actions_valid(np.stack([s.action for s in steps]), self.low, self.high)
+
+    def _provenance(self, k: int, coverage: np.ndarray, j_dev: np.ndarray, j_rec: np.ndarray) -> dict:
+        """What the kept episode's record says about its selection: all K scores, its coverage."""
+        h_e = self.cfg.exploratory_steps
+        return {
+            "strategy": self.cfg.strategy,
+            "candidate": k,
+            "j_dev": _float(j_dev[k]),
+            "j_rec": _float(j_rec[k]),
+            "score": _float(min(j_dev[k], j_rec[k])),
+            "c_exploratory": _nanmean(coverage[k, :h_e]),
+            "c_recovery": _nanmean(coverage[k, h_e:]),
+            "coverage": [_float(c) for c in coverage[k]],
+            "candidate_scores": [_float(x) for x in np.minimum(j_dev, j_rec)],
+        }
+
+    def _first_actions(self, rng: np.random.Generator) -> np.ndarray:
+        """(K, H_e, A) actions of the exploratory segments."""
+        cfg = self.cfg
+        shape = (cfg.num_candidates, cfg.exploratory_steps, len(self.low))
+        if cfg.strategy == "resample":
+            with self.timers("policy"):
+                chunks = self.ctx.runner.sample_chunks(cfg.num_candidates, rng)
+            return chunks[:, : cfg.exploratory_steps]
+        if cfg.random_mode == "uniform":
+            return rng.uniform(self.low, self.high, shape).astype(np.float32)
+        with self.timers("policy"):
+            chunk = self.ctx.runner.predict(1)[0, : cfg.exploratory_steps]
+        return np.clip(chunk + rng.normal(0, cfg.random_noise_std, shape), self.low, self.high).astype(
+            np.float32
+        )
+
+    def _episode_arrays(self, steps: list[Step]) -> dict[str, np.ndarray]:
+        frames = [
+            make_frame(self.cfg.env, s.raw_obs, s.action, s.reward, s.done, s.success, self.ctx.task)
+            for s in steps
+        ]
+        return {key: np.stack([f[key] for f in frames]) for key in frames[0] if key != "task"}
+
+
+def _float(x) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+def _nanmean(x: np.ndarray) -> float | None:
+    x = np.asarray(x, dtype=np.float64)
+    x = x[~np.isnan(x)]
+    return float(x.mean()) if len(x) else None

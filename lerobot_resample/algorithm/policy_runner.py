@@ -1,0 +1,126 @@
+"""Any LeRobot policy as a branchable controller: own observation history, own action queue.
+
+`select_action` hides a policy's history and queued actions inside the policy, where they can be
+neither snapshot with the simulator nor reused to draw K chunks from one state. The runner
+keeps both itself and calls `predict_action_chunk` with the policy's queues empty (the offline
+mode every LeRobot policy supports: `(B, n_obs_steps, ...)` inputs when the policy has history),
+through the policy's own pre/post processors and the env's processors, as lerobot-eval does.
+
+Stochastic policies (diffusion, SmolVLA, pi0, ...) sample their own noise per batch row when
+`predict_action_chunk` gets no `noise=`, so one call on K copies of an observation gives K
+independent chunks. A deterministic policy (ACT at eval) gives K identical chunks: the runner
+warns once and adds Gaussian noise of `deterministic_noise_std` action stds.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from lerobot.envs.factory import make_env_pre_post_processors
+from lerobot.envs.utils import preprocess_observation
+from lerobot.utils.constants import ACTION
+
+from .noise import DeterministicNoise
+
+
+@dataclass(frozen=True)
+class RunnerState:
+    history: tuple  # LeRobot-keyed observations, oldest first, each {key: (1, ...)}
+    queue: tuple  # actions still to execute, each (A,) numpy
+
+
+class PolicyRunner:
+    def __init__(
+        self,
+        policy_cfg,
+        policy,
+        preprocessor,
+        postprocessor,
+        env_cfg,
+        task: str,
+        action_std: np.ndarray,
+        deterministic_noise_std: float = 0.1,
+    ):
+        self.cfg = policy_cfg
+        self.policy = policy
+        self.pre, self.post = preprocessor, postprocessor
+        self.env_pre, self.env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
+        self.task = task
+        self.n_obs_steps = len(policy_cfg.observation_delta_indices or [0])
+        self.n_action_steps = getattr(policy_cfg, "n_action_steps", None)
+        self.input_keys = [k for k in policy_cfg.input_features if k.startswith("observation.")]
+        self.spread = DeterministicNoise(
+            deterministic_noise_std, np.asarray(action_std, np.float32), policy_cfg.type
+        )
+        self.history: list[dict] = []
+        self.queue: list[np.ndarray] = []
+
+    # ---- episode ---------------------------------------------------------------------
+
+    def reset(self) -> None:
+        self.history, self.queue = [], []
+
+    def encode(self, raw_obs: dict) -> dict[str, torch.Tensor]:
+        """One env observation with LeRobot keys, batch 1, through the env's preprocessor."""
+        return self.env_pre(preprocess_observation({k: _batched(v) for k, v in raw_obs.items()}))
+
+    def pushed(self, history: tuple, obs: dict) -> tuple:
+        """`history` with `obs` appended (the first observation fills it, like LeRobot's queues)."""
+        if not history:
+            return (obs,) * self.n_obs_steps
+        return (*history[1:], obs) if self.n_obs_steps > 1 else (obs,)
+
+    def observe(self, raw_obs: dict) -> dict[str, torch.Tensor]:
+        """Push one env observation into the history; returns it with LeRobot keys, batch 1."""
+        obs = self.encode(raw_obs)
+        self.history = list(self.pushed(tuple(self.history), obs))
+        return obs
+
+    def act(self) -> np.ndarray:
+        """The next action: from the queue, or from a fresh chunk when the queue is empty."""
+        if not self.queue:
+            self.queue = self.executed(self.predict(1)[0])
+        return self.queue.pop(0)
+
+    def executed(self, chunk: np.ndarray) -> list[np.ndarray]:
+        """The part of a predicted chunk the policy executes before re-planning."""
+        return list(chunk[: self.n_action_steps or len(chunk)])
+
+    def state(self) -> RunnerState:
+        return RunnerState(tuple(self.history), tuple(self.queue))
+
+    def set_state(self, state: RunnerState) -> None:
+        self.history = list(state.history)
+        self.queue = list(state.queue)
+
+    # ---- sampling --------------------------------------------------------------------
+
+    def predict(self, k: int) -> np.ndarray:
+        """(k, T, A) raw action chunks for the current history, from one batched call."""
+        return self.predict_for([tuple(self.history)] * k)
+
+    @torch.inference_mode()
+    def predict_for(self, histories: list[tuple]) -> np.ndarray:
+        """(len(histories), T, A) raw action chunks, one per history, from one batched call."""
+        batch = {}
+        for key in self.input_keys:
+            per_row = [
+                torch.stack([obs[key][0] for obs in h]) if self.n_obs_steps > 1 else h[-1][key][0]
+                for h in histories
+            ]
+            batch[key] = torch.stack(per_row)
+        batch["task"] = [self.task] * len(histories)
+        self.policy.reset()  # queues filled by a `select_action` elsewhere would override the batch
+        chunk = self.post(self.policy.predict_action_chunk(self.pre(batch)))
+        chunk = self.env_post({ACTION: chunk})[ACTION]
+        return chunk.detach().cpu().float().numpy()
+
+    def sample_chunks(self, k: int, generator: np.random.Generator) -> np.ndarray:
+        """K candidate chunks at the current state; noise is added if the policy is deterministic."""
+        return self.spread(self.predict(k), 0, lambda shape: generator.normal(0.0, 1.0, shape))
+
+
+def _batched(value):
+    if isinstance(value, dict):
+        return {k: _batched(v) for k, v in value.items()}
+    return np.asarray(value)[None]

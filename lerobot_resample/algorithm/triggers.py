@@ -1,0 +1,148 @@
+"""When to branch: the interaction score of METHOD.md §2 and the trigger schedule around it.
+
+    eta_t = engaged(g_t) * exp(-|Δx_t| / v0),   trigger when eta_t > threshold
+
+`Δx_t` is the end-effector displacement since the last step and `g_t` the gripper reading, both
+read from one observation key at configurable indices. Env types with known cues have presets;
+an env with neither a preset nor explicit indices triggers every `every_n_steps` steps instead.
+A cooldown and a per-episode cap keep one episode from producing many near-identical branches.
+"""
+
+import logging
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from lerobot.utils.constants import OBS_STATE
+
+# Where each env type keeps its cues. Meta-World's `observation.state` is hand xyz (metres) and
+# the gripper opening (1 open, ~0.5 around a grasped object, 0 closed); demos move 2-15 mm a step
+# and slow to ~2 mm while closing on the object.
+PRESETS: dict[str, dict] = {
+    "metaworld_state": {
+        "observation_key": OBS_STATE,
+        "ee_indices": [0, 1, 2],
+        "gripper_index": 3,
+        "gripper_engaged_below": 0.9,
+        "v0": 0.005,
+    },
+}
+
+
+@dataclass
+class InteractionConfig:
+    # Observation key (LeRobot spelling) holding the cues; None = the env type's preset.
+    observation_key: str | None = None
+    ee_indices: list[int] | None = None
+    gripper_index: int | None = None
+    # The gripper counts as engaged when its reading is below / above this value.
+    gripper_engaged_below: float | None = None
+    gripper_engaged_above: float | None = None
+    # Speed scale of exp(-|Δx| / v0), in observation units per step.
+    v0: float | None = None
+    threshold: float = 0.5
+    # Steps after a trigger before the next one may fire.
+    cooldown: int = 16
+    max_triggers_per_episode: int = 3
+    # Fallback for envs without cues: trigger every N steps.
+    every_n_steps: int = 20
+    # Ignore the first steps of an episode (the policy's history is still being filled).
+    min_step: int = 2
+
+    def validate(self) -> None:
+        if self.cooldown < 0 or self.max_triggers_per_episode < 1 or self.every_n_steps < 1:
+            raise ValueError(
+                "--trigger.cooldown must be >= 0, --trigger.max_triggers_per_episode and "
+                "--trigger.every_n_steps >= 1."
+            )
+        if self.gripper_engaged_below is not None and self.gripper_engaged_above is not None:
+            raise ValueError(
+                "Set one of --trigger.gripper_engaged_below / --trigger.gripper_engaged_above, not both."
+            )
+
+    def resolved(self, env_type: str) -> "InteractionConfig":
+        """This config with unset cue fields filled from the env type's preset."""
+        preset = PRESETS.get(env_type, {})
+        filled = {k: v for k, v in preset.items() if getattr(self, k) is None}
+        if self.gripper_engaged_below is not None or self.gripper_engaged_above is not None:
+            filled.pop("gripper_engaged_below", None)
+            filled.pop("gripper_engaged_above", None)
+        cfg = replace(self, **filled)
+        if cfg.uses_cues and cfg.v0 is None:
+            raise ValueError("--trigger.v0 (end-effector speed scale) is required with --trigger.ee_indices.")
+        return cfg
+
+    @property
+    def uses_cues(self) -> bool:
+        return (
+            self.ee_indices is not None
+            and self.gripper_index is not None
+            and self.observation_key is not None
+        )
+
+
+def gripper_engaged(gripper: float, below: float | None, above: float | None) -> bool:
+    if below is not None:
+        return gripper < below
+    if above is not None:
+        return gripper > above
+    return True
+
+
+def interaction_score(ee_prev: np.ndarray, ee: np.ndarray, engaged: bool, v0: float) -> float:
+    """eta = engaged * exp(-|Δx| / v0): high when the end-effector is slow and the gripper engaged."""
+    return float(engaged) * math.exp(-float(np.linalg.norm(ee - ee_prev)) / v0)
+
+
+class TriggerSchedule:
+    """Decides, step by step along one episode, where to branch."""
+
+    def __init__(self, cfg: InteractionConfig):
+        self.cfg = cfg
+        self.triggers = 0
+        self.last_trigger: int | None = None
+        self.prev_ee: np.ndarray | None = None
+
+    def score(self, observation: dict) -> float:
+        cfg = self.cfg
+        state = np.asarray(observation[cfg.observation_key]).reshape(-1)
+        ee = state[cfg.ee_indices]
+        prev = ee if self.prev_ee is None else self.prev_ee
+        self.prev_ee = ee
+        engaged = gripper_engaged(
+            state[cfg.gripper_index], cfg.gripper_engaged_below, cfg.gripper_engaged_above
+        )
+        return interaction_score(prev, ee, engaged, cfg.v0)
+
+    def __call__(self, step: int, observation: dict) -> bool:
+        """Whether to branch at `step`, given the observation (LeRobot keys) there."""
+        cfg = self.cfg
+        eta = self.score(observation) if cfg.uses_cues else None
+        if step < cfg.min_step or self.triggers >= cfg.max_triggers_per_episode:
+            return False
+        if self.last_trigger is not None and step - self.last_trigger < max(cfg.cooldown, 1):
+            return False
+        fire = eta > cfg.threshold if eta is not None else step % cfg.every_n_steps == 0
+        if fire:
+            self.triggers += 1
+            self.last_trigger = step
+        return fire
+
+
+def log_trigger_mode(cfg: InteractionConfig, env_type: str) -> None:
+    if cfg.uses_cues:
+        logging.info(
+            "Triggers on %s[%s] (end-effector) and [%d] (gripper): eta = engaged * exp(-|dx|/%g) > %g.",
+            cfg.observation_key,
+            ",".join(map(str, cfg.ee_indices)),
+            cfg.gripper_index,
+            cfg.v0,
+            cfg.threshold,
+        )
+    else:
+        logging.warning(
+            "--env.type=%s has no interaction-cue preset and no --trigger.ee_indices/--trigger.gripper_index: "
+            "branching every %d steps instead (--trigger.every_n_steps).",
+            env_type,
+            cfg.every_n_steps,
+        )

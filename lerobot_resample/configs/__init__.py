@@ -1,0 +1,1 @@
+"""Configs of the commands whose settings the library itself reads (as `lerobot.configs` does)."""

@@ -1,0 +1,203 @@
+"""`augment`'s settings: every flag, checked before any rollout, and the record a resume compares.
+
+`validate()` reads only files' metadata (the dataset's `info.json`, the checkpoints'
+`config.json`) and has no side effects; loading the env, the policy and the critic is a
+separate step (`scripts/augment.py: load_context`). The knobs are those of docs/method.md:
+K, H_e, H, the score, validity, the trigger and the strategy (resample, or the paper's
+baselines naive and random).
+"""
+
+import dataclasses
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.envs.configs import EnvConfig
+
+from ..algorithm.scoring import SCORE_MODES
+from ..algorithm.triggers import InteractionConfig
+from ..branching import get_branching_backend
+from ..datasets import outputs
+from ..datasets.outputs import DatasetRef
+from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
+from ..envs.compatibility import check_critic_fits_env, check_dataset_matches_env, check_policy_fits_env
+from ..utils.paths import PathFlags
+
+STRATEGIES = ("resample", "naive", "random")
+RANDOM_MODES = ("uniform", "gaussian")
+
+
+@dataclass
+class MixOptions:
+    # Fraction of the mix's frames that come from recovery episodes; None: do not mix.
+    ratio: float | None = None
+    repo_id: str = ""
+    root: str | None = None
+
+
+@dataclass
+class AugmentConfig(PathFlags):
+    dataset: DatasetRef = field(default_factory=DatasetRef)
+    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    output: DatasetRef = field(default_factory=lambda: DatasetRef("local/recovery"))
+    strategy: str = "resample"
+    # Source rollouts to run at most (rollout i resets with seed + i).
+    n_episodes: int = 50
+    # Added-frame budget: stop once the kept episodes hold this many frames. Or give it as the
+    # fraction of recovery frames in demos + recovery (`target_ratio`); neither: no budget.
+    max_frames: int | None = None
+    target_ratio: float | None = None
+    num_candidates: int = 8  # K
+    exploratory_steps: int = 8  # H_e
+    horizon: int = 32  # H: exploratory + recovery steps scored per candidate
+    score: str = "affine"
+    # Validity needs task success within the time limit (docs/method.md, "Validity").
+    require_success: bool = True
+    # Candidates continued to the time limit per trigger, best first, until one is valid. The
+    # paper checks only the selected one (Alg. 1); more trade compute for yield.
+    validity_checks: int = 1
+    # Frames of the main rollout before the trigger to prepend to a kept episode.
+    prefix_steps: int = 0
+    # Shortest branch (trigger to success) worth keeping: one triggered just before success holds
+    # a frame or two of "recovery", and a high coverage score would put it first in the mix.
+    min_episode_frames: int = 1
+    random_mode: str = "uniform"
+    # Std of the Gaussian random mode, in action units around the policy's chunk.
+    random_noise_std: float = 0.3
+    trigger: InteractionConfig = field(default_factory=InteractionConfig)
+    # Noise (in action stds) that makes a deterministic policy's K candidates differ.
+    deterministic_noise_std: float = 0.1
+    seed: int = 100_000
+    device: str = "cpu"
+    resume: bool = False
+    overwrite: bool = False
+    mix: MixOptions = field(default_factory=MixOptions)
+    # Filled from --policy.path and --critic.path.
+    policy_path: str | None = None
+    critic_path: str | None = None
+
+    PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path", "critic": "critic_path"}
+    # Fields that say where the result goes or how the run is driven, not what it contains: a
+    # resumed run may change them. Every other field is part of `record()`.
+    RUN_ONLY_FIELDS: ClassVar[tuple[str, ...]] = ("output", "device", "resume", "overwrite", "mix")
+
+    def validate(self) -> LeRobotDatasetMetadata:
+        """Every check that needs no rollout and loads no model; returns the demos' metadata.
+
+        Raises:
+            ValueError: naming the flag to change and how.
+        """
+        self._validate_flags()
+        root = self.dataset.path
+        if not outputs.is_dataset(root):
+            raise ValueError(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
+        meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
+        check_dataset_matches_env(meta, self.env)
+        self._validate_policy()
+        if self.uses_critic:
+            self._validate_critic()
+        if self.strategy != "naive":
+            get_branching_backend(self.env.type)
+        outputs.check_output_root(
+            self.output.path, resume=self.resume, overwrite=self.overwrite, flag="--output.root"
+        )
+        if self.mix.ratio is not None:
+            outputs.check_output_root(
+                self.mix_ref.path, resume=False, overwrite=self.overwrite, flag="--mix.root"
+            )
+        return meta
+
+    def _validate_flags(self) -> None:
+        require_simulator(self.env)
+        if not self.dataset.repo_id:
+            raise ValueError("--dataset.repo_id is required (the demonstrations the recovery data extends).")
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"--strategy must be one of {STRATEGIES}, got {self.strategy!r}.")
+        if self.num_candidates < 1:
+            raise ValueError(f"--num_candidates (K) must be >= 1, got {self.num_candidates}.")
+        if not 1 <= self.exploratory_steps < self.horizon:
+            raise ValueError(
+                f"Need 1 <= --exploratory_steps (H_e) < --horizon (H), got H_e={self.exploratory_steps}, "
+                f"H={self.horizon}: the recovery segment would be empty."
+            )
+        if self.score not in SCORE_MODES:
+            raise ValueError(f"--score must be one of {SCORE_MODES}, got {self.score!r}.")
+        if self.random_mode not in RANDOM_MODES:
+            raise ValueError(f"--random_mode must be one of {RANDOM_MODES}, got {self.random_mode!r}.")
+        if not 1 <= self.validity_checks <= self.num_candidates:
+            raise ValueError(
+                f"--validity_checks must be in [1, --num_candidates={self.num_candidates}], "
+                f"got {self.validity_checks}."
+            )
+        if self.n_episodes < 1:
+            raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
+        if self.max_frames is not None and self.target_ratio is not None:
+            raise ValueError("Give the budget as --max_frames or as --target_ratio, not both.")
+        for flag, ratio in (("--target_ratio", self.target_ratio), ("--mix.ratio", self.mix.ratio)):
+            if ratio is not None and not 0 <= ratio < 1:
+                raise ValueError(f"{flag} is a fraction of frames in [0, 1), got {ratio}.")
+        if self.max_frames is not None and self.max_frames < 1:
+            raise ValueError(f"--max_frames must be >= 1, got {self.max_frames}.")
+        if self.prefix_steps < 0:
+            raise ValueError(f"--prefix_steps must be >= 0, got {self.prefix_steps}.")
+        if self.min_episode_frames < 1:
+            raise ValueError(f"--min_episode_frames must be >= 1, got {self.min_episode_frames}.")
+        self.trigger.validate()
+
+    def _validate_policy(self) -> None:
+        if not self.policy_path or not Path(self.policy_path, "config.json").is_file():
+            raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
+        policy_cfg = PreTrainedConfig.from_pretrained(self.policy_path)
+        check_policy_fits_env(policy_cfg, self.env, self.policy_path)
+        chunk = getattr(policy_cfg, "n_action_steps", None)
+        if self.strategy == "resample" and chunk is not None and self.exploratory_steps > chunk:
+            raise ValueError(
+                f"--exploratory_steps (H_e) = {self.exploratory_steps} exceeds the policy's chunk of "
+                f"{chunk} actions (n_action_steps): lower --exploratory_steps."
+            )
+
+    def _validate_critic(self) -> None:
+        if not self.critic_path or not Path(self.critic_path, "config.json").is_file():
+            raise ValueError(
+                f"--critic.path={self.critic_path} is not a coverage critic checkpoint; --strategy=resample "
+                "needs one (train it with `lerobot-resample train-critic`)."
+            )
+        cfg = PreTrainedConfig.from_pretrained(self.critic_path)
+        if cfg.type != "coverage_critic":
+            raise ValueError(
+                f"--critic.path={self.critic_path} is a {cfg.type!r} policy, not a coverage_critic."
+            )
+        check_critic_fits_env(cfg, self.env, self.critic_path)
+
+    @property
+    def uses_critic(self) -> bool:
+        return bool(self.critic_path) or self.strategy == "resample"
+
+    @property
+    def mix_ref(self) -> DatasetRef:
+        root = self.mix.root or str(self.output.path.parent / f"{self.output.path.name}_mix")
+        return DatasetRef(self.mix.repo_id or f"{self.output.repo_id}_mix", root)
+
+    def frame_budget(self, demo_frames: int) -> int | None:
+        if self.max_frames is not None:
+            return self.max_frames
+        if self.target_ratio is not None:
+            return math.ceil(self.target_ratio / (1 - self.target_ratio) * demo_frames)
+        return None
+
+    def record(self) -> dict:
+        """What decides the result: a rerun with another record cannot continue this one."""
+        record = {}
+        for f in dataclasses.fields(self):
+            if f.name in self.RUN_ONLY_FIELDS:
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, EnvConfig):
+                value = env_record(value)
+            elif dataclasses.is_dataclass(value):
+                value = asdict(value)
+            record[f.name] = value
+        return record

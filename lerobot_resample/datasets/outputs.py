@@ -1,0 +1,94 @@
+"""Output datasets that are complete or absent, and the sidecar files that record provenance.
+
+Every writer builds its dataset in a hidden staging folder next to the output and moves it into
+place only after `finalize()`, so a crash never leaves a half-written dataset at the output path.
+Each command records how a dataset was made in a JSON sidecar under `meta/`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lerobot.utils.constants import HF_LEROBOT_HOME
+
+from ..utils.files import atomic_write
+
+# Sidecars under meta/: how `collect`, `augment` and `mix` made the dataset.
+COLLECT_SIDECAR = "resample_collect.json"
+AUGMENT_SIDECAR = "resample_augment.json"
+MIX_SIDECAR = "resample_mix.json"
+
+
+def resolve_root(repo_id: str, root: str | Path | None) -> Path:
+    return Path(root) if root is not None else HF_LEROBOT_HOME / repo_id
+
+
+@dataclass
+class DatasetRef:
+    """`--<name>.repo_id` / `--<name>.root` of a local LeRobotDataset."""
+
+    repo_id: str = ""
+    # Defaults to $HF_LEROBOT_HOME/<repo_id>.
+    root: str | None = None
+
+    @property
+    def path(self) -> Path:
+        return resolve_root(self.repo_id, self.root)
+
+
+def is_dataset(root: Path) -> bool:
+    return (root / "meta" / "info.json").is_file()
+
+
+def staging_root(root: Path) -> Path:
+    return root.parent / f".{root.name}.partial"
+
+
+def check_output_root(root: Path, *, resume: bool, overwrite: bool, flag: str = "--dataset.root") -> None:
+    """Refuse to touch an existing output unless the user said what to do with it."""
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite exclude each other: pick one.")
+    if not root.exists() or (root.is_dir() and not any(root.iterdir())):
+        return
+    if not is_dataset(root):
+        raise ValueError(f"{flag}={root} exists and is not a LeRobotDataset: choose another folder.")
+    if not (resume or overwrite):
+        raise ValueError(
+            f"{flag}={root} already holds a dataset. Pass --resume=true to add to it or "
+            "--overwrite=true to replace it, or choose another folder."
+        )
+
+
+def prepare_staging(root: Path) -> Path:
+    stage = staging_root(root)
+    if stage.exists():
+        logging.warning("Discarding %s, left by an interrupted run.", stage)
+        shutil.rmtree(stage)
+    stage.parent.mkdir(parents=True, exist_ok=True)
+    return stage
+
+
+def commit_staged(stage: Path, root: Path) -> None:
+    """Move a finalised dataset from its staging folder to `root`, replacing what was there."""
+    old = root.parent / f".{root.name}.old"
+    if old.exists():
+        shutil.rmtree(old)
+    if root.exists():
+        root.rename(old)
+    stage.rename(root)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def write_sidecar(root: Path, name: str, content: dict[str, Any]) -> None:
+    atomic_write(root / "meta" / name, json.dumps(content, indent=2))
+
+
+def read_sidecar(root: Path, name: str) -> dict[str, Any] | None:
+    path = root / "meta" / name
+    return json.loads(path.read_text()) if path.is_file() else None

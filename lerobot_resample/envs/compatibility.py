@@ -1,0 +1,65 @@
+"""Does a dataset, a policy or a critic fit an env? Checked from their configs, before any work.
+
+Each check reads only metadata (the dataset's `info.json`, a checkpoint's `config.json`) and
+raises a `ValueError` that names the flag to change, so a mismatch is refused up front instead
+of failing inside a rollout.
+"""
+
+from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.utils import env_to_policy_features
+from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
+
+from ..datasets.frames import dataset_features_for_env
+
+
+def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
+    """The dataset holds exactly the features the env records (so new episodes can join it)."""
+    expected = dataset_features_for_env(env_cfg)
+    have = {k: v for k, v in meta.features.items() if k not in DEFAULT_FEATURES}
+    diff = []
+    for key in sorted(set(expected) | set(have)):
+        a, b = expected.get(key), have.get(key)
+        if a is None or b is None or a["dtype"] != b["dtype"] or tuple(a["shape"]) != tuple(b["shape"]):
+            diff.append(f"{key}: env {_describe(a)} vs dataset {_describe(b)}")
+    if diff:
+        raise ValueError(
+            f"--dataset.root={meta.root} does not have the features --env.type={env_cfg.type} "
+            f"--env.task={env_cfg.task} records, so recovery episodes could not be mixed with it: "
+            + "; ".join(diff)
+            + ". Use the env the demonstrations came from."
+        )
+
+
+def _describe(feature) -> str:
+    return "missing" if feature is None else f"{feature['dtype']}{list(feature['shape'])}"
+
+
+def check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
+    """The env gives every input the policy reads."""
+    env_keys = set(env_to_policy_features(env_cfg))
+    missing = sorted(k for k in policy_cfg.input_features if k not in env_keys)
+    if missing:
+        raise ValueError(
+            f"--policy.path={path} expects {missing}, which --env.type={env_cfg.type} does not give "
+            f"(it gives {sorted(env_keys)}): use a policy trained on this env's observations."
+        )
+
+
+def check_critic_fits_env(critic_cfg, env_cfg: EnvConfig, path: str) -> None:
+    """The critic scores actions of the env's size, from observations the env gives."""
+    env_action = env_cfg.features[ACTION].shape[0] if ACTION in env_cfg.features else None
+    critic_action = critic_cfg.action_feature.shape[0]
+    if env_action is not None and critic_action != env_action:
+        raise ValueError(
+            f"--critic.path={path} scores {critic_action}-d actions, --env.type={env_cfg.type} "
+            f"acts in {env_action}: train the critic on this env's demonstrations."
+        )
+    env_keys = set(env_to_policy_features(env_cfg))
+    missing = sorted(
+        k for k in critic_cfg.input_features if k not in env_keys and k.startswith("observation.")
+    )
+    if missing:
+        raise ValueError(
+            f"--critic.path={path} reads {missing}, which --env.type={env_cfg.type} does not give."
+        )

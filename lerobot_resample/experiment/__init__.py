@@ -1,0 +1,1 @@
+"""The paper's ablation as cached stages: config, plan, stage runner, evaluation, report and plots."""

@@ -1,0 +1,167 @@
+"""The experiment's settings: tasks, seeds, conditions and every stage's size, from a YAML file.
+
+The conditions are the paper's ablation (Table III): the base policy, a demos-only `refine`
+control with the same fine-tuning steps, and the three strategies at one added-frame budget;
+plus RESample variants (`resample_<name>`) and points of a ratio sweep (`resample@<share>`).
+"""
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .evaluation import EVAL_SEED
+
+STRATEGIES = ("naive", "random", "resample")
+CONDITIONS = ("base", "refine", *STRATEGIES)
+
+SMALL_DIFFUSION = [
+    "--policy.type=diffusion",
+    "--policy.down_dims=[64,128,256]",
+    "--policy.horizon=16",
+    "--policy.n_action_steps=8",
+    "--policy.noise_scheduler_type=DDIM",
+    "--policy.num_inference_steps=10",
+]
+
+
+@dataclass
+class Variant:
+    """A RESample setting tried beside the main one: condition `resample_<name>`, fine-tuned at the
+    main conditions' frame budget, to see which of the method's knobs (K, H_e, alpha, trigger, ...)
+    moves success."""
+
+    # Extra `augment` flags, after `augment_args` (a repeated flag: the last one counts).
+    augment_args: list[str] = field(default_factory=list)
+    # Extra `train-critic` flags, after `critic_args`; any gives the variant its own critic.
+    critic_args: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ExperimentConfig:
+    name: str = "metaworld_quick"
+    # Stage outputs live here, shared by experiments: one that asks for a stage another already ran
+    # with the same settings reuses it. Results are <name>.json / <name>.md, plots plots/<name>/.
+    output_dir: str = "outputs/experiments"
+    # Where <name>.json, <name>.md and plots/<name>/ go; defaults to output_dir. Point it into the
+    # repository (docs/results) to regenerate the committed figures.
+    report_dir: str | None = None
+    env_type: str = "metaworld_state"
+    tasks: list[str] = field(default_factory=lambda: ["pick-place-v3"])
+    seeds: list[int] = field(default_factory=lambda: [0])
+    conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
+    episode_length: int = 500
+    demos: int = 50
+    demo_noise_std: float = 0.1
+    # Base policy: `lerobot-train` flags for its type and size, and its training length.
+    base_policy: list[str] = field(default_factory=lambda: list(SMALL_DIFFUSION))
+    base_steps: int = 3000
+    batch_size: int = 32
+    critic_steps: int = 10000
+    # Demo episodes the critic report holds out (the critic trains on the rest).
+    critic_holdout_episodes: int = 5
+    critic_args: list[str] = field(default_factory=lambda: ["--critic.optimizer_lr=1e-3", "--batch_size=256"])
+    # Source rollouts per strategy, and extra `augment` flags (K, H_e, trigger, ...) for all strategies.
+    augment_episodes: int = 30
+    augment_args: list[str] = field(default_factory=list)
+    # Frames each strategy's `augment` may collect, as a recovery share (`--target_ratio`); the
+    # mixes take subsets. One value for all experiments lets them share the augment stages.
+    augment_budget: float = 0.4
+    # Recovery share of the fine-tuning data, the same for every strategy.
+    ratio: float = 0.2
+    # Extra RESample mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one),
+    # from the recovery data of `ratio_sweep_from`: `resample`, or a variant with more source
+    # rollouts when the main run has too few frames for the larger shares.
+    ratio_sweep: list[float] = field(default_factory=list)
+    ratio_sweep_from: str = "resample"
+    # RESample variants by name (lower-case letters, digits, `_`), each its own condition.
+    variants: dict[str, Variant] = field(default_factory=dict)
+    finetune_steps: int = 1000
+    eval_episodes: int = 50
+    eval_seed: int = EVAL_SEED
+    # A second critic trained on the RESample mix, for the before/after coverage map.
+    critic_after: bool = True
+
+    @property
+    def root(self) -> Path:
+        return Path(self.output_dir)
+
+    @property
+    def report_root(self) -> Path:
+        return Path(self.report_dir or self.output_dir)
+
+    def validate(self) -> None:
+        unknown = [c for c in self.conditions if c not in CONDITIONS]
+        if unknown or "base" not in self.conditions:
+            raise ValueError(
+                f"--conditions must include 'base' and be among {list(CONDITIONS)}, got {self.conditions}."
+            )
+        bad = [n for n in self.variants if not re.fullmatch(r"[a-z0-9_]+", n)]
+        if bad:
+            raise ValueError(
+                f"--variants names must be lower-case letters, digits and '_' (they name "
+                f"directories and repo ids), got {bad}."
+            )
+        if self.variants and "resample" not in self.conditions:
+            raise ValueError("--variants are RESample variants: add 'resample' to --conditions.")
+        if self.ratio_sweep_from not in ("resample", *self.variant_conditions):
+            raise ValueError(
+                f"--ratio_sweep_from must be 'resample' or a variant's condition "
+                f"{self.variant_conditions}, got {self.ratio_sweep_from!r}."
+            )
+        if not self.tasks or not self.seeds:
+            raise ValueError("--tasks and --seeds need at least one entry each.")
+        if self.env_type == "metaworld_state":
+            from ..envs.metaworld_state import validate_metaworld_task
+
+            for task in self.tasks:
+                validate_metaworld_task(task, flag="--tasks")
+        for flag, ratio in [("--ratio", self.ratio), *(("--ratio_sweep", r) for r in self.ratio_sweep)]:
+            if not 0 < ratio <= self.augment_budget < 1:
+                raise ValueError(
+                    f"{flag} values are recovery frame shares in (0, --augment_budget="
+                    f"{self.augment_budget}] (and the budget below 1), got {ratio}."
+                )
+        for flag in (
+            "demos",
+            "base_steps",
+            "critic_steps",
+            "augment_episodes",
+            "finetune_steps",
+            "eval_episodes",
+        ):
+            if getattr(self, flag) < 1:
+                raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
+        if self.eval_seed < 1_000_000:
+            raise ValueError(
+                f"--eval_seed={self.eval_seed} overlaps the demo (0, ...) or augment (100000 + ...) "
+                "seeds: use 1000000 or more."
+            )
+
+    @property
+    def strategies(self) -> list[str]:
+        return [s for s in STRATEGIES if s in self.conditions]
+
+    def variant(self, condition: str) -> Variant | None:
+        """The variant a condition name stands for (None for the main strategies)."""
+        if condition.startswith("resample_"):
+            return self.variants[condition.removeprefix("resample_")]
+        return None
+
+    @property
+    def variant_conditions(self) -> list[str]:
+        return [variant_condition(name) for name in self.variants]
+
+
+def ratio_condition(ratio: float) -> str:
+    return f"resample@{ratio:g}"
+
+
+def variant_condition(name: str) -> str:
+    return f"resample_{name}"
+
+
+def condition_names(cfg) -> list[str]:
+    names = list(cfg.conditions)
+    if "resample" in cfg.conditions:
+        names += [ratio_condition(r) for r in cfg.ratio_sweep] + cfg.variant_conditions
+    return names

@@ -1,0 +1,248 @@
+"""Where an experiment's stages put their outputs, and each stage as one command line.
+
+Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `augment`, `mix`,
+`eval`), so a stage can be rerun by hand from its log's first line.
+"""
+
+from pathlib import Path
+
+from ..utils.paths import LAST_CHECKPOINT
+from .config import ExperimentConfig
+from .stages import Stage
+
+
+class Plan:
+    """Paths and stage definitions of one experiment; every stage is one command line."""
+
+    def __init__(self, cfg: ExperimentConfig):
+        self.cfg = cfg
+        self.root = cfg.root.resolve()
+
+    def env_flags(self, task: str) -> list[str]:
+        return [
+            f"--env.type={self.cfg.env_type}",
+            f"--env.task={task}",
+            f"--env.episode_length={self.cfg.episode_length}",
+        ]
+
+    @staticmethod
+    def repo(task: str, what: str) -> str:
+        return f"local/{task.replace('-', '_')}_{what}"
+
+    def demos(self, task: str) -> Path:
+        return self.root / task / "demos"
+
+    def run_dir(self, task: str, seed: int) -> Path:
+        return self.root / task / f"seed{seed}"
+
+    def checkpoint(self, task: str, seed: int, condition: str) -> Path:
+        name = "base" if condition == "base" else f"finetune_{condition}"
+        return self.run_dir(task, seed) / name / LAST_CHECKPOINT
+
+    def eval_dir(self, task: str, seed: int, condition: str) -> Path:
+        return self.run_dir(task, seed) / "eval" / condition
+
+    def recovery(self, task: str, seed: int, strategy: str) -> Path:
+        return self.run_dir(task, seed) / f"recovery_{strategy}"
+
+    def mix(self, task: str, seed: int, condition: str) -> Path:
+        return self.run_dir(task, seed) / f"mix_{condition}"
+
+    def critic(self, task: str, seed: int, after: bool = False, condition: str = "resample") -> Path:
+        """The critic `condition` branches with: the demo critic, unless the variant has its own."""
+        if after:
+            return self.run_dir(task, seed) / "critic_after"
+        variant = self.cfg.variant(condition)
+        own = variant is not None and variant.critic_args
+        return self.run_dir(task, seed) / (f"critic_{condition}" if own else "critic")
+
+    # ---- stages ------------------------------------------------------------------------
+
+    def collect_stage(self, task: str) -> Stage:
+        cfg = self.cfg
+        return Stage(
+            f"{task}/demos",
+            [
+                "lerobot-resample",
+                "collect",
+                *self.env_flags(task),
+                f"--dataset.repo_id={self.repo(task, 'demos')}",
+                f"--dataset.root={self.demos(task)}",
+                f"--dataset.num_episodes={cfg.demos}",
+                f"--noise_std={cfg.demo_noise_std}",
+                "--seed=0",
+                "--resume=true",
+            ],
+            [self.demos(task)],
+            resumable=True,
+        )
+
+    def train_stage(
+        self,
+        name: str,
+        out: Path,
+        dataset_repo: str,
+        dataset_root: Path,
+        policy: list[str],
+        steps: int,
+        seed: int,
+        inputs: list[str],
+    ) -> Stage:
+        return Stage(
+            name,
+            [
+                "lerobot-train",
+                f"--dataset.repo_id={dataset_repo}",
+                f"--dataset.root={dataset_root}",
+                *policy,
+                "--policy.device=cpu",
+                "--policy.push_to_hub=false",
+                f"--batch_size={self.cfg.batch_size}",
+                f"--steps={steps}",
+                f"--save_freq={steps}",
+                f"--log_freq={max(1, steps // 10)}",
+                f"--seed={seed}",
+                "--num_workers=0",
+                "--wandb.enable=false",
+                "--env_eval_freq=0",
+                f"--output_dir={out}",
+            ],
+            [out],
+            inputs,
+        )
+
+    def base_stage(self, task: str, seed: int) -> Stage:
+        out = self.run_dir(task, seed) / "base"
+        return self.train_stage(
+            f"{task}/seed{seed}/base",
+            out,
+            self.repo(task, "demos"),
+            self.demos(task),
+            self.cfg.base_policy,
+            self.cfg.base_steps,
+            seed,
+            [f"{task}/demos"],
+        )
+
+    def eval_stage(self, task: str, seed: int, condition: str, training_stage: str) -> Stage:
+        out = self.eval_dir(task, seed, condition)
+        return Stage(
+            f"{task}/seed{seed}/eval_{condition}",
+            [
+                "lerobot-resample",
+                "eval",
+                f"--policy.path={self.checkpoint(task, seed, condition)}",
+                *self.env_flags(task),
+                f"--n_episodes={self.cfg.eval_episodes}",
+                f"--seed={self.cfg.eval_seed}",
+                f"--output_dir={out}",
+            ],
+            [out],
+            [training_stage],
+        )
+
+    def critic_stage(self, task: str, seed: int, after: bool = False, condition: str = "resample") -> Stage:
+        out = self.critic(task, seed, after, condition)
+        variant = self.cfg.variant(condition)
+        base = self.checkpoint(task, seed, "base")
+        if after:
+            data_repo, data_root = self.repo(task, "mix_resample"), self.mix(task, seed, "resample")
+            inputs = [f"{task}/seed{seed}/base", f"{task}/seed{seed}/mix_resample"]
+        else:
+            data_repo, data_root = self.repo(task, "demos"), self.demos(task)
+            inputs = [f"{task}/seed{seed}/base"]
+        return Stage(
+            f"{task}/seed{seed}/{out.name}",
+            [
+                "lerobot-resample",
+                "train-critic",
+                f"--dataset.repo_id={data_repo}",
+                f"--dataset.root={data_root}",
+                f"--policy.path={base}",
+                f"--output_dir={out}",
+                f"--steps={self.cfg.critic_steps}",
+                f"--seed={1000 + seed}",
+                f"--holdout_episodes={self.cfg.critic_holdout_episodes}",
+                f"--log_freq={max(1, self.cfg.critic_steps // 10)}",
+                f"--cache_dir={self.run_dir(task, seed) / 'cache'}",
+                *self.cfg.critic_args,
+                *(variant.critic_args if variant is not None and not after else []),
+            ],
+            [out],
+            inputs,
+        )
+
+    def augment_stage(self, task: str, seed: int, condition: str) -> Stage:
+        """`condition` is a strategy or a RESample variant (`resample_<name>`)."""
+        cfg = self.cfg
+        variant = cfg.variant(condition)
+        strategy = "resample" if variant is not None else condition
+        out = self.recovery(task, seed, condition)
+        critic = self.critic(task, seed, condition=condition)
+        inputs = [f"{task}/demos", f"{task}/seed{seed}/base"]
+        critic_flags = []
+        if strategy != "naive":
+            critic_flags = [f"--critic.path={critic / LAST_CHECKPOINT}"]
+            inputs.append(f"{task}/seed{seed}/{critic.name}")
+        return Stage(
+            f"{task}/seed{seed}/augment_{condition}",
+            [
+                "lerobot-resample",
+                "augment",
+                f"--dataset.repo_id={self.repo(task, 'demos')}",
+                f"--dataset.root={self.demos(task)}",
+                f"--policy.path={self.checkpoint(task, seed, 'base')}",
+                *critic_flags,
+                *self.env_flags(task),
+                f"--output.repo_id={self.repo(task, 'recovery_' + condition)}",
+                f"--output.root={out}",
+                f"--strategy={strategy}",
+                f"--n_episodes={cfg.augment_episodes}",
+                f"--target_ratio={cfg.augment_budget}",
+                f"--seed={100_000 + 10_000 * seed}",
+                "--resume=true",
+                *cfg.augment_args,
+                *(variant.augment_args if variant is not None else []),
+            ],
+            [out],
+            inputs,
+            resumable=True,
+        )
+
+    def mix_stage(self, task: str, seed: int, condition: str, strategy: str, ratio: float) -> Stage:
+        out = self.mix(task, seed, condition)
+        return Stage(
+            f"{task}/seed{seed}/mix_{condition}",
+            [
+                "lerobot-resample",
+                "mix",
+                f"--demos.repo_id={self.repo(task, 'demos')}",
+                f"--demos.root={self.demos(task)}",
+                f"--recovery.repo_id={self.repo(task, 'recovery_' + strategy)}",
+                f"--recovery.root={self.recovery(task, seed, strategy)}",
+                f"--output.repo_id={self.repo(task, 'mix_' + condition)}",
+                f"--output.root={out}",
+                f"--ratio={ratio:.6f}",
+            ],
+            [out],
+            [f"{task}/seed{seed}/augment_{strategy}"],
+        )
+
+    def finetune_stage(self, task: str, seed: int, condition: str) -> Stage:
+        """From the base checkpoint, same steps for every condition; `refine` trains on the demos."""
+        if condition == "refine":
+            repo, root, data_stage = self.repo(task, "demos"), self.demos(task), f"{task}/demos"
+        else:
+            repo, root = self.repo(task, "mix_" + condition), self.mix(task, seed, condition)
+            data_stage = f"{task}/seed{seed}/mix_{condition}"
+        out = self.run_dir(task, seed) / f"finetune_{condition}"
+        return self.train_stage(
+            f"{task}/seed{seed}/finetune_{condition}",
+            out,
+            repo,
+            root,
+            [f"--policy.path={self.checkpoint(task, seed, 'base')}"],
+            self.cfg.finetune_steps,
+            seed,
+            [f"{task}/seed{seed}/base", data_stage],
+        )

@@ -1,0 +1,311 @@
+"""Results of an experiment: success with Wilson intervals, MMD, stage cost; JSON and markdown.
+
+Both measures standardise every dimension by its spread over demos and base-policy rollouts
+pooled: by the demos alone, a dimension the demos barely move (the object's orientation while it
+is carried upright) turns a knocked-over object into hundreds of stds and drowns the rest.
+
+How far the recovery data reaches off the demonstrations: `recovery_demo_distance`, the median
+distance of a mix's recovery frames to the nearest demo frame (observation only), beside two
+references per run: demo frames to the nearest frame of *another* demo, and the base policy's
+rollouts to the nearest demo frame.
+
+MMD (the paper's eq. 1, which it never reports) is measured two ways, on standardised
+(state, environment state, action) samples under one RBF kernel per run (median heuristic on
+demos vs base-policy rollouts, so values within a run compare):
+- `mmd_policy`: demos vs the condition's own evaluation rollouts (does the policy stay nearer
+  the demonstrated distribution?);
+- `mmd_data`: the condition's training data vs the base policy's rollouts (does the augmented
+  data cover what the policy actually visits better than the demos alone? the paper's argument).
+"""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from lerobot.datasets import LeRobotDataset
+
+from ..datasets.frames import read_frame_columns
+from ..utils.files import atomic_write
+from .config import condition_names
+from .evaluation import INFO, load_rollouts
+from .stats import median_bandwidth, mmd2_unbiased, nearest_distances, subsample, wilson_interval
+
+MMD_SAMPLES = 1500
+
+
+def _dataset_frames(repo_id: str, root: Path, keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, keys concatenated; their episode indices)."""
+    columns = read_frame_columns(LeRobotDataset(repo_id, root=root), keys)
+    return np.concatenate([columns[k].reshape(len(columns[k]), -1) for k in keys], axis=1), columns[
+        "episode_index"
+    ]
+
+
+def _dataset_samples(repo_id: str, root: Path, keys: list[str]) -> np.ndarray:
+    return _dataset_frames(repo_id, root, keys)[0]
+
+
+def _rollout_samples(eval_dir: Path, keys: list[str]) -> np.ndarray:
+    rollouts = load_rollouts(eval_dir)
+    return np.concatenate([rollouts[k].reshape(len(rollouts[k]), -1) for k in keys], axis=1)
+
+
+def _pooled_scale(demos: np.ndarray, base_rollouts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    both = np.concatenate([demos, base_rollouts])
+    return both.mean(0), both.std(0) + 1e-6
+
+
+class MMDProbe:
+    """MMD² against one run's demos, standardised over demos and base rollouts, one bandwidth for the run."""
+
+    def __init__(self, demos: np.ndarray, base_rollouts: np.ndarray, seed: int = 0):
+        self.mean, self.std = _pooled_scale(demos, base_rollouts)
+        self.rng = np.random.default_rng(seed)
+        self.demos = self._prep(demos)
+        self.base = self._prep(base_rollouts)
+        self.bandwidth = median_bandwidth(self.demos, self.base)
+
+    def _prep(self, x: np.ndarray) -> np.ndarray:
+        return subsample((x - self.mean) / self.std, MMD_SAMPLES, self.rng)
+
+    def to_demos(self, x: np.ndarray) -> float:
+        return mmd2_unbiased(self.demos, self._prep(x), self.bandwidth)
+
+    def to_base_rollouts(self, x: np.ndarray) -> float:
+        return mmd2_unbiased(self._prep(x), self.base, self.bandwidth)
+
+
+class DemoDistance:
+    """Distance to the nearest demo frame, standardised like `MMDProbe`; medians, as a few far
+    frames would dominate a mean."""
+
+    def __init__(self, demos: np.ndarray, episodes: np.ndarray, base_rollouts: np.ndarray):
+        self.mean, self.std = _pooled_scale(demos, base_rollouts)
+        self.demos, self.episodes = (demos - self.mean) / self.std, episodes
+
+    def of(self, x: np.ndarray) -> float:
+        return float(np.median(nearest_distances((x - self.mean) / self.std, self.demos)))
+
+    def demos_to_other_demos(self) -> float:
+        return float(
+            np.median(nearest_distances(self.demos, self.demos, exclude=(self.episodes, self.episodes)))
+        )
+
+
+def _mix_recovery_frames(
+    plan, task: str, seed: int, condition: str, keys: list[str], sidecar: dict
+) -> np.ndarray:
+    frames, episodes = _dataset_frames(
+        plan.repo(task, "mix_" + condition), plan.mix(task, seed, condition), keys
+    )
+    return frames[np.isin(episodes, [e["mix_episode"] for e in sidecar["recovery_episodes"]])]
+
+
+def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
+    prefix = f"{task}/seed{seed}"
+    keys = None
+    out = {"task": task, "seed": seed, "conditions": {}, "stages": {}}
+    for marker_path in sorted(runner.markers.glob(f"{prefix.replace('/', '__')}__*.json")):
+        marker = json.loads(marker_path.read_text())
+        out["stages"][marker["name"].split("/")[-1]] = {
+            "seconds": marker["seconds"],
+            "max_rss_mb": marker["max_rss_mb"],
+        }
+    demos_marker = runner.marker(f"{task}/demos")
+    if demos_marker:
+        out["stages"]["demos"] = {
+            "seconds": demos_marker["seconds"],
+            "max_rss_mb": demos_marker["max_rss_mb"],
+        }
+    base_eval = plan.eval_dir(task, seed, "base")
+    probe = None
+    if (base_eval / INFO).is_file():
+        keys = [k for k in load_rollouts(base_eval) if k != "episode_index"]
+        demos = _dataset_samples(plan.repo(task, "demos"), plan.demos(task), keys)
+        probe = MMDProbe(demos, _rollout_samples(base_eval, keys))
+        obs_keys = [k for k in keys if k.startswith("observation.")]
+        base_obs = _rollout_samples(base_eval, obs_keys)
+        distance = DemoDistance(
+            *_dataset_frames(plan.repo(task, "demos"), plan.demos(task), obs_keys), base_obs
+        )
+        out["demo_distance"] = {
+            "demos_to_other_demos": distance.demos_to_other_demos(),
+            "base_rollouts": distance.of(base_obs),
+        }
+    for condition in condition_names(cfg):
+        eval_dir = plan.eval_dir(task, seed, condition)
+        if not (eval_dir / INFO).is_file():
+            continue
+        info = json.loads((eval_dir / INFO).read_text())
+        agg = info["aggregated"]
+        entry = {
+            "successes": agg["successes"],
+            "n_episodes": agg["n_episodes"],
+            "success": agg["successes"] / agg["n_episodes"],
+            "wilson_95": agg["wilson_95"],
+            "recovery_frames": 0,
+            "recovery_share": 0.0,
+        }
+        mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
+        if mix_sidecar.is_file():
+            mix_info = json.loads(mix_sidecar.read_text())
+            entry["recovery_frames"] = mix_info["summary"]["recovery_frames"]
+            entry["recovery_share"] = mix_info["summary"]["achieved_ratio"]
+            if probe is not None:
+                entry["recovery_demo_distance"] = distance.of(
+                    _mix_recovery_frames(plan, task, seed, condition, obs_keys, mix_info)
+                )
+        if probe is not None:
+            entry["mmd_policy"] = probe.to_demos(_rollout_samples(eval_dir, keys))
+            if mix_sidecar.is_file():
+                mix_data = _dataset_samples(
+                    plan.repo(task, "mix_" + condition), plan.mix(task, seed, condition), keys
+                )
+                entry["mmd_data"] = probe.to_base_rollouts(mix_data)
+            else:
+                entry["mmd_data"] = probe.to_base_rollouts(demos)
+        out["conditions"][condition] = entry
+    return out
+
+
+def pooled(runs: list[dict], condition: str) -> dict | None:
+    """Successes summed over training seeds, with the Wilson interval of the pooled rate."""
+    entries = [r["conditions"][condition] for r in runs if condition in r["conditions"]]
+    if not entries:
+        return None
+    k, n = sum(e["successes"] for e in entries), sum(e["n_episodes"] for e in entries)
+    lo, hi = wilson_interval(k, n)
+    return {
+        "successes": k,
+        "n_episodes": n,
+        "success": k / n,
+        "wilson_95": [lo, hi],
+        "seeds": len(entries),
+        "per_seed": [e["success"] for e in entries],
+    }
+
+
+def claims(table: dict, variants: list[str] = ()) -> dict:
+    """The ablation's claims, and each variant against the main RESample setting, on pooled point
+    estimates; `separated`: the 95 % intervals do not overlap."""
+
+    def compare(a, b):
+        if a not in table or b not in table:
+            return None
+        x, y = table[a], table[b]
+        return {
+            "holds": x["success"] > y["success"],
+            "separated": x["wilson_95"][0] > y["wilson_95"][1],
+            "difference": x["success"] - y["success"],
+        }
+
+    return {
+        f"{a} > {b}": compare(a, b)
+        for a, b in [
+            ("resample", "random"),
+            ("resample", "naive"),
+            ("resample", "refine"),
+            ("naive", "refine"),
+            ("random", "refine"),
+            ("refine", "base"),
+            *((v, "resample") for v in variants),
+        ]
+    }
+
+
+def markdown(cfg, results: dict) -> str:
+    names = condition_names(cfg)
+    tasks = list(results["tasks"])
+    lines = [
+        f"# {cfg.name}",
+        "",
+        f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed "
+        f"(seeds {cfg.seeds}, pooled). Every strategy's mix holds the same number of recovery frames: "
+        f"the fewest any strategy kept, at most {cfg.ratio:.0%} of the fine-tuning frames "
+        f"(the share reached is in the runs' JSON).",
+        "",
+        "| condition | " + " | ".join(tasks) + " |",
+        "|---|" + "---|" * len(tasks),
+    ]
+    for name in names:
+        cells = []
+        for task in tasks:
+            p = results["tasks"][task]["pooled"].get(name)
+            cells.append(
+                "n/a"
+                if p is None
+                else f"{100 * p['success']:.0f} [{100 * p['wilson_95'][0]:.0f}, {100 * p['wilson_95'][1]:.0f}]"
+            )
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Per run: recovery frames in the mix, their median distance to the nearest demo frame "
+        "(`to demos`, observation only), MMD² demos vs the policy's rollouts (`mmd_policy`), "
+        "training data vs base rollouts (`mmd_data`).",
+        "",
+        "| task | seed | condition | success | recovery frames | to demos | mmd_policy | mmd_data |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for run in results["runs"]:
+        for name, e in run["conditions"].items():
+            lines.append(
+                f"| {run['task']} | {run['seed']} | {name} | {e['successes']}/{e['n_episodes']} | "
+                f"{e['recovery_frames']} | {_fmt(e.get('recovery_demo_distance'), 2)} | "
+                f"{_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |"
+            )
+    for run in results["runs"]:
+        if "demo_distance" in run:
+            d = run["demo_distance"]
+            lines.append(
+                f"\n{run['task']} seed {run['seed']}, references for `to demos`: demo frames to another demo "
+                f"{d['demos_to_other_demos']:.2f}, base-policy rollouts {d['base_rollouts']:.2f}."
+            )
+    lines += ["", "Claims (pooled point estimates; *separated* = 95 % intervals do not overlap):", ""]
+    for task in tasks:
+        for claim, verdict in results["tasks"][task]["claims"].items():
+            if verdict is not None:
+                lines.append(
+                    f"- {task}: {claim}: {'yes' if verdict['holds'] else 'no'} "
+                    f"({100 * verdict['difference']:+.0f} points{', separated' if verdict['separated'] else ''})"
+                )
+    lines += ["", "Stage cost (wall s / peak MiB):", ""]
+    for run in results["runs"]:
+        cost = ", ".join(
+            f"{k} {v['seconds']:.0f}/{v['max_rss_mb']:.0f}" for k, v in sorted(run["stages"].items())
+        )
+        lines.append(f"- {run['task']} seed {run['seed']}: {cost}")
+    if results["failures"]:
+        lines += ["", "Failed stages:", ""] + [
+            f"- {name}: {msg.splitlines()[0]}" for name, msg in results["failures"].items()
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(x, digits: int = 4) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
+    runs = [run_results(cfg, plan, runner, task, seed) for task in cfg.tasks for seed in cfg.seeds]
+    tasks = {}
+    for task in cfg.tasks:
+        task_runs = [r for r in runs if r["task"] == task]
+        table = {name: p for name in condition_names(cfg) if (p := pooled(task_runs, name)) is not None}
+        base = table.get("base")
+        tasks[task] = {
+            "pooled": table,
+            "claims": claims(table, cfg.variant_conditions),
+            "base_in_band": None if base is None else 0.2 <= base["success"] <= 0.8,
+        }
+    results = {
+        "name": cfg.name,
+        "config": json.loads((cfg.report_root / f"{cfg.name}.config.json").read_text()),
+        "tasks": tasks,
+        "runs": runs,
+        "failures": failures,
+        "wall_s_this_invocation": seconds,
+    }
+    atomic_write(cfg.report_root / f"{cfg.name}.json", json.dumps(results, indent=2))
+    atomic_write(cfg.report_root / f"{cfg.name}.md", markdown(cfg, results))
+    return results

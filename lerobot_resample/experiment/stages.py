@@ -1,0 +1,132 @@
+"""Cached, resumable experiment stages: each one a real CLI call in its own process.
+
+A stage's key hashes its command line and the keys of the stages it reads from, so changing a
+setting upstream reruns everything downstream and nothing else. A finished stage leaves a marker
+`stages/<name>.json` (key, command, wall time, peak memory), written only after the command
+exits 0: a stage interrupted mid-way has no marker and is run again, from scratch or, for a
+command that continues its own partial output (`collect`, `augment` with `--resume`), from
+where it stopped.
+"""
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..utils.files import atomic_write
+
+
+class StageFailed(RuntimeError):
+    pass
+
+
+@dataclass
+class Stage:
+    name: str  # unique, path-like: "pick-place-v3/seed0/base"
+    argv: list[str]  # console script and flags, e.g. ["lerobot-train", "--steps=3000", ...]
+    outputs: list[Path]  # what the command writes; removed before a fresh (non-resumable) run
+    inputs: list[str] = field(default_factory=list)  # stages whose results this one reads
+    resumable: bool = False
+
+
+def bin_dir() -> Path:
+    """Console scripts of the running interpreter's environment (the project's .venv)."""
+    return Path(sys.executable).parent
+
+
+class StageRunner:
+    def __init__(self, root: Path):
+        self.root = root
+        self.markers = root / "stages"
+        self.logs = root / "logs"
+        self.markers.mkdir(parents=True, exist_ok=True)
+        self.logs.mkdir(parents=True, exist_ok=True)
+
+    def _marker_path(self, name: str) -> Path:
+        return self.markers / f"{name.replace('/', '__')}.json"
+
+    def marker(self, name: str) -> dict | None:
+        path = self._marker_path(name)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def key(self, stage: Stage) -> str:
+        upstream = []
+        for name in stage.inputs:
+            marker = self.marker(name)
+            if marker is None:
+                raise StageFailed(f"stage {stage.name} needs {name}, which has not finished")
+            upstream.append(marker["key"])
+        blob = json.dumps({"argv": stage.argv, "inputs": upstream}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def is_current(self, stage: Stage) -> bool:
+        marker = self.marker(stage.name)
+        return (
+            marker is not None
+            and marker["key"] == self.key(stage)
+            and all(Path(p).exists() for p in stage.outputs)
+        )
+
+    def run(self, stage: Stage) -> dict:
+        """Run `stage` unless its outputs are current; returns its marker."""
+        key = self.key(stage)
+        if self.is_current(stage):
+            logging.info("stage %s: up to date, skipped", stage.name)
+            return self.marker(stage.name)
+        self._marker_path(stage.name).unlink(missing_ok=True)
+        started = self._marker_path(stage.name).with_suffix(".started")
+        if not (stage.resumable and started.is_file() and started.read_text() == key):
+            for path in stage.outputs:
+                _remove(Path(path))
+        started.write_text(key)
+        log = self.logs / f"{stage.name.replace('/', '__')}.log"
+        logging.info("stage %s: running (log: %s)", stage.name, log)
+        seconds, max_rss_mb, code = _run_measured([str(bin_dir() / stage.argv[0]), *stage.argv[1:]], log)
+        if code != 0:
+            tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
+            raise StageFailed(f"stage {stage.name} failed (exit {code}); last lines of {log}:\n{tail}")
+        marker = {
+            "name": stage.name,
+            "key": key,
+            "argv": stage.argv,
+            "seconds": seconds,
+            "max_rss_mb": max_rss_mb,
+            "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
+        atomic_write(self._marker_path(stage.name), json.dumps(marker, indent=2))
+        started.unlink(missing_ok=True)
+        logging.info("stage %s: done in %.0f s, peak memory %.0f MiB", stage.name, seconds, max_rss_mb)
+        return marker
+
+
+def _run_measured(argv: list[str], log: Path) -> tuple[float, float, int]:
+    """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code."""
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    start = time.perf_counter()
+    with open(log, "w") as out:
+        out.write(" ".join(argv) + "\n\n")
+        out.flush()
+        proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env)
+        try:
+            _, status, usage = os.wait4(proc.pid, 0)
+        except BaseException:
+            proc.kill()
+            raise
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    return time.perf_counter() - start, usage.ru_maxrss / 1024, proc.returncode
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+    for hidden in (path.parent / f".{path.name}.partial", path.parent / f".{path.name}.work"):
+        if hidden.exists():
+            shutil.rmtree(hidden)

@@ -1,0 +1,62 @@
+"""Pure statistics for the experiment: success intervals and the paper's MMD objective (eq. 1)."""
+
+import math
+
+import numpy as np
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval for a success rate (stays inside [0, 1] at 0 % and 100 %)."""
+    if n <= 0:
+        raise ValueError(f"need at least one episode, got n={n}")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def subsample(x: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    return x if len(x) <= n else x[rng.choice(len(x), n, replace=False)]
+
+
+def median_bandwidth(x: np.ndarray, y: np.ndarray) -> float:
+    """Median pairwise distance of the pooled samples (the usual heuristic for an RBF kernel)."""
+    z = np.concatenate([x, y])
+    d = np.sqrt(np.maximum(_sq_dists(z, z), 0.0))
+    return float(np.median(d[np.triu_indices(len(z), k=1)]))
+
+
+def mmd2_unbiased(x: np.ndarray, y: np.ndarray, bandwidth: float) -> float:
+    """Unbiased MMD² between samples x (n, d) and y (m, d) under an RBF kernel of `bandwidth`."""
+    n, m = len(x), len(y)
+    if n < 2 or m < 2:
+        raise ValueError("MMD needs at least two samples on each side")
+    gamma = 1.0 / (2 * bandwidth * bandwidth)
+    kxx = np.exp(-gamma * _sq_dists(x, x))
+    kyy = np.exp(-gamma * _sq_dists(y, y))
+    kxy = np.exp(-gamma * _sq_dists(x, y))
+    return float(
+        (kxx.sum() - np.trace(kxx)) / (n * (n - 1))
+        + (kyy.sum() - np.trace(kyy)) / (m * (m - 1))
+        - 2 * kxy.mean()
+    )
+
+
+def _sq_dists(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2 * a @ b.T
+
+
+def nearest_distances(
+    x: np.ndarray, ref: np.ndarray, exclude: tuple[np.ndarray, np.ndarray] | None = None, block: int = 1024
+) -> np.ndarray:
+    """Distance from each row of x to its nearest row of ref. `exclude=(x_groups, ref_groups)`
+    skips ref rows of x's own group (e.g. a demo's own episode, whose neighbouring frames are
+    trivially close)."""
+    out = np.empty(len(x))
+    for start in range(0, len(x), block):
+        d = _sq_dists(x[start : start + block], ref)
+        if exclude is not None:
+            d[exclude[0][start : start + block, None] == exclude[1][None, :]] = np.inf
+        out[start : start + block] = np.sqrt(np.maximum(d.min(1), 0.0))
+    return out

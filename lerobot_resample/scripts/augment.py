@@ -1,0 +1,326 @@
+"""`lerobot-resample augment`: recovery episodes by exploratory sampling, as a LeRobotDataset.
+
+    lerobot-resample augment --dataset.repo_id=local/pick_place --dataset.root=DEMOS \
+        --policy.path=<base policy> --critic.path=<coverage critic> \
+        --env.type=metaworld_state --env.task=pick-place-v3 \
+        --output.repo_id=local/pick_place_recovery --output.root=OUT --n_episodes=50
+
+The settings are `configs.augment.AugmentConfig`, the exploration loop is
+`algorithm.exploration.Explorer`; this module loads what a run needs, runs the source rollouts
+into the crash-safe journal (`datasets.journal`) until the frame budget is reached, and builds
+the recovery dataset from the journal in staging. With `--mix.ratio` it also mixes the result
+with the demos (`mix`).
+"""
+
+import logging
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs import parser
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
+from tqdm import tqdm
+
+from ..algorithm.exploration import Explorer
+from ..algorithm.policy_runner import PolicyRunner
+from ..algorithm.triggers import log_trigger_mode
+from ..branching import get_branching_backend
+from ..configs.augment import AugmentConfig
+from ..datasets import outputs
+from ..datasets.journal import RolloutJournal
+from ..datasets.outputs import AUGMENT_SIDECAR
+from ..envs import make_single_env
+from ..policies.coverage_critic.sample_cache import load_base_policy
+from ..utils.timing import Timers
+from .common import refuse_or_exit, validate_or_exit
+from .mix import MixConfig, mix
+
+
+@dataclass
+class AugmentContext:
+    """What a run needs loaded: the demos' metadata, the env, its branching backend, the base
+    policy as a branchable runner, the critic and the task string of the recovery episodes."""
+
+    meta: LeRobotDatasetMetadata
+    env: object
+    backend: object
+    runner: PolicyRunner
+    critic: object
+    task: str
+
+
+def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None) -> AugmentContext:
+    """Build the env and load the policy and critic of a validated config.
+
+    Args:
+        cfg: the settings; `cfg.validate()` has passed.
+        meta: the demos' metadata, as `validate()` returned it (read again when None).
+
+    Returns:
+        The loaded context.
+
+    Raises:
+        ValueError: the env cannot provide what the settings need (no `is_success` signal while
+            validity requires success, or an env task the dataset does not hold).
+    """
+    meta = meta or LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.path)
+    env = make_single_env(cfg.env)
+    _, info = env.reset(seed=cfg.seed)
+    if cfg.require_success and "is_success" not in info:
+        raise ValueError(
+            f"--env.type={cfg.env.type} reports no `is_success` in its info, and validity requires task "
+            "success: pass --require_success=false (keep branches that stay valid to the time limit)."
+        )
+    backend = get_branching_backend(cfg.env.type) if cfg.strategy != "naive" else None
+    critic = _load_critic(cfg) if cfg.uses_critic else None
+    policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
+    _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
+    task = _task_string(env, meta)
+    runner = PolicyRunner(
+        policy_cfg,
+        policy,
+        pre,
+        post,
+        cfg.env,
+        task,
+        np.asarray(meta.stats[ACTION]["std"]),
+        cfg.deterministic_noise_std,
+    )
+    return AugmentContext(meta, env, backend, runner, critic, task)
+
+
+def _load_critic(cfg: AugmentConfig):
+    from ..policies.coverage_critic import CoverageCriticPolicy
+
+    critic = CoverageCriticPolicy.from_pretrained(cfg.critic_path)
+    critic.to(cfg.device)
+    return critic
+
+
+def _task_string(env, meta: LeRobotDatasetMetadata) -> str:
+    task = getattr(env.unwrapped, "task_description", None) or getattr(env.unwrapped, "task", None)
+    tasks = list(meta.tasks.index)
+    if task in tasks:
+        return task
+    if len(tasks) == 1:
+        logging.warning(
+            "The env's task %r is not among the dataset's tasks; recovery episodes use %r.", task, tasks[0]
+        )
+        return tasks[0]
+    raise ValueError(f"The env's task {task!r} is not one of the dataset's tasks {tasks}: check --env.task.")
+
+
+@dataclass
+class AugmentSummary:
+    root: str
+    strategy: str
+    rollouts: int
+    rollout_success: float
+    triggers: int
+    candidates: int
+    kept: int
+    rejected_invalid: int
+    c_exploratory: float | None
+    c_recovery: float | None
+    frames: int
+    budget: int | None
+    env_steps: int
+    seconds: dict
+    rejected_short: int = 0
+
+    def table(self) -> str:
+        def fmt(x):
+            return "n/a" if x is None else f"{x:.3f}"
+
+        budget = "none" if self.budget is None else str(self.budget)
+        rows = [
+            ("strategy", self.strategy),
+            ("source rollouts", self.rollouts),
+            ("rollout success", f"{self.rollout_success:.0%}"),
+            ("triggers", self.triggers),
+            ("candidates", self.candidates),
+            ("kept episodes", self.kept),
+            ("rejected by validity", self.rejected_invalid),
+            ("rejected as too short", self.rejected_short),
+            ("mean c, exploratory segment", fmt(self.c_exploratory)),
+            ("mean c, recovery segment", fmt(self.c_recovery)),
+            ("frames kept / budget", f"{self.frames} / {budget}"),
+            ("env steps executed", self.env_steps),
+            ("time (s)", ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.seconds.items()))),
+        ]
+        width = max(len(str(name)) for name, _ in rows)
+        return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
+
+
+def work_dir(root: Path) -> Path:
+    return root.parent / f".{root.name}.work"
+
+
+def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSummary:
+    """Run the source rollouts and write the recovery dataset at `--output.root`.
+
+    Args:
+        cfg: the settings.
+        ctx: what `load_context` loaded for them; validated and loaded here when None.
+
+    Returns:
+        The run's counts, times and coverage means (also stored in the dataset's sidecar).
+
+    Raises:
+        RuntimeError: no episode was kept (nothing is written).
+        ValueError: `--resume` on an output written with other settings.
+    """
+    if ctx is None:
+        ctx = load_context(cfg, cfg.validate())
+    root = cfg.output.path
+    if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
+        previous = outputs.read_sidecar(root, AUGMENT_SIDECAR)
+        if previous is None or previous["config"] != cfg.record():
+            raise ValueError(
+                f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
+            )
+        logging.info("%s is complete for these settings: nothing to do.", root)
+        return AugmentSummary(**previous["summary"])
+    journal = RolloutJournal(work_dir(root))
+    if cfg.overwrite:
+        journal.remove()
+    journal.open(cfg.record())
+    finished = set(journal.finished())
+    if finished:
+        logging.info(
+            "Continuing an interrupted run: %d source rollouts already on record in %s.",
+            len(finished),
+            journal.dir,
+        )
+    budget = cfg.frame_budget(ctx.meta.total_frames)
+    explorer = Explorer(cfg, ctx)
+    log_trigger_mode(explorer.trigger_cfg, cfg.env.type)
+    records = []
+    frames = 0
+    start = time.perf_counter()
+    with tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
+        for i in range(cfg.n_episodes):
+            if budget is not None and frames >= budget:
+                break
+            if i in finished:
+                record = journal.record(i)
+            else:
+                record, episodes = explorer.rollout(i)
+                journal.write(i, record, episodes)
+            records.append(record)
+            new = sum(e["length"] for e in record["episodes"])
+            frames += new
+            bar.update(new)
+            bar.set_postfix(
+                rollouts=i + 1,
+                triggers=sum(r["triggers"] for r in records),
+                candidates=sum(r["candidates"] for r in records),
+                kept=sum(len(r["episodes"]) for r in records),
+            )
+    summary = _summarise(cfg, records, budget, root)
+    if summary.kept == 0:
+        raise RuntimeError(
+            f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
+            "trigger cues (--trigger.*), or relax validity (--require_success=false). Nothing was written."
+        )
+    _write_dataset(cfg, ctx, journal, records, summary)
+    journal.remove()
+    logging.info("augment took %.1f s", time.perf_counter() - start)
+    return summary
+
+
+def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root: Path) -> AugmentSummary:
+    episodes = [e for r in records for e in r["episodes"]]
+    seconds = Timers()
+    for r in records:
+        seconds.add(r["seconds"])
+
+    def mean_of(key):
+        values = [e[key] for e in episodes if e.get(key) is not None]
+        return float(np.mean(values)) if values else None
+
+    return AugmentSummary(
+        root=str(root),
+        strategy=cfg.strategy,
+        rollouts=len(records),
+        rollout_success=float(np.mean([r["rollout_success"] for r in records])) if records else 0.0,
+        triggers=sum(r["triggers"] for r in records),
+        candidates=sum(r["candidates"] for r in records),
+        kept=len(episodes),
+        rejected_invalid=sum(r["rejected_invalid"] for r in records),
+        rejected_short=sum(r.get("rejected_short", 0) for r in records),
+        c_exploratory=mean_of("c_exploratory"),
+        c_recovery=mean_of("c_recovery"),
+        frames=sum(e["length"] for e in episodes),
+        budget=budget,
+        env_steps=sum(r["env_steps"] for r in records),
+        seconds=dict(seconds.seconds),
+    )
+
+
+def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summary: AugmentSummary) -> None:
+    """Build the recovery dataset from the journal in staging; move it into place when final."""
+    root = cfg.output.path
+    stage = outputs.prepare_staging(root)
+    features = {k: v for k, v in ctx.meta.features.items() if k not in DEFAULT_FEATURES}
+    dataset = LeRobotDataset.create(
+        cfg.output.repo_id,
+        fps=ctx.meta.fps,
+        features=features,
+        root=stage,
+        robot_type=ctx.meta.robot_type,
+        use_videos=bool(ctx.meta.video_keys),
+    )
+    provenance = []
+    for i, record in enumerate(records):  # record i is source rollout i
+        for episode, prov in zip(journal.episodes(i), record["episodes"], strict=True):
+            for t in range(prov["length"]):
+                dataset.add_frame({**{k: v[t] for k, v in episode.items()}, "task": ctx.task})
+            dataset.save_episode()
+            provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
+    dataset.finalize()
+    outputs.write_sidecar(
+        stage,
+        AUGMENT_SIDECAR,
+        {
+            "config": cfg.record(),
+            "summary": asdict(summary),
+            "episodes": provenance,
+            "source": {
+                "repo_id": cfg.dataset.repo_id,
+                "root": str(cfg.dataset.path),
+                "frames": ctx.meta.total_frames,
+            },
+        },
+    )
+    outputs.commit_staged(stage, root)
+
+
+@parser.wrap()
+def augment_main(cfg: AugmentConfig) -> AugmentSummary:
+    meta = validate_or_exit(cfg)
+    ctx = refuse_or_exit(load_context, cfg, meta)
+    try:
+        summary = augment(cfg, ctx)
+    except (RuntimeError, ValueError) as err:  # nothing kept, or an interrupted run with other settings
+        logging.error(str(err))
+        sys.exit(1)
+    print(f"augment: {summary.kept} recovery episodes, {summary.frames} frames -> {summary.root}")
+    print(summary.table())
+    if cfg.mix.ratio is not None:
+        print(
+            mix(
+                MixConfig(
+                    demos=cfg.dataset,
+                    recovery=cfg.output,
+                    output=cfg.mix_ref,
+                    ratio=cfg.mix.ratio,
+                    overwrite=cfg.overwrite,
+                )
+            )
+        )
+    return summary

@@ -1,0 +1,200 @@
+"""`lerobot-resample collect`: scripted demonstrations as a LeRobotDataset v3.
+
+Episode attempt `i` runs the env's scripted expert from `reset(seed=seed + i)` with Gaussian
+action noise drawn from `default_rng(seed + i)`, stops at the first success or the time limit,
+and is kept only if it succeeded. Seeds of kept and rejected attempts are recorded in
+`meta/resample_collect.json`.
+"""
+
+import logging
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs import parser
+from lerobot.datasets import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
+from tqdm import tqdm
+
+from ..datasets import outputs
+from ..datasets.frames import dataset_features_for_env, make_frame
+from ..datasets.outputs import COLLECT_SIDECAR
+from ..envs import MetaworldStateEnvConfig, env_record, make_single_env
+from ..envs.experts import make_scripted_expert
+from .common import validate_or_exit
+
+
+@dataclass
+class CollectDatasetConfig:
+    repo_id: str = "local/metaworld_demos"
+    # Defaults to $HF_LEROBOT_HOME/<repo_id>.
+    root: str | None = None
+    num_episodes: int = 50
+
+
+@dataclass
+class CollectConfig:
+    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    dataset: CollectDatasetConfig = field(default_factory=CollectDatasetConfig)
+    # Std of the Gaussian noise added to each expert action (before clipping to the action space).
+    noise_std: float = 0.1
+    seed: int = 0
+    # Give up after this many attempts; default 5 x num_episodes.
+    max_attempts: int | None = None
+    resume: bool = False
+    overwrite: bool = False
+
+    @property
+    def root(self) -> Path:
+        return outputs.resolve_root(self.dataset.repo_id, self.dataset.root)
+
+    def validate(self) -> None:
+        if self.dataset.num_episodes <= 0:
+            raise ValueError(f"--dataset.num_episodes must be positive, got {self.dataset.num_episodes}.")
+        if self.noise_std < 0:
+            raise ValueError(f"--noise_std must be >= 0, got {self.noise_std}.")
+        if self.max_attempts is not None and self.max_attempts < self.dataset.num_episodes:
+            raise ValueError(
+                f"--max_attempts={self.max_attempts} is below --dataset.num_episodes="
+                f"{self.dataset.num_episodes}."
+            )
+        make_scripted_expert(self.env)
+        outputs.check_output_root(self.root, resume=self.resume, overwrite=self.overwrite)
+        if self.resume and outputs.is_dataset(self.root):
+            previous = outputs.read_sidecar(self.root, COLLECT_SIDECAR)
+            if previous is None:
+                raise ValueError(
+                    f"--resume: {self.root} was not written by `collect` (no meta/{COLLECT_SIDECAR})."
+                )
+            for name, now in (("env", env_record(self.env)), ("noise_std", self.noise_std)):
+                if previous[name] != now:
+                    raise ValueError(
+                        f"--resume: the dataset was collected with {name}={previous[name]}, this run "
+                        f"asks for {now}. Use the same flags, or --overwrite=true."
+                    )
+
+
+@dataclass
+class CollectSummary:
+    root: str
+    attempted: int
+    kept: int
+    frames: int
+    seconds: float
+
+    def __str__(self) -> str:
+        return (
+            f"collect: {self.kept} episodes kept of {self.attempted} attempted, "
+            f"{self.frames} frames, {self.seconds:.1f} s -> {self.root}"
+        )
+
+
+def run_expert_episode(env, env_cfg: EnvConfig, expert, seed: int, noise_std: float):
+    """One noisy expert episode; returns its frames and whether it reached success."""
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    task = env.unwrapped.task_description
+    obs, _ = env.reset(seed=seed)
+    frames = []
+    while True:
+        action = np.clip(expert(obs) + rng.normal(0.0, noise_std, size=low.shape), low, high)
+        next_obs, reward, terminated, truncated, info = env.step(action.astype(np.float32))
+        success = bool(info["is_success"])
+        done = terminated or truncated
+        frames.append(make_frame(env_cfg, obs, action, reward, done, success, task))
+        if success or done:
+            return frames, success
+        obs = next_obs
+
+
+def collect(cfg: CollectConfig) -> CollectSummary:
+    cfg.validate()
+    start = time.perf_counter()
+    root = cfg.root
+    resuming = cfg.resume and outputs.is_dataset(root)
+    if resuming:
+        done = outputs.read_sidecar(root, COLLECT_SIDECAR)
+        if len(done["episodes"]) >= cfg.dataset.num_episodes:
+            logging.info("%s already holds %d episodes: nothing to collect.", root, len(done["episodes"]))
+            return CollectSummary(
+                str(root),
+                len(done["episodes"]) + len(done["rejected_seeds"]),
+                len(done["episodes"]),
+                sum(e["length"] for e in done["episodes"]),
+                time.perf_counter() - start,
+            )
+    stage = outputs.prepare_staging(root)
+    if resuming:
+        shutil.copytree(root, stage)
+        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=stage)
+        record = outputs.read_sidecar(root, COLLECT_SIDECAR)
+    else:
+        dataset = LeRobotDataset.create(
+            cfg.dataset.repo_id,
+            fps=cfg.env.fps,
+            features=dataset_features_for_env(cfg.env),
+            root=stage,
+            robot_type=getattr(cfg.env, "robot_type", cfg.env.type),
+            use_videos=False,
+        )
+        record = {
+            "env": env_record(cfg.env),
+            "noise_std": cfg.noise_std,
+            "seed": cfg.seed,
+            "episodes": [],
+            "rejected_seeds": [],
+        }
+
+    env = make_single_env(cfg.env)
+    expert = make_scripted_expert(cfg.env)
+    max_attempts = cfg.max_attempts or 5 * cfg.dataset.num_episodes
+    kept = len(record["episodes"])
+    attempted = kept + len(record["rejected_seeds"])
+    next_seed = (
+        max([e["seed"] for e in record["episodes"]] + record["rejected_seeds"], default=cfg.seed - 1) + 1
+    )
+    with tqdm(total=cfg.dataset.num_episodes, initial=kept, desc="collect", unit="episode") as bar:
+        while kept < cfg.dataset.num_episodes and attempted < max_attempts:
+            seed = next_seed
+            next_seed += 1
+            attempted += 1
+            frames, success = run_expert_episode(env, cfg.env, expert, seed, cfg.noise_std)
+            if not success:
+                record["rejected_seeds"].append(seed)
+                bar.set_postfix(attempted=attempted)
+                continue
+            for frame in frames:
+                dataset.add_frame(frame)
+            dataset.save_episode()
+            record["episodes"].append({"episode_index": kept, "seed": seed, "length": len(frames)})
+            kept += 1
+            bar.update(1)
+            bar.set_postfix(attempted=attempted)
+    env.close()
+    dataset.finalize()
+    if kept < cfg.dataset.num_episodes:
+        logging.warning(
+            "Only %d of %d episodes succeeded in %d attempts: lower --noise_std, raise "
+            "--max_attempts, or rerun with --resume=true to add more.",
+            kept,
+            cfg.dataset.num_episodes,
+            attempted,
+        )
+    if kept == 0:
+        shutil.rmtree(stage)
+        raise RuntimeError(f"No successful episode in {attempted} attempts; nothing was written.")
+    outputs.write_sidecar(stage, COLLECT_SIDECAR, record)
+    outputs.commit_staged(stage, root)
+    frames = sum(e["length"] for e in record["episodes"])
+    return CollectSummary(str(root), attempted, kept, frames, time.perf_counter() - start)
+
+
+@parser.wrap()
+def collect_main(cfg: CollectConfig) -> CollectSummary:
+    validate_or_exit(cfg)
+    summary = collect(cfg)
+    print(summary)
+    print(f"settings: {asdict(cfg.dataset)}, noise_std={cfg.noise_std}, seed={cfg.seed}")
+    return summary

@@ -1,0 +1,72 @@
+"""`lerobot-resample eval`: success rate of any LeRobot policy on fixed seeds, with its rollouts.
+
+    lerobot-resample eval --policy.path=<checkpoint> --env.type=metaworld_state \
+        --env.task=pick-place-v3 --n_episodes=50 --output_dir=outputs/eval/base
+
+The episodes, their seeds and the files written are `experiment.evaluation`'s.
+"""
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+from lerobot.configs import parser
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.envs.configs import EnvConfig
+
+from ..envs import MetaworldStateEnvConfig
+from ..envs.compatibility import check_policy_fits_env
+from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
+from ..utils.paths import PathFlags
+from .common import validate_or_exit
+
+
+@dataclass
+class EvalConfig(PathFlags):
+    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    n_episodes: int = 50
+    seed: int = EVAL_SEED
+    output_dir: str = "outputs/eval"
+    device: str = "cpu"
+    overwrite: bool = False
+    # Filled from --policy.path.
+    policy_path: str | None = None
+
+    PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path"}
+
+    def validate(self) -> PreTrainedConfig:
+        if self.n_episodes < 1:
+            raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
+        if not self.policy_path or not Path(self.policy_path, "config.json").is_file():
+            raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
+        if Path(self.output_dir, INFO).exists() and not self.overwrite:
+            raise ValueError(
+                f"--output_dir={self.output_dir} already holds an evaluation: pass --overwrite=true "
+                "or choose another folder."
+            )
+        policy_cfg = PreTrainedConfig.from_pretrained(self.policy_path)
+        check_policy_fits_env(policy_cfg, self.env, self.policy_path)
+        policy_cfg.device = self.device
+        policy_cfg.pretrained_path = Path(self.policy_path)  # make_policy loads weights only when this is set
+        return policy_cfg
+
+
+def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dict:
+    """Runs the episodes, writes `eval_info.json` and `rollouts.npz`, returns the info dict."""
+    policy_cfg = policy_cfg or cfg.validate()
+    return evaluate_policy(policy_cfg, cfg.env, cfg.n_episodes, cfg.seed, Path(cfg.output_dir))
+
+
+@parser.wrap()
+def eval_main(cfg: EvalConfig) -> dict:
+    policy_cfg = validate_or_exit(cfg)
+    info = evaluate(cfg, policy_cfg)
+    agg = info["aggregated"]
+    low, high = agg["wilson_95"]
+    logging.info("eval: %d/%d successes", agg["successes"], agg["n_episodes"])
+    print(
+        f"success {agg['pc_success']:.1f} % ({agg['successes']}/{agg['n_episodes']}), 95 % Wilson "
+        f"[{100 * low:.1f}, {100 * high:.1f}], {agg['eval_s']:.0f} s -> {cfg.output_dir}"
+    )
+    return info

@@ -1,0 +1,185 @@
+"""`lerobot-resample train-critic`: base-policy sample cache, then LeRobot's own training loop.
+
+    lerobot-resample train-critic --dataset.repo_id=local/pick_place --dataset.root=DIR \
+        --policy.path=<base policy checkpoint> --output_dir=outputs/critic --steps=3000
+
+`--policy.path` is the base policy whose samples the critic is trained against; the critic's
+own hyperparameters are `--critic.*` (alpha, gamma, tau, n_policy_samples, chunk_length, ...).
+The last `--holdout_episodes` episodes are left out of training and used for the report.
+"""
+
+import json
+import logging
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+from lerobot.configs import FeatureType, parser
+from lerobot.configs.default import DatasetConfig, WandBConfig
+from lerobot.configs.train import TrainPipelineConfig
+from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.utils.constants import HF_LEROBOT_HOME
+from lerobot.utils.feature_utils import dataset_to_policy_features
+
+from ..datasets import outputs
+from ..datasets.outputs import DatasetRef
+from ..policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
+from ..policies.coverage_critic.report import critic_report, plot_coverage_separation
+from ..policies.coverage_critic.sample_cache import (
+    SampleSpec,
+    build_or_load_cache,
+    check_base_policy,
+    load_policy_samples,
+)
+from ..utils.paths import LAST_CHECKPOINT, PathFlags
+from .common import validate_or_exit
+
+
+@dataclass
+class TrainCriticConfig(PathFlags):
+    dataset: DatasetRef = field(default_factory=DatasetRef)
+    critic: CoverageCriticConfig = field(default_factory=CoverageCriticConfig)
+    output_dir: str = "outputs/critic"
+    steps: int = 3000
+    batch_size: int = 256
+    seed: int = 1000
+    log_freq: int = 200
+    holdout_episodes: int = 5
+    # Gaussian noise added to demo actions for the report's "noisy" set.
+    report_noise_std: float = 0.3
+    cache_dir: str = str(HF_LEROBOT_HOME / "resample_cache")
+    sample_batch_size: int = 256
+    # Noise (in action stds) that makes a deterministic base policy's samples differ.
+    deterministic_noise_std: float = 0.1
+    device: str = "cpu"
+    # Filled from --policy.path (the base policy).
+    base_policy_path: str | None = None
+
+    PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "base_policy_path"}
+
+    @property
+    def root(self) -> Path:
+        return self.dataset.path
+
+    def validate(self) -> LeRobotDatasetMetadata:
+        if not self.dataset.repo_id:
+            raise ValueError("--dataset.repo_id is required.")
+        if not outputs.is_dataset(self.root):
+            raise ValueError(f"--dataset.root={self.root} holds no LeRobotDataset (no meta/info.json).")
+        if not self.base_policy_path:
+            raise ValueError(
+                "--policy.path=<base policy checkpoint> is required: the critic is trained against its samples."
+            )
+        if not Path(self.base_policy_path, "config.json").is_file():
+            raise ValueError(
+                f"--policy.path={self.base_policy_path} is not a policy checkpoint (no config.json)."
+            )
+        if Path(self.output_dir).exists():
+            raise ValueError(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
+        meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
+        if not 0 <= self.holdout_episodes < meta.total_episodes:
+            raise ValueError(
+                f"--holdout_episodes must be in [0, {meta.total_episodes}) for this dataset, got {self.holdout_episodes}."
+            )
+        check_base_policy(Path(self.base_policy_path), meta, self.device)
+        return meta
+
+
+def state_input_features(meta: LeRobotDatasetMetadata) -> dict:
+    """The dataset's observation features the critic reads: state and environment state. It does
+    not score images, so a pixel dataset (whose base policy sees images) trains it on the rest."""
+    features = dataset_to_policy_features(meta.features)
+    images = sorted(k for k, f in features.items() if f.type is FeatureType.VISUAL)
+    if images:
+        logging.info("coverage_critic scores state observations: leaving out %s", images)
+    return {k: f for k, f in features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)}
+
+
+def train_pipeline_config(
+    cfg: TrainCriticConfig, cache: Path, n_train: int, meta: LeRobotDatasetMetadata | None = None
+) -> TrainPipelineConfig:
+    """lerobot-train's config for the critic on the first `n_train` episodes."""
+    cfg.critic.sample_cache = str(cache)
+    cfg.critic.device = cfg.device
+    if not cfg.critic.input_features and meta is not None:
+        cfg.critic.input_features = state_input_features(meta)
+    return TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id=cfg.dataset.repo_id, root=str(cfg.root), episodes=list(range(n_train))),
+        policy=cfg.critic,
+        output_dir=Path(cfg.output_dir),
+        steps=cfg.steps,
+        batch_size=cfg.batch_size,
+        seed=cfg.seed,
+        num_workers=0,
+        log_freq=cfg.log_freq,
+        save_freq=cfg.steps,
+        env_eval_freq=0,
+        wandb=WandBConfig(enable=False),
+    )
+
+
+def train_pipeline(
+    cfg: TrainCriticConfig, cache: Path, n_train: int, meta: LeRobotDatasetMetadata | None = None
+) -> None:
+    """Train the critic with LeRobot's own `train()`."""
+    from lerobot.scripts.lerobot_train import train
+
+    train_cfg = train_pipeline_config(cfg, cache, n_train, meta)
+    # lerobot-train re-reads `--policy.path` from sys.argv inside `validate()`; here that flag
+    # names the *base* policy, so LeRobot must not see this command's arguments.
+    argv, sys.argv = sys.argv, sys.argv[:1]
+    try:
+        train(train_cfg)
+    finally:
+        sys.argv = argv
+
+
+def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = None):
+    """Build (or reuse) the sample cache, train with lerobot-train's `train`, then report."""
+    meta = meta or cfg.validate()
+    policy_path = Path(cfg.base_policy_path)
+    spec = SampleSpec(
+        n_samples=cfg.critic.n_policy_samples,
+        chunk_length=cfg.critic.chunk_length,
+        seed=cfg.seed,
+        deterministic_noise_std=cfg.deterministic_noise_std,
+    )
+    cache = build_or_load_cache(
+        cfg.dataset.repo_id,
+        cfg.root,
+        policy_path,
+        spec,
+        Path(cfg.cache_dir),
+        cfg.sample_batch_size,
+        cfg.device,
+    )
+    n_train = meta.total_episodes - cfg.holdout_episodes
+    train_pipeline(cfg, cache, n_train, meta)
+
+    checkpoint = Path(cfg.output_dir) / LAST_CHECKPOINT
+    critic = CoverageCriticPolicy.from_pretrained(checkpoint)
+    holdout = list(range(n_train, meta.total_episodes)) or list(range(meta.total_episodes))
+    report, scores = critic_report(
+        critic,
+        cfg.dataset.repo_id,
+        cfg.root,
+        holdout,
+        load_policy_samples(cache),
+        cfg.report_noise_std,
+        cfg.seed,
+    )
+    (Path(cfg.output_dir) / "critic_report.json").write_text(json.dumps(report.to_dict(), indent=2))
+    plot_coverage_separation(scores, Path(cfg.output_dir) / "coverage_separation.png", cfg.report_noise_std)
+    return checkpoint, report
+
+
+@parser.wrap()
+def train_critic_main(cfg: TrainCriticConfig):
+    meta = validate_or_exit(cfg)
+    checkpoint, report = train_critic(cfg, meta)
+    print(report.summary())
+    print(
+        f"critic: {checkpoint}\nreport: {Path(cfg.output_dir) / 'critic_report.json'}, "
+        f"{Path(cfg.output_dir) / 'coverage_separation.png'}"
+    )

@@ -1,0 +1,1 @@
+"""Helpers every layer uses: atomic file writes, phase timers, checkpoint paths and path flags."""
