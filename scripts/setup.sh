@@ -18,25 +18,27 @@ find_python() {
   return 1
 }
 
-# FFmpeg libraries let torchcodec load (otherwise every dataset read prints long tracebacks
-# before falling back to PyAV). Best effort: only as root with apt, and only when missing.
+# System libraries, best effort: only as root with apt, only when missing, and never with
+# RESAMPLE_NO_APT=1. FFmpeg lets torchcodec load (otherwise every dataset read prints long
+# tracebacks before falling back to PyAV); EGL/Mesa renders MuJoCo offscreen (MUJOCO_GL=egl, for
+# pixel observations and ALOHA's cameras).
+apt_install() {  # $1: what for; the rest: Debian packages
+  local why=$1
+  shift
+  if [ -n "${RESAMPLE_NO_APT:-}" ] || [ "$(id -u)" != 0 ] || ! command -v apt-get >/dev/null; then
+    echo "setup: not installing $* ($why); install them yourself if you need that" >&2
+    return 0
+  fi
+  echo "setup: installing Debian packages for $why: $* (RESAMPLE_NO_APT=1 skips this)"
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null) \
+    || echo "setup: could not install $*; $why will not work" >&2
+}
 if ! ldconfig -p 2>/dev/null | grep -q 'libavutil\.so'; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    echo "setup: installing FFmpeg libraries for torchcodec"
-    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
-      libavutil57 libavcodec59 libavformat59 libavdevice59 libavfilter8 libswscale6 libswresample4 \
-      >/dev/null) || echo "setup: FFmpeg libraries not installed; datasets fall back to PyAV" >&2
-  fi
+  apt_install "torchcodec video decoding" \
+    libavutil57 libavcodec59 libavformat59 libavdevice59 libavfilter8 libswscale6 libswresample4
 fi
-
-# EGL for offscreen MuJoCo rendering (ALOHA's cameras; MUJOCO_GL=egl). Best effort, as above.
 if ! ldconfig -p 2>/dev/null | grep -q 'libEGL\.so\.1'; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    echo "setup: installing EGL/Mesa libraries for offscreen rendering"
-    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
-      libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1 >/dev/null) \
-      || echo "setup: EGL libraries not installed; rendering envs (ALOHA) will fail" >&2
-  fi
+  apt_install "offscreen MuJoCo rendering" libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libgbm1
 fi
 
 if [ ! -x .venv/bin/python ]; then

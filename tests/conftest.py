@@ -53,6 +53,19 @@ def demo_dataset(tmp_path_factory):
     return cfg, summary
 
 
+# `augment` on policies trained for a few steps: small K, H_e and H, validity without success (such a
+# policy rarely succeeds), and a trigger on every allowed step.
+FAST_AUGMENT = [
+    "--num_candidates=3",
+    "--validity_checks=3",
+    "--exploratory_steps=4",
+    "--horizon=8",
+    "--require_success=false",
+    "--trigger.threshold=-1",
+    "--trigger.cooldown=20",
+    "--trigger.max_triggers_per_episode=2",
+]
+
 SMALL_DIFFUSION = [
     "--policy.type=diffusion",
     "--policy.down_dims=[32,64,128]",

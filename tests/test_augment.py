@@ -27,21 +27,9 @@ from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.scripts.augment import work_dir
 
-from .conftest import VENV_BIN, edited_checkpoint, lerobot_train, run_cli
+from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli
 
-FAST = [
-    "--env.type=metaworld_state",
-    "--env.task=pick-place-v3",
-    "--env.episode_length=60",
-    "--num_candidates=3",
-    "--validity_checks=3",
-    "--exploratory_steps=4",
-    "--horizon=8",
-    "--require_success=false",
-    "--trigger.threshold=-1",
-    "--trigger.cooldown=20",
-    "--trigger.max_triggers_per_episode=2",
-]
+FAST = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60", *FAST_AUGMENT]
 
 
 def augment_args(demo_cfg, policy, critic, out, *extra):
@@ -55,6 +43,19 @@ def augment_args(demo_cfg, policy, critic, out, *extra):
         f"--output.root={out}",
         *FAST,
         *extra,
+    ]
+
+
+def mix_args(demo_cfg, recovery, mixed):
+    return [
+        "lerobot-resample",
+        "mix",
+        f"--demos.repo_id={demo_cfg.dataset.repo_id}",
+        f"--demos.root={demo_cfg.root}",
+        "--recovery.repo_id=local/recovery",
+        f"--recovery.root={recovery}",
+        "--output.repo_id=local/mix",
+        f"--output.root={mixed}",
     ]
 
 
@@ -118,14 +119,7 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     cfg, _ = demo_dataset
     mixed = tmp_path / "mix"
     result = run_cli(
-        "lerobot-resample",
-        "mix",
-        f"--demos.repo_id={cfg.dataset.repo_id}",
-        f"--demos.root={cfg.root}",
-        "--recovery.repo_id=local/recovery",
-        f"--recovery.root={out}",
-        "--output.repo_id=local/mix",
-        f"--output.root={mixed}",
+        *mix_args(cfg, out, mixed),
         "--ratio=0.2",
     )
     assert result.returncode == 0, result.stderr[-3000:]
@@ -166,16 +160,7 @@ def test_mix_dry_run_push_writes_the_card_and_lists_the_upload(recovery, demo_da
     out, _ = recovery
     cfg, _ = demo_dataset
     mixed = tmp_path / "mix"
-    base = [
-        "lerobot-resample",
-        "mix",
-        f"--demos.repo_id={cfg.dataset.repo_id}",
-        f"--demos.root={cfg.root}",
-        "--recovery.repo_id=local/recovery",
-        f"--recovery.root={out}",
-        "--output.repo_id=local/mix",
-        f"--output.root={mixed}",
-    ]
+    base = mix_args(cfg, out, mixed)
     refused = run_cli(*base, "--push_to_hub=true")
     assert refused.returncode == 2 and "--repo_id=<user>/<name>" in refused.stderr and not mixed.exists()
 
@@ -293,27 +278,35 @@ def test_augment_refuses_models_that_do_not_fit_the_env(demo_dataset, tiny_diffu
         c["output_features"]["action"]["shape"] = [7]
 
     policy = edited_checkpoint(tiny_diffusion, tmp_path / "policy", add_camera)
-    result = run_cli("lerobot-resample", *augment_args(cfg, policy, critic_path, tmp_path / "a"))
-    assert result.returncode == 2 and "expects ['observation.images.top']" in result.stderr
-    assert "--env.type=metaworld_state does not give" in result.stderr
+    env = MetaworldStateEnvConfig(task="pick-place-v3")
+    with pytest.raises(ValueError, match=re.escape("expects ['observation.images.top']")) as refused:
+        _config(cfg, policy, critic_path, tmp_path / "a", env).validate()
+    assert "--env.type=metaworld_state does not give" in str(refused.value)
 
     critic = edited_checkpoint(critic_path, tmp_path / "critic", widen_action)
-    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic, tmp_path / "b"))
-    assert result.returncode == 2 and "scores 7-d actions" in result.stderr and "acts in 4" in result.stderr
+    with pytest.raises(ValueError, match="scores 7-d actions.*acts in 4"):
+        _config(cfg, tiny_diffusion, critic, tmp_path / "b", env).validate()
 
 
-def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tiny_diffusion, critic_path, tmp_path):
+def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tmp_path):
     cfg, _ = demo_dataset
     info_path = tmp_path / "demos" / "meta" / "info.json"
     shutil.copytree(cfg.root, tmp_path / "demos")
     info = json.loads(info_path.read_text())
     info["features"]["observation.environment_state"]["shape"] = [18]
     info_path.write_text(json.dumps(info))
-    args = augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "out")
-    args[2] = f"--dataset.root={tmp_path / 'demos'}"
-    result = run_cli("lerobot-resample", *args)
-    assert result.returncode == 2
-    assert "observation.environment_state: env float32[35] vs dataset float32[18]" in result.stderr
+    aug = _config(
+        cfg,
+        tmp_path / "no_policy",
+        tmp_path / "no_critic",
+        tmp_path / "out",
+        MetaworldStateEnvConfig(task="pick-place-v3"),
+    )
+    aug.dataset.root = str(tmp_path / "demos")
+    with pytest.raises(
+        ValueError, match=re.escape("observation.environment_state: env float32[35] vs dataset float32[18]")
+    ):
+        aug.validate()
 
 
 # Throw-away env types for refusals that need an env of a particular kind (registries are

@@ -1,5 +1,6 @@
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -335,21 +336,17 @@ def _widen_action(config):
 def test_train_critic_refuses_a_base_policy_that_does_not_fit_the_dataset(
     demo_dataset, tiny_diffusion, tmp_path, edit, message
 ):
-    from .conftest import run_cli
-
     cfg, _ = demo_dataset
     policy = edited_checkpoint(tiny_diffusion, tmp_path / "policy", edit)
-    result = run_cli(
-        "lerobot-resample",
-        "train-critic",
-        f"--dataset.repo_id={cfg.dataset.repo_id}",
-        f"--dataset.root={cfg.root}",
-        f"--policy.path={policy}",
-        f"--output_dir={tmp_path / 'out'}",
-        f"--cache_dir={tmp_path / 'cache'}",
+    critic_cfg = TrainCriticConfig(
+        dataset=DatasetRef(cfg.dataset.repo_id, str(cfg.root)),
+        base_policy_path=str(policy),
+        output_dir=str(tmp_path / "out"),
+        cache_dir=str(tmp_path / "cache"),
     )
-    assert result.returncode == 2
-    assert f"--policy.path={policy}" in result.stderr and message in result.stderr
+    with pytest.raises(ValueError, match=re.escape(message)) as refused:
+        critic_cfg.validate()
+    assert f"--policy.path={policy}" in str(refused.value)
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 

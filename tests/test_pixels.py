@@ -11,7 +11,7 @@ from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 
-from .conftest import SMALL_DIFFUSION, run_cli
+from .conftest import FAST_AUGMENT, SMALL_DIFFUSION, run_cli
 
 PIXEL_ENV = [
     "--env.type=metaworld_state",
@@ -124,14 +124,7 @@ def pixel_chain(tmp_path_factory):
         "--output.repo_id=local/pixel_recovery",
         f"--output.root={recovery}",
         "--n_episodes=1",
-        "--num_candidates=3",
-        "--validity_checks=3",
-        "--exploratory_steps=4",
-        "--horizon=8",
-        "--require_success=false",
-        "--trigger.threshold=-1",
-        "--trigger.cooldown=20",
-        "--trigger.max_triggers_per_episode=2",
+        *FAST_AUGMENT,
         "--mix.ratio=0.3",
     )
     assert result.returncode == 0, result.stderr[-3000:]

@@ -1,4 +1,4 @@
-"""When to branch: the interaction score of METHOD.md §2 and the trigger schedule around it.
+"""When to branch: the interaction score and the trigger schedule (docs/method.md, "When to branch").
 
     eta_t = engaged(g_t) * exp(-|Δx_t| / v0),   trigger when eta_t > threshold
 

@@ -279,6 +279,15 @@ def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_size
 
 
 def make_plots(cfg, plan) -> list[Path]:
+    """Redraw every figure the finished stages allow, under `<report_dir>/plots/<name>/`.
+
+    Args:
+        cfg: the experiment's `ExperimentConfig`.
+        plan: its `Plan` (where the stage outputs are).
+
+    Returns:
+        The paths of the figures drawn.
+    """
     out = cfg.report_root / "plots" / cfg.name
     out.mkdir(parents=True, exist_ok=True)
     figures = [("success", lambda p, t, s, f: plot_success(cfg, p, t, s, f))]

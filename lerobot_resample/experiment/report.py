@@ -287,6 +287,18 @@ def _fmt(x, digits: int = 4) -> str:
 
 
 def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
+    """Collect success, MMD, distances and stage cost of every run into `<name>.json` and `.md`.
+
+    Args:
+        cfg: the experiment's `ExperimentConfig`.
+        plan: its `Plan`.
+        runner: the `StageRunner` whose markers hold each stage's time and memory.
+        failures: stage name -> error, for the stages that failed.
+        seconds: wall time of this invocation.
+
+    Returns:
+        The results dict written to `<name>.json`.
+    """
     runs = [run_results(cfg, plan, runner, task, seed) for task in cfg.tasks for seed in cfg.seeds]
     tasks = {}
     for task in cfg.tasks:

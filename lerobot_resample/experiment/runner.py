@@ -1,4 +1,4 @@
-"""`lerobot-resample experiment --config_path=<file>.yaml`: the paper's ablation, end to end.
+"""The paper's ablation, end to end, as cached stages (`lerobot-resample experiment`).
 
 Per task and training seed, every stage a real CLI call (`collect`, `lerobot-train`,
 `train-critic`, `augment`, `mix`, `eval`), cached and resumable (see `stages.py`):
@@ -9,7 +9,7 @@ Per task and training seed, every stage a real CLI call (`collect`, `lerobot-tra
           -> eval every condition on the same fixed seeds
 
 then `<name>.json` / `<name>.md` in `report_dir` (success with 95 % Wilson intervals, MMD, per-stage time and
-memory) and the plots (`experiment_plots.py`). Equal budgets: every strategy's mix holds the same
+memory) and the plots (`plots.py`). Equal budgets: every strategy's mix holds the same
 number of recovery frames, the smallest any strategy reached (capped at the `ratio` budget).
 """
 
@@ -48,6 +48,11 @@ class Experiment:
         self.failures: dict[str, str] = {}
 
     def run(self) -> dict:
+        """Run every (task, seed) through its stages, skipping the current ones.
+
+        Returns:
+            The results, as written to `<report_dir>/<name>.json` (with `<name>.md`).
+        """
         cfg, plan = self.cfg, self.plan
         plan.root.mkdir(parents=True, exist_ok=True)
         cfg.report_root.mkdir(parents=True, exist_ok=True)

@@ -178,30 +178,58 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
         ctx = load_context(cfg, cfg.validate())
     root = cfg.output.path
     if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
-        previous = outputs.read_sidecar(root, AUGMENT_SIDECAR)
-        if previous is None or previous["config"] != cfg.record():
-            raise ValueError(
-                f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
-            )
-        logging.info("%s is complete for these settings: nothing to do.", root)
-        return AugmentSummary(**previous["summary"])
+        return _completed_run(cfg, root)
+    start = time.perf_counter()
+    journal = _open_journal(cfg, root)
+    budget = cfg.frame_budget(ctx.meta.total_frames)
+    records = _run_rollouts(cfg, ctx, journal, budget)
+    summary = _summarise(cfg, records, budget, root)
+    if summary.kept == 0:
+        raise RuntimeError(
+            f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
+            "trigger cues (--trigger.*), or relax validity (--require_success=false). Nothing was written."
+        )
+    _write_dataset(cfg, ctx, journal, records, summary)
+    journal.remove()
+    logging.info("augment took %.1f s", time.perf_counter() - start)
+    return summary
+
+
+def _completed_run(cfg: AugmentConfig, root: Path) -> AugmentSummary:
+    """The summary of a finished output written with the same settings (`--resume=true`)."""
+    previous = outputs.read_sidecar(root, AUGMENT_SIDECAR)
+    if previous is None or previous["config"] != cfg.record():
+        raise ValueError(
+            f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
+        )
+    logging.info("%s is complete for these settings: nothing to do.", root)
+    return AugmentSummary(**previous["summary"])
+
+
+def _open_journal(cfg: AugmentConfig, root: Path) -> RolloutJournal:
     journal = RolloutJournal(work_dir(root))
     if cfg.overwrite:
         journal.remove()
     journal.open(cfg.record())
-    finished = set(journal.finished())
+    finished = journal.finished()
     if finished:
         logging.info(
             "Continuing an interrupted run: %d source rollouts already on record in %s.",
             len(finished),
             journal.dir,
         )
-    budget = cfg.frame_budget(ctx.meta.total_frames)
+    return journal
+
+
+def _run_rollouts(
+    cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal, budget: int | None
+) -> list:
+    """Source rollouts 0, 1, ... (those on record read back from the journal, the others run and
+    recorded) until `--n_episodes` or the frame budget; returns their records in order."""
     explorer = Explorer(cfg, ctx)
     log_trigger_mode(explorer.trigger_cfg, cfg.env.type)
-    records = []
-    frames = 0
-    start = time.perf_counter()
+    finished = set(journal.finished())
+    records, frames = [], 0
     with tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
         for i in range(cfg.n_episodes):
             if budget is not None and frames >= budget:
@@ -221,16 +249,7 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
                 candidates=sum(r["candidates"] for r in records),
                 kept=sum(len(r["episodes"]) for r in records),
             )
-    summary = _summarise(cfg, records, budget, root)
-    if summary.kept == 0:
-        raise RuntimeError(
-            f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
-            "trigger cues (--trigger.*), or relax validity (--require_success=false). Nothing was written."
-        )
-    _write_dataset(cfg, ctx, journal, records, summary)
-    journal.remove()
-    logging.info("augment took %.1f s", time.perf_counter() - start)
-    return summary
+    return records
 
 
 def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root: Path) -> AugmentSummary:

@@ -138,84 +138,106 @@ def _contaminate(env, driver: _Driver, reset_seed: int | None) -> None:
             break
 
 
-def check_env(cfg: CheckEnvConfig) -> CheckEnvReport:
-    cfg.validate()
-    backend = get_branching_backend(cfg.env.type)
-    env = make_single_env(cfg.env)
-    rng = np.random.default_rng(cfg.seed)
-    driver = _Driver(cfg, env, rng)
-    step_times, snapshot_times, restore_times = [], [], []
-    mismatches: list[str] = []
-    max_diff = 0.0
-    restores = replayed = 0
+class _Checker:
+    """One env, its backend and the action driver; counts, timings and mismatches so far."""
 
-    def timed_step(action):
+    def __init__(self, cfg: CheckEnvConfig):
+        self.cfg = cfg
+        self.backend = get_branching_backend(cfg.env.type)
+        self.env = make_single_env(cfg.env)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.driver = _Driver(cfg, self.env, self.rng)
+        self.step_times, self.snapshot_times, self.restore_times = [], [], []
+        self.mismatches: list[str] = []
+        self.max_diff = 0.0
+        self.restores = self.replayed = 0
+
+    def timed_step(self, action):
         start = time.perf_counter()
-        result = env.step(action)
-        step_times.append(time.perf_counter() - start)
+        result = self.env.step(action)
+        self.step_times.append(time.perf_counter() - start)
         return result
 
+    def branch_point(self, episode_seed: int) -> None:
+        """Run to a random step, snapshot, record a continuation, then restore and replay it
+        twice: after random steps in the same episode, and after a reset to another seed."""
+        obs, branch_step = self._run_to_branch_point(episode_seed)
+        start = time.perf_counter()
+        state = self.backend.snapshot(self.env)
+        self.snapshot_times.append(time.perf_counter() - start)
+        actions, expected = self._record_continuation(obs)
+        for reset_seed in (None, episode_seed + OTHER_SEED_OFFSET):
+            _contaminate(self.env, self.driver, reset_seed)
+            start = time.perf_counter()
+            self.backend.restore(self.env, state)
+            self.restore_times.append(time.perf_counter() - start)
+            self.restores += 1
+            where = f"seed {episode_seed}, branch step {branch_step}, " + (
+                "in-episode restore" if reset_seed is None else "cross-reset restore"
+            )
+            self._replay(actions, expected, where)
+
+    def _run_to_branch_point(self, episode_seed: int):
+        obs, _ = self.env.reset(seed=episode_seed)
+        branch_step = int(self.rng.integers(0, self.cfg.max_branch_step + 1))
+        for _ in range(branch_step):
+            obs, _, terminated, truncated, _ = self.timed_step(self.driver(obs))
+            if terminated or truncated:  # the episode ended first: branch at its start instead
+                obs, _ = self.env.reset(seed=episode_seed)
+                return obs, 0
+        return obs, branch_step
+
+    def _record_continuation(self, obs) -> tuple[list, list]:
+        actions, expected = [], []
+        for _ in range(self.cfg.replay_steps):
+            action = self.driver(obs)
+            transition = self.timed_step(action)
+            actions.append(action)
+            expected.append(transition)
+            obs = transition[0]
+            if transition[2] or transition[3]:
+                break
+        return actions, expected
+
+    def _replay(self, actions: list, expected: list, where: str) -> None:
+        for h, (action, want) in enumerate(zip(actions, expected, strict=True)):
+            got = self.env.step(action)
+            self.replayed += 1
+            self.max_diff = max(self.max_diff, _max_obs_diff(want[0], got[0]))
+            wrong = _transition_mismatch(want, got)
+            if wrong:
+                self.mismatches.append(f"{where}, replay step {h}: {wrong} differ")
+                return
+
+
+def check_env(cfg: CheckEnvConfig) -> CheckEnvReport:
+    """Snapshot, contaminate, restore and replay at `--n_branch_points` points of seeded rollouts.
+
+    Args:
+        cfg: the env and the size of the check; validated here.
+
+    Returns:
+        The report: whether every replay was bitwise identical, the mismatches, and the median
+        snapshot, restore and step times.
+    """
+    cfg.validate()
+    checker = _Checker(cfg)
     try:
         for point in range(cfg.n_branch_points):
-            episode_seed = cfg.seed + point
-            obs, _ = env.reset(seed=episode_seed)
-            branch_step = int(rng.integers(0, cfg.max_branch_step + 1))
-            done = False
-            for _ in range(branch_step):
-                obs, _, terminated, truncated, _ = timed_step(driver(obs))
-                if terminated or truncated:
-                    done = True
-                    break
-            if done:  # branch where the episode ended early: re-run up to a shorter point
-                obs, _ = env.reset(seed=episode_seed)
-                branch_step = 0
-
-            start = time.perf_counter()
-            state = backend.snapshot(env)
-            snapshot_times.append(time.perf_counter() - start)
-
-            actions, expected = [], []
-            for _ in range(cfg.replay_steps):
-                action = driver(obs)
-                transition = timed_step(action)
-                actions.append(action)
-                expected.append(transition)
-                obs = transition[0]
-                if transition[2] or transition[3]:
-                    break
-
-            for reset_seed in (None, episode_seed + OTHER_SEED_OFFSET):
-                _contaminate(env, driver, reset_seed)
-                start = time.perf_counter()
-                backend.restore(env, state)
-                restore_times.append(time.perf_counter() - start)
-                restores += 1
-                where = "in-episode" if reset_seed is None else "cross-reset"
-                for h, (action, want) in enumerate(zip(actions, expected, strict=True)):
-                    got = env.step(action)
-                    replayed += 1
-                    max_diff = max(max_diff, _max_obs_diff(want[0], got[0]))
-                    wrong = _transition_mismatch(want, got)
-                    if wrong:
-                        mismatches.append(
-                            f"seed {episode_seed}, branch step {branch_step}, {where} restore, "
-                            f"replay step {h}: {wrong} differ"
-                        )
-                        break
+            checker.branch_point(cfg.seed + point)
     finally:
-        env.close()
-
+        checker.env.close()
     return CheckEnvReport(
         env_type=cfg.env.type,
         task=cfg.env.task,
         branch_points=cfg.n_branch_points,
-        restores=restores,
-        replayed_steps=replayed,
-        mismatches=mismatches,
-        max_abs_obs_diff=max_diff,
-        snapshot_s=float(np.median(snapshot_times)),
-        restore_s=float(np.median(restore_times)),
-        step_s=float(np.median(step_times)),
+        restores=checker.restores,
+        replayed_steps=checker.replayed,
+        mismatches=checker.mismatches,
+        max_abs_obs_diff=checker.max_diff,
+        snapshot_s=float(np.median(checker.snapshot_times)),
+        restore_s=float(np.median(checker.restore_times)),
+        step_s=float(np.median(checker.step_times)),
     )
 
 

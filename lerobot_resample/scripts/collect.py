@@ -110,6 +110,19 @@ def run_expert_episode(env, env_cfg: EnvConfig, expert, seed: int, noise_std: fl
 
 
 def collect(cfg: CollectConfig) -> CollectSummary:
+    """Collect successful scripted-expert episodes into a LeRobotDataset at `cfg.root`.
+
+    Args:
+        cfg: the settings; checked here before any episode runs.
+
+    Returns:
+        What was attempted and kept. With `--resume=true` on a dataset that already holds the
+        episodes asked for, nothing runs and the summary describes that dataset.
+
+    Raises:
+        ValueError: bad settings (naming the flag).
+        RuntimeError: no attempt succeeded; nothing is written.
+    """
     cfg.validate()
     start = time.perf_counter()
     root = cfg.root
@@ -118,62 +131,12 @@ def collect(cfg: CollectConfig) -> CollectSummary:
         done = outputs.read_sidecar(root, COLLECT_SIDECAR)
         if len(done["episodes"]) >= cfg.dataset.num_episodes:
             logging.info("%s already holds %d episodes: nothing to collect.", root, len(done["episodes"]))
-            return CollectSummary(
-                str(root),
-                len(done["episodes"]) + len(done["rejected_seeds"]),
-                len(done["episodes"]),
-                sum(e["length"] for e in done["episodes"]),
-                time.perf_counter() - start,
-            )
+            return _summary(root, done, time.perf_counter() - start)
     stage = outputs.prepare_staging(root)
-    if resuming:
-        shutil.copytree(root, stage)
-        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=stage)
-        record = outputs.read_sidecar(root, COLLECT_SIDECAR)
-    else:
-        dataset = LeRobotDataset.create(
-            cfg.dataset.repo_id,
-            fps=cfg.env.fps,
-            features=dataset_features_for_env(cfg.env),
-            root=stage,
-            robot_type=getattr(cfg.env, "robot_type", cfg.env.type),
-            use_videos=False,
-        )
-        record = {
-            "env": env_record(cfg.env),
-            "noise_std": cfg.noise_std,
-            "seed": cfg.seed,
-            "episodes": [],
-            "rejected_seeds": [],
-        }
-
-    env = make_single_env(cfg.env)
-    expert = make_scripted_expert(cfg.env)
-    max_attempts = cfg.max_attempts or 5 * cfg.dataset.num_episodes
-    kept = len(record["episodes"])
-    attempted = kept + len(record["rejected_seeds"])
-    next_seed = (
-        max([e["seed"] for e in record["episodes"]] + record["rejected_seeds"], default=cfg.seed - 1) + 1
-    )
-    with tqdm(total=cfg.dataset.num_episodes, initial=kept, desc="collect", unit="episode") as bar:
-        while kept < cfg.dataset.num_episodes and attempted < max_attempts:
-            seed = next_seed
-            next_seed += 1
-            attempted += 1
-            frames, success = run_expert_episode(env, cfg.env, expert, seed, cfg.noise_std)
-            if not success:
-                record["rejected_seeds"].append(seed)
-                bar.set_postfix(attempted=attempted)
-                continue
-            for frame in frames:
-                dataset.add_frame(frame)
-            dataset.save_episode()
-            record["episodes"].append({"episode_index": kept, "seed": seed, "length": len(frames)})
-            kept += 1
-            bar.update(1)
-            bar.set_postfix(attempted=attempted)
-    env.close()
+    dataset, record = _open_dataset(cfg, stage, resuming)
+    attempted = _collect_episodes(cfg, dataset, record)
     dataset.finalize()
+    kept = len(record["episodes"])
     if kept < cfg.dataset.num_episodes:
         logging.warning(
             "Only %d of %d episodes succeeded in %d attempts: lower --noise_std, raise "
@@ -187,8 +150,65 @@ def collect(cfg: CollectConfig) -> CollectSummary:
         raise RuntimeError(f"No successful episode in {attempted} attempts; nothing was written.")
     outputs.write_sidecar(stage, COLLECT_SIDECAR, record)
     outputs.commit_staged(stage, root)
+    return _summary(root, record, time.perf_counter() - start)
+
+
+def _summary(root: Path, record: dict, seconds: float) -> CollectSummary:
+    kept = len(record["episodes"])
     frames = sum(e["length"] for e in record["episodes"])
-    return CollectSummary(str(root), attempted, kept, frames, time.perf_counter() - start)
+    return CollectSummary(str(root), kept + len(record["rejected_seeds"]), kept, frames, seconds)
+
+
+def _open_dataset(cfg: CollectConfig, stage: Path, resuming: bool) -> tuple[LeRobotDataset, dict]:
+    """The dataset being written in `stage` (a copy of the output when resuming) and its record."""
+    if resuming:
+        shutil.copytree(cfg.root, stage)
+        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=stage)
+        return dataset, outputs.read_sidecar(cfg.root, COLLECT_SIDECAR)
+    dataset = LeRobotDataset.create(
+        cfg.dataset.repo_id,
+        fps=cfg.env.fps,
+        features=dataset_features_for_env(cfg.env),
+        root=stage,
+        robot_type=getattr(cfg.env, "robot_type", cfg.env.type),
+        use_videos=False,
+    )
+    record = {
+        "env": env_record(cfg.env),
+        "noise_std": cfg.noise_std,
+        "seed": cfg.seed,
+        "episodes": [],
+        "rejected_seeds": [],
+    }
+    return dataset, record
+
+
+def _collect_episodes(cfg: CollectConfig, dataset: LeRobotDataset, record: dict) -> int:
+    """Attempt episodes on the next unused seeds until enough succeeded or the attempts run out;
+    successes go into `dataset`, every seed into `record`. Returns the attempts made in total."""
+    env = make_single_env(cfg.env)
+    expert = make_scripted_expert(cfg.env)
+    max_attempts = cfg.max_attempts or 5 * cfg.dataset.num_episodes
+    kept = len(record["episodes"])
+    attempted = kept + len(record["rejected_seeds"])
+    used = [e["seed"] for e in record["episodes"]] + record["rejected_seeds"]
+    next_seed = max(used, default=cfg.seed - 1) + 1
+    with tqdm(total=cfg.dataset.num_episodes, initial=kept, desc="collect", unit="episode") as bar:
+        while kept < cfg.dataset.num_episodes and attempted < max_attempts:
+            seed, next_seed, attempted = next_seed, next_seed + 1, attempted + 1
+            frames, success = run_expert_episode(env, cfg.env, expert, seed, cfg.noise_std)
+            if success:
+                for frame in frames:
+                    dataset.add_frame(frame)
+                dataset.save_episode()
+                record["episodes"].append({"episode_index": kept, "seed": seed, "length": len(frames)})
+                kept += 1
+                bar.update(1)
+            else:
+                record["rejected_seeds"].append(seed)
+            bar.set_postfix(attempted=attempted)
+    env.close()
+    return attempted
 
 
 @parser.wrap()

@@ -86,6 +86,14 @@ class MixSummary:
 
 
 def mix(cfg: MixConfig) -> MixSummary:
+    """Write demos + the best-scored recovery episodes at `cfg.ratio` as one dataset.
+
+    Args:
+        cfg: the settings; validated here before anything is read or written.
+
+    Returns:
+        The frame counts and the recovery share reached (also in `meta/resample_mix.json`).
+    """
     cfg.validate()
     demos = LeRobotDatasetMetadata(cfg.demos.repo_id, root=cfg.demos.path)
     recovery = LeRobotDataset(cfg.recovery.repo_id, root=cfg.recovery.path)

@@ -136,7 +136,16 @@ def train_pipeline(
 
 
 def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = None):
-    """Build (or reuse) the sample cache, train with lerobot-train's `train`, then report."""
+    """Build (or reuse) the sample cache, train with lerobot-train's `train`, then report.
+
+    Args:
+        cfg: the settings.
+        meta: the dataset's metadata, as `cfg.validate()` returned it (validated here when None).
+
+    Returns:
+        (the critic checkpoint's path, the held-out `CriticReport`); the report is also written
+        as `critic_report.json` and `coverage_separation.png` in `--output_dir`.
+    """
     meta = meta or cfg.validate()
     policy_path = Path(cfg.base_policy_path)
     spec = SampleSpec(

@@ -1,7 +1,7 @@
 # Why RESample does not win on pick-place-v3 (ablation.yaml): one knob at a time.
 # The same settings as ablation.yaml, so its stages (demos, base, critic, the main strategies)
 # are reused; each variant re-runs augment (and, with critic_args, its critic), then mix at the
-# main conditions' frame budget, fine-tune and eval. METHOD.md defaults: K=8, H_e=8, H=32,
+# main conditions' frame budget, fine-tune and eval. The defaults (docs/method.md): K=8, H_e=8, H=32,
 # alpha=1, trigger threshold 0.5, every branch kept whatever its length. A variant with
 # critic_args trains its own critic (about 11 min more).
 name: investigate
