@@ -102,6 +102,13 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
             min(prov["j_dev"], prov["j_rec"])
         )
         assert length >= 8  # H steps, then the policy to the time limit
+        assert len(prov["candidate_j_dev"]) == len(prov["candidate_j_rec"]) == 3
+    # Every scored trigger keeps all K candidates' coverage (K=3, H=8), kept or not.
+    triggers = sidecar["scored_triggers"]
+    assert len(triggers) == sidecar["summary"]["triggers"] >= len(episodes)
+    assert all(len(t["coverage"]) == 3 and all(len(row) == 8 for row in t["coverage"]) for t in triggers)
+    assert sidecar["summary"]["selection"]["triggers"] == len(triggers)
+    assert "top candidate not argmax recovery / deviation" in result.stdout
     assert not work_dir(out).exists()
 
     # Each kept episode is one contiguous trajectory: Meta-World's observation repeats the

@@ -116,6 +116,22 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
     per_sample, _ = zero.forward(batch, reduction="none")
     assert per_sample[2].item() == pytest.approx((c_last - 1) ** 2 + alpha * (c_pi_last - c_last), rel=1e-5)
 
+    # In-sample bootstrap: the target reads the demo's next action instead of the policy samples.
+    in_sample_cfg = _config(
+        gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), bootstrap="dataset"
+    )
+    in_sample = CoverageCriticPolicy(in_sample_cfg, dataset_stats=stats)
+    in_sample.load_state_dict(policy.state_dict())
+    in_sample.config.sample_cache = policy.config.sample_cache
+    per_sample, _ = in_sample.forward(batch, reduction="none")
+    for b in range(2):  # the non-terminal transitions
+        t = index[b].item()
+        c_sa = C(policy.net, state[t], env_state[t], actions[t])
+        y = 1 + gamma * C(policy.target_net, state[t + 1], env_state[t + 1], actions[t + 1])
+        c_pi = sum(C(policy.net, state[t], env_state[t], samples[t, m, 0]) for m in range(2)) / 2
+        assert per_sample[b].item() == pytest.approx((c_sa - y) ** 2 + alpha * (c_pi - c_sa), rel=1e-5)
+    assert per_sample[2].item() == pytest.approx(expected[2], rel=1e-5)  # terminal: unchanged
+
 
 def test_uniform_samples_add_their_push_down_within_the_demo_action_range(tmp_path):
     gamma, alpha, n_uniform = 0.5, 2.0, 3
@@ -189,6 +205,7 @@ def test_save_load_round_trip_gives_identical_scores(tmp_path):
         ({"terminal_value": "one"}, "--policy.terminal_value"),
         ({"tau": 0.0}, "--policy.tau"),
         ({"uniform_samples": -1}, "--policy.uniform_samples"),
+        ({"bootstrap": "greedy"}, "--policy.bootstrap"),
     ],
 )
 def test_bad_hyperparameters_are_refused_naming_the_flag(overrides, flag):

@@ -31,6 +31,31 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
     assert rollouts["observation.environment_state"].shape == (steps, 35)
     np.testing.assert_array_equal(rollouts["action"], rollouts_b["action"])
     lo, hi = info["aggregated"]["wilson_95"]
+
+    # Both episodes in one batch: the same episodes (per-episode diffusion noise), up to the float
+    # rounding of a batched forward pass.
+    batched = tmp_path / "batched"
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={tiny_diffusion}",
+        *EVAL,
+        "--batch_size=2",
+        f"--output_dir={batched}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    for got, want in zip(
+        json.loads((batched / INFO).read_text())["per_episode"], info["per_episode"], strict=True
+    ):
+        assert {k: got[k] for k in ("seed", "success", "steps")} == {
+            k: want[k] for k in ("seed", "success", "steps")
+        }
+        assert got["sum_reward"] == pytest.approx(want["sum_reward"], rel=1e-5)
+    batched_rollouts = load_rollouts(batched)
+    np.testing.assert_array_equal(batched_rollouts["episode_index"], rollouts["episode_index"])
+    np.testing.assert_allclose(batched_rollouts["action"], rollouts["action"], atol=1e-4)
+    # Negative control: another episode's noise gives other actions.
+    assert not np.allclose(batched_rollouts["action"][:30], rollouts["action"][30:60], atol=1e-4)
     assert 0 <= lo <= info["aggregated"]["pc_success"] / 100 <= hi <= 1
 
     again = run_cli(
@@ -107,6 +132,15 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
             entry["n_episodes"] == 2 and np.isfinite(entry["mmd_policy"]) and np.isfinite(entry["mmd_data"])
         )
         assert (entry["recovery_frames"] > 0) == (name not in ("base", "refine"))
+        # Every condition lists its episodes on the shared evaluation seeds, for paired tests.
+        assert [e["seed"] for e in entry["episodes"]] == [1_000_000, 1_000_001]
+        assert sum(e["success"] for e in entry["episodes"]) == entry["successes"]
+    modes = run["conditions"]["resample"]["selection"]
+    assert set(modes) == {"affine", "zscore", "rank", "log", "raw"}
+    assert all(m["triggers"] == modes["affine"]["triggers"] > 0 for m in modes.values())
+    assert "selection" not in run["conditions"]["naive"]
+    paired = results["tasks"]["pick-place-v3"]["claims"]["resample > naive"]
+    assert paired["pairs"] == 2 and 0 <= paired["p_mcnemar"] <= 1
     # The demos-only conditions train on the demos: their data MMD is the same number.
     assert run["conditions"]["base"]["mmd_data"] == run["conditions"]["refine"]["mmd_data"]
     for stage in (

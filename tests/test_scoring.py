@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from lerobot_resample.algorithm.scoring import actions_valid, candidate_scores, segment_means, selection_order
+from lerobot_resample.algorithm.scoring import (
+    actions_valid,
+    candidate_scores,
+    segment_means,
+    selection_diagnostics,
+    selection_order,
+)
 from lerobot_resample.algorithm.triggers import InteractionConfig, TriggerSchedule, interaction_score
 from lerobot_resample.datasets.mixing import select_recovery_episodes
 
@@ -52,6 +58,56 @@ def test_raw_score_ignores_recovery_and_zscore_standardises_over_candidates():
     np.testing.assert_allclose([z_dev.std(), z_rec.std()], [1, 1], atol=1e-6)
     with pytest.raises(ValueError, match="--score"):
         candidate_scores(coverage, 2, "best")
+
+
+# The measured regime that collapses `affine`: c small everywhere, one candidate recovering fast
+# without deviating, one deviating hard and recovering a little, one staying flat.
+SMALL_C = np.array(
+    [
+        [0.10, 0.10, 0.30, 0.40],  # barely deviates, recovers most: argmax recovery
+        [0.01, 0.01, 0.20, 0.25],  # deviates most, still recovers: the method's target
+        [0.05, 0.05, 0.05, 0.05],  # neither
+    ]
+)
+
+
+def test_affine_collapses_to_argmax_recovery_when_c_is_small_and_rank_and_log_do_not():
+    j_dev, j_rec = candidate_scores(SMALL_C, 2, "affine")
+    assert (np.minimum(j_dev, j_rec) == j_rec).all()  # J_dev never takes part
+    assert selection_order(j_dev, j_rec)[0] == 0
+    for mode in ("rank", "log"):
+        assert selection_order(*candidate_scores(SMALL_C, 2, mode))[0] == 1, mode
+
+
+def test_rank_scores_are_scale_free_ranks_with_shared_ties():
+    j_dev, j_rec = candidate_scores(SMALL_C, 2, "rank")
+    np.testing.assert_allclose(j_dev, [0.0, 1.0, 0.5])  # -mean c_e: -0.10 < -0.05 < -0.01
+    np.testing.assert_allclose(j_rec, [1.0, 0.5, 0.0])
+    tied = np.array([[0.2, 0.2, 0.5, 0.5], [0.2, 0.2, 0.5, 0.5]])
+    np.testing.assert_allclose(candidate_scores(tied, 2, "rank")[0], [0.5, 0.5])
+    np.testing.assert_allclose(candidate_scores(tied[:1], 2, "rank")[0], [1.0])
+
+
+def test_log_scores_are_signed_around_the_candidates_geometric_mean():
+    j_dev, j_rec = candidate_scores(SMALL_C, 2, "log")
+    pivot = np.log(SMALL_C).mean()
+    np.testing.assert_allclose(j_dev, pivot - np.log(SMALL_C[:, :2]).mean(1))
+    np.testing.assert_allclose(j_rec, np.log(SMALL_C[:, 2:]).mean(1) - pivot)
+    assert j_dev[1] > 0 > j_dev[0] and j_rec[0] > 0 > j_rec[2]
+    early = np.array([[0.5, NAN, NAN, NAN], [0.5, 0.5, 0.5, 0.5]])  # success during exploration
+    assert candidate_scores(early, 2, "log")[1][0] == pytest.approx(-np.log(0.5))  # log 1 - pivot
+
+
+def test_selection_diagnostics_count_where_the_choice_is_not_argmax_recovery():
+    traces = [SMALL_C, SMALL_C[[1, 0, 2]]]
+    affine = selection_diagnostics(traces, 2, "affine")
+    assert affine["triggers"] == 2 and affine["not_argmax_recovery"] == 0.0
+    assert affine["not_argmax_deviation"] == 1.0
+    rank = selection_diagnostics(traces, 2, "rank")
+    assert rank["not_argmax_recovery"] == 1.0 and rank["not_argmax_deviation"] == 0.0
+    assert rank["selected_c_exploratory"] == pytest.approx(0.01)
+    assert rank["selected_c_exploratory"] < rank["all_c_exploratory"]
+    assert selection_diagnostics([], 2, "rank") == {"triggers": 0}
 
 
 def test_actions_valid_needs_finite_in_bounds_actions():

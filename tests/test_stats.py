@@ -6,6 +6,7 @@ import pytest
 from lerobot_resample.experiment.report import claims, pooled
 from lerobot_resample.experiment.runner import equal_budget_ratio
 from lerobot_resample.experiment.stats import (
+    mcnemar_exact,
     median_bandwidth,
     mmd2_unbiased,
     nearest_distances,
@@ -65,6 +66,42 @@ def test_pooled_sums_seeds_and_claims_compare_point_estimates_and_intervals():
     verdict = claims(table)
     assert verdict["resample > naive"]["holds"] and verdict["resample > naive"]["separated"]
     assert verdict["resample > random"] is None
+
+
+def test_mcnemar_exact_matches_the_binomial_tail_by_hand():
+    assert mcnemar_exact(0, 0) == 1.0
+    assert mcnemar_exact(5, 5) == 1.0
+    assert mcnemar_exact(6, 0) == pytest.approx(2 / 64)  # 2 * P(X <= 0), X ~ Bin(6, 1/2)
+    assert mcnemar_exact(1, 9) == pytest.approx(2 * 11 / 1024) == mcnemar_exact(9, 1)
+    assert mcnemar_exact(10, 10) == 1.0 and mcnemar_exact(20, 1) < 1e-4
+
+
+def test_claims_pair_episodes_by_training_and_evaluation_seed():
+    def run(seed, outcomes):
+        return {
+            "task": "t",
+            "seed": seed,
+            "conditions": {
+                name: {"episodes": [{"seed": 1_000_000 + i, "success": s} for i, s in enumerate(flags)]}
+                for name, flags in outcomes.items()
+            },
+        }
+
+    # Seed 0: resample wins 3 pairs, loses 1; seed 1: wins 2. The same eval seed in another
+    # training seed is another pair.
+    runs = [
+        run(0, {"resample": [1, 1, 1, 0, 1], "naive": [0, 0, 0, 1, 1]}),
+        run(1, {"resample": [1, 1, 0], "naive": [0, 0, 0]}),
+    ]
+    table = {
+        name: pooled([{"conditions": {name: {"successes": 1, "n_episodes": 2, "success": 0.5}}}], name)
+        for name in ("resample", "naive")
+    }
+    table["resample"]["success"] = 0.75
+    verdict = claims(table, runs=runs)["resample > naive"]
+    assert (verdict["wins"], verdict["losses"], verdict["pairs"]) == (5, 1, 8)
+    assert verdict["p_mcnemar"] == pytest.approx(mcnemar_exact(5, 1))
+    assert "p_mcnemar" not in claims(table)["resample > naive"]  # no episodes: no paired test
 
 
 def test_nearest_distances_match_brute_force_and_skip_the_own_group():

@@ -63,6 +63,7 @@ class Explorer:
             "env_steps": 0,
         }
         kept: list[tuple[list[Step], dict]] = []
+        scored: list[dict] = []  # every trigger's (K, H) coverage, for the selection diagnostics
         schedule = TriggerSchedule(self.trigger_cfg)
         self.ctx.runner.reset()
         with self.timers("env"):
@@ -72,7 +73,11 @@ class Explorer:
             obs = brancher.observe(raw_obs)
             if cfg.strategy != "naive" and schedule(len(main), obs):
                 counts["triggers"] += 1
-                branch = self._branch(raw_obs, obs, rng, counts)
+                branch, coverage = self._branch(raw_obs, obs, rng, counts)
+                if self.ctx.critic is not None:
+                    scored.append(
+                        {"step": len(main), "coverage": [[_float(c) for c in row] for row in coverage]}
+                    )
                 if branch is not None:
                     steps, provenance = branch
                     prefix = main[max(0, len(main) - cfg.prefix_steps) :] if cfg.prefix_steps else []
@@ -93,6 +98,7 @@ class Explorer:
             "rollout_steps": len(main),
             **counts,
             "episodes": [{**prov, "length": len(steps)} for steps, prov in kept],
+            "scored_triggers": scored,
             "seconds": dict(self.timers.seconds),
         }
         return record, episodes
@@ -101,8 +107,9 @@ class Explorer:
         """Alg. 1 at one trigger state: K candidates from one snapshot, scored, and the first valid
         one in selection order (by min(J_dev, J_rec), or at random for `random`) kept.
 
-        Returns (the steps from the trigger to the episode's end, provenance), or None. The env
-        and the runner are back at the trigger state afterwards.
+        Returns (the steps from the trigger to the episode's end and their provenance, or None
+        when no candidate was valid) and the (K, H) coverage of all candidates. The env and the
+        runner are back at the trigger state afterwards.
         """
         cfg = self.cfg
         trigger = self.brancher.snapshot()
@@ -116,9 +123,9 @@ class Explorer:
         chosen = self._first_valid(segments, order[: cfg.validity_checks], counts)
         self.brancher.restore(*trigger)
         if chosen is None:
-            return None
+            return None, coverage
         k, steps = chosen
-        return steps, self._provenance(k, coverage, j_dev, j_rec)
+        return (steps, self._provenance(k, coverage, j_dev, j_rec)), coverage
 
     def _score(self, segments: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, H) coverage c along each candidate and its (J_dev, J_rec); NaN without a critic."""
@@ -169,6 +176,8 @@ class Explorer:
             "c_recovery": _nanmean(coverage[k, h_e:]),
             "coverage": [_float(c) for c in coverage[k]],
             "candidate_scores": [_float(x) for x in np.minimum(j_dev, j_rec)],
+            "candidate_j_dev": [_float(x) for x in j_dev],
+            "candidate_j_rec": [_float(x) for x in j_rec],
         }
 
     def _first_actions(self, rng: np.random.Generator) -> np.ndarray:

@@ -100,8 +100,9 @@ class PolicyRunner:
         return self.predict_for([tuple(self.history)] * k)
 
     @torch.inference_mode()
-    def predict_for(self, histories: list[tuple]) -> np.ndarray:
-        """(len(histories), T, A) raw action chunks, one per history, from one batched call."""
+    def predict_for(self, histories: list[tuple], noise: torch.Tensor | None = None) -> np.ndarray:
+        """(len(histories), T, A) raw action chunks, one per history, from one batched call;
+        `noise` is passed on to a policy that samples from it (diffusion's initial noise)."""
         batch = {}
         for key in self.input_keys:
             per_row = [
@@ -111,7 +112,8 @@ class PolicyRunner:
             batch[key] = torch.stack(per_row)
         batch["task"] = [self.task] * len(histories)
         self.policy.reset()  # queues filled by a `select_action` elsewhere would override the batch
-        chunk = self.post(self.policy.predict_action_chunk(self.pre(batch)))
+        extra = {} if noise is None else {"noise": noise.to(self.cfg.device)}
+        chunk = self.post(self.policy.predict_action_chunk(self.pre(batch), **extra))
         chunk = self.env_post({ACTION: chunk})[ACTION]
         return chunk.detach().cpu().float().numpy()
 

@@ -11,6 +11,7 @@ in one process with no video: about half lerobot-eval's time per step on a CPU.
 """
 
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
-from ..algorithm.policy_runner import PolicyRunner
+from ..algorithm.policy_runner import PolicyRunner, RunnerState
 from ..datasets.frames import flatten_observation
 from ..envs import make_single_env
 from ..utils.files import atomic_path, atomic_write
@@ -33,7 +34,12 @@ INFO, ROLLOUTS = "eval_info.json", "rollouts.npz"
 
 
 def evaluate_policy(
-    policy_cfg: PreTrainedConfig, env_cfg: EnvConfig, n_episodes: int, seed: int, output_dir: Path
+    policy_cfg: PreTrainedConfig,
+    env_cfg: EnvConfig,
+    n_episodes: int,
+    seed: int,
+    output_dir: Path,
+    batch_size: int = 1,
 ) -> dict:
     """Run `n_episodes` episodes, write `eval_info.json` and `rollouts.npz` to `output_dir`.
 
@@ -43,6 +49,8 @@ def evaluate_policy(
         n_episodes: episodes to run; episode `i` resets with `seed + i`.
         seed: the first episode's seed.
         output_dir: where the two files go (created if needed).
+        batch_size: episodes run in lockstep, one batched policy call per step for those that
+            need a new chunk. An episode's outcome does not depend on it (`EpisodeNoise`).
 
     Returns:
         The content of `eval_info.json`.
@@ -50,18 +58,25 @@ def evaluate_policy(
     policy = make_policy(policy_cfg, env_cfg=env_cfg)
     policy.eval()
     pre, post = make_pre_post_processors(policy_cfg, pretrained_path=str(policy_cfg.pretrained_path))
-    env = make_single_env(env_cfg)
-    task = getattr(env.unwrapped, "task_description", None) or env_cfg.task or ""
-    runner = PolicyRunner(policy_cfg, policy, pre, post, env_cfg, task, np.ones(env.action_space.shape[0]))
+    envs = [make_single_env(env_cfg) for _ in range(min(batch_size, n_episodes))]
+    task = getattr(envs[0].unwrapped, "task_description", None) or env_cfg.task or ""
+    runner = PolicyRunner(
+        policy_cfg, policy, pre, post, env_cfg, task, np.ones(envs[0].action_space.shape[0])
+    )
+    noise = EpisodeNoise.for_policy(policy_cfg, batch_size)
     per_episode, visited = [], {}
     start = time.perf_counter()
-    for i in tqdm(range(n_episodes), desc="eval", unit="episode"):
-        per_episode.append(_run_episode(env, runner, env_cfg, i, seed + i, visited))
+    with tqdm(total=n_episodes, desc="eval", unit="episode") as bar:
+        for first in range(0, n_episodes, len(envs)):
+            indices = list(range(first, min(first + len(envs), n_episodes)))
+            per_episode += _run_lockstep(envs, runner, env_cfg, indices, seed, noise, visited)
+            bar.update(len(indices))
     successes = sum(e["success"] for e in per_episode)
     low, high = wilson_interval(successes, n_episodes)
     info = {
         "policy_path": str(policy_cfg.pretrained_path),
         "env": {"type": env_cfg.type, "task": env_cfg.task},
+        "batch_size": len(envs),
         "per_episode": per_episode,
         "aggregated": {
             "pc_success": 100.0 * successes / n_episodes,
@@ -72,40 +87,97 @@ def evaluate_policy(
             "eval_s": time.perf_counter() - start,
         },
     }
-    _write(Path(output_dir), info, {k: np.stack(v) for k, v in visited.items()})
+    _write(Path(output_dir), info, _visited_arrays(visited))
     return info
 
 
-def _run_episode(env, runner: PolicyRunner, env_cfg: EnvConfig, index: int, seed: int, visited: dict) -> dict:
-    torch.manual_seed(seed)
-    runner.reset()
-    raw_obs, info = env.reset(seed=seed)
-    total_reward, steps, done = 0.0, 0, False
-    while not done:
-        runner.observe(raw_obs)
-        action = runner.act()
-        _record(visited, env_cfg, raw_obs, action, index)
-        raw_obs, reward, terminated, truncated, info = env.step(action)
-        total_reward += reward
-        steps += 1
-        done = terminated or truncated
-    return {
-        "episode_ix": index,
-        "seed": seed,
-        "success": bool(info.get("is_success", False)),
-        "sum_reward": total_reward,
-        "steps": steps,
-    }
+class EpisodeNoise:
+    """The initial sampling noise of a diffusion policy, drawn per episode from a generator seeded
+    with the episode's seed, so that an episode's actions do not depend on which other episodes
+    share its batch (with DDIM, whose denoising steps add no noise). Other randomness comes from
+    torch's global RNG, seeded with the first episode of each batch (exact at `batch_size=1`)."""
+
+    def __init__(self, shape: tuple[int, ...] | None):
+        self.shape = shape
+        self.generators: dict[int, torch.Generator] = {}
+
+    @classmethod
+    def for_policy(cls, policy_cfg: PreTrainedConfig, batch_size: int) -> "EpisodeNoise":
+        diffusion = policy_cfg.type == "diffusion"
+        if batch_size > 1 and not (diffusion and policy_cfg.noise_scheduler_type == "DDIM"):
+            logging.warning(
+                "--batch_size=%d with a %s policy: part of its sampling noise comes from torch's global RNG, "
+                "so an episode's outcome can depend on the batch it ran in (a DDIM diffusion policy draws all "
+                "of its noise per episode).",
+                batch_size,
+                policy_cfg.type,
+            )
+        return cls((policy_cfg.horizon, policy_cfg.action_feature.shape[0]) if diffusion else None)
+
+    def start(self, seed: int) -> None:
+        self.generators[seed] = torch.Generator().manual_seed(seed)
+
+    def draw(self, seeds: list[int]) -> torch.Tensor | None:
+        """(len(seeds), *shape) noise, row i from episode seeds[i]'s generator; None without a shape."""
+        if self.shape is None:
+            return None
+        return torch.stack([torch.randn(self.shape, generator=self.generators[s]) for s in seeds])
 
 
-def _record(visited: dict, env_cfg: EnvConfig, raw_obs: dict, action: np.ndarray, episode: int) -> None:
-    """State-action pairs under LeRobot keys, so they compare directly with dataset columns."""
+def _run_lockstep(
+    envs: list, runner: PolicyRunner, env_cfg: EnvConfig, indices: list[int], seed: int, noise, visited: dict
+) -> list[dict]:
+    """Episodes `indices` side by side, one env each; returns their outcomes in that order."""
+    seeds = [seed + i for i in indices]
+    torch.manual_seed(seeds[0])
+    raw, states, outcomes = [], [], []
+    for env, s in zip(envs, seeds, strict=False):
+        noise.start(s)
+        raw_obs, _ = env.reset(seed=s)
+        raw.append(raw_obs)
+        states.append(RunnerState(runner.pushed((), runner.encode(raw_obs)), ()))
+    for i, s in zip(indices, seeds, strict=True):
+        visited[i] = {}
+        outcomes.append({"episode_ix": i, "seed": s, "success": False, "sum_reward": 0.0, "steps": 0})
+    active = list(range(len(indices)))
+    while active:
+        replan = [j for j in active if not states[j].queue]
+        if replan:
+            histories = [states[j].history for j in replan]
+            chunks = runner.predict_for(histories, noise=noise.draw([seeds[j] for j in replan]))
+            for j, chunk in zip(replan, chunks, strict=True):
+                states[j] = RunnerState(states[j].history, tuple(runner.executed(chunk)))
+        for j in list(active):
+            action = np.asarray(states[j].queue[0], dtype=np.float32)
+            _record(visited[indices[j]], env_cfg, raw[j], action)
+            raw[j], reward, terminated, truncated, info = envs[j].step(action)
+            outcome = outcomes[j]
+            outcome["sum_reward"] += reward
+            outcome["steps"] += 1
+            if terminated or truncated:
+                outcome["success"] = bool(info.get("is_success", False))
+                active.remove(j)
+                continue
+            history = runner.pushed(states[j].history, runner.encode(raw[j]))
+            states[j] = RunnerState(history, states[j].queue[1:])
+    return outcomes
+
+
+def _visited_arrays(visited: dict[int, dict]) -> dict[str, np.ndarray]:
+    """Every episode's state-action pairs, in episode order, with their `episode_index`."""
+    order = sorted(visited)
+    arrays = {k: np.stack([x for i in order for x in visited[i][k]]) for k in visited[order[0]]}
+    arrays["episode_index"] = np.concatenate([np.full(len(visited[i][ACTION]), i, np.int64) for i in order])
+    return arrays
+
+
+def _record(visited: dict, env_cfg: EnvConfig, raw_obs: dict, action: np.ndarray) -> None:
+    """One episode's state-action pairs under LeRobot keys, so they compare with dataset columns."""
     for raw_key, value in flatten_observation(raw_obs).items():
         value = np.asarray(value)
         if raw_key in env_cfg.features_map and value.ndim == 1:
             visited.setdefault(env_cfg.features_map[raw_key], []).append(value.astype(np.float32))
     visited.setdefault(ACTION, []).append(np.asarray(action, dtype=np.float32))
-    visited.setdefault("episode_index", []).append(np.int64(episode))
 
 
 def _write(out: Path, info: dict, arrays: dict[str, np.ndarray]) -> None:

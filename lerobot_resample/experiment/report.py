@@ -25,11 +25,21 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets import LeRobotDataset
 
+from ..algorithm.scoring import SCORE_MODES, coverage_traces, selection_diagnostics
 from ..datasets.frames import read_frame_columns
+from ..datasets.outputs import AUGMENT_SIDECAR
 from ..utils.files import atomic_write
 from .config import condition_names
 from .evaluation import INFO, load_rollouts
-from .stats import median_bandwidth, mmd2_unbiased, nearest_distances, subsample, wilson_interval
+from .stats import (
+    mcnemar_exact,
+    median_bandwidth,
+    mmd2_unbiased,
+    nearest_distances,
+    paired_outcomes,
+    subsample,
+    wilson_interval,
+)
 
 MMD_SAMPLES = 1500
 
@@ -140,6 +150,8 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
         info = json.loads((eval_dir / INFO).read_text())
         agg = info["aggregated"]
         entry = {
+            # Each evaluation episode, so that conditions pair by (training seed, evaluation seed).
+            "episodes": [{"seed": e["seed"], "success": bool(e["success"])} for e in info["per_episode"]],
             "successes": agg["successes"],
             "n_episodes": agg["n_episodes"],
             "success": agg["successes"] / agg["n_episodes"],
@@ -147,6 +159,9 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
             "recovery_frames": 0,
             "recovery_share": 0.0,
         }
+        selection = _selection_by_mode(plan.recovery(task, seed, condition))
+        if selection:
+            entry["selection"] = selection
         mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
         if mix_sidecar.is_file():
             mix_info = json.loads(mix_sidecar.read_text())
@@ -169,6 +184,20 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
     return out
 
 
+def _selection_by_mode(recovery_root: Path) -> dict | None:
+    """Every scoring mode's selection diagnostics on the triggers a RESample run recorded, so the
+    modes compare on the same candidates."""
+    sidecar = recovery_root / "meta" / AUGMENT_SIDECAR
+    if not sidecar.is_file():
+        return None
+    record = json.loads(sidecar.read_text())
+    if record["config"]["strategy"] != "resample" or not record.get("scored_triggers"):
+        return None
+    traces = coverage_traces(record["scored_triggers"])
+    h_e = record["config"]["exploratory_steps"]
+    return {mode: selection_diagnostics(traces, h_e, mode) for mode in SCORE_MODES}
+
+
 def pooled(runs: list[dict], condition: str) -> dict | None:
     """Successes summed over training seeds, with the Wilson interval of the pooled rate."""
     entries = [r["conditions"][condition] for r in runs if condition in r["conditions"]]
@@ -186,19 +215,39 @@ def pooled(runs: list[dict], condition: str) -> dict | None:
     }
 
 
-def claims(table: dict, variants: list[str] = ()) -> dict:
+def episode_outcomes(runs: list[dict], condition: str) -> dict:
+    """{(training seed, evaluation seed): success} of a condition over a task's runs."""
+    return {
+        (run["seed"], e["seed"]): e["success"]
+        for run in runs
+        for e in run["conditions"].get(condition, {}).get("episodes", [])
+    }
+
+
+def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict:
     """The ablation's claims, and each variant against the main RESample setting, on pooled point
-    estimates; `separated`: the 95 % intervals do not overlap."""
+    estimates; `separated`: the 95 % intervals do not overlap. With the runs' per-episode outcomes,
+    each claim also gets McNemar's exact test on the episodes paired by (training seed, evaluation
+    seed): `wins` / `losses` are the discordant pairs, `p_mcnemar` the two-sided p-value."""
 
     def compare(a, b):
         if a not in table or b not in table:
             return None
         x, y = table[a], table[b]
-        return {
+        verdict = {
             "holds": x["success"] > y["success"],
             "separated": x["wilson_95"][0] > y["wilson_95"][1],
             "difference": x["success"] - y["success"],
         }
+        wins, losses, shared = paired_outcomes(episode_outcomes(runs, a), episode_outcomes(runs, b))
+        if shared:
+            verdict |= {
+                "pairs": shared,
+                "wins": wins,
+                "losses": losses,
+                "p_mcnemar": mcnemar_exact(wins, losses),
+            }
+        return verdict
 
     return {
         f"{a} > {b}": compare(a, b)
@@ -212,6 +261,14 @@ def claims(table: dict, variants: list[str] = ()) -> dict:
             *((v, "resample") for v in variants),
         ]
     }
+
+
+def _claim_text(verdict: dict) -> str:
+    text = f"{'yes' if verdict['holds'] else 'no'} ({100 * verdict['difference']:+.0f} points"
+    text += ", separated" if verdict["separated"] else ""
+    if "p_mcnemar" in verdict:
+        text += f"; paired {verdict['wins']}/{verdict['losses']} of {verdict['pairs']}, p = {verdict['p_mcnemar']:.3g}"
+    return text + ")"
 
 
 def markdown(cfg, results: dict) -> str:
@@ -261,14 +318,16 @@ def markdown(cfg, results: dict) -> str:
                 f"\n{run['task']} seed {run['seed']}, references for `to demos`: demo frames to another demo "
                 f"{d['demos_to_other_demos']:.2f}, base-policy rollouts {d['base_rollouts']:.2f}."
             )
-    lines += ["", "Claims (pooled point estimates; *separated* = 95 % intervals do not overlap):", ""]
+    lines += [
+        "",
+        "Claims (pooled point estimates; *separated* = 95 % intervals do not overlap; paired: McNemar's "
+        "exact test on episodes paired by training and evaluation seed, wins/losses = discordant pairs):",
+        "",
+    ]
     for task in tasks:
         for claim, verdict in results["tasks"][task]["claims"].items():
             if verdict is not None:
-                lines.append(
-                    f"- {task}: {claim}: {'yes' if verdict['holds'] else 'no'} "
-                    f"({100 * verdict['difference']:+.0f} points{', separated' if verdict['separated'] else ''})"
-                )
+                lines.append(f"- {task}: {claim}: {_claim_text(verdict)}")
     lines += ["", "Stage cost (wall s / peak MiB):", ""]
     for run in results["runs"]:
         cost = ", ".join(
@@ -307,7 +366,7 @@ def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
         base = table.get("base")
         tasks[task] = {
             "pooled": table,
-            "claims": claims(table, cfg.variant_conditions),
+            "claims": claims(table, cfg.variant_conditions, [r for r in runs if r["task"] == task]),
             "base_in_band": None if base is None else 0.2 <= base["success"] <= 0.8,
         }
     results = {

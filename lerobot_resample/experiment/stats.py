@@ -1,4 +1,4 @@
-"""Pure statistics for the experiment: success intervals and the paper's MMD objective (eq. 1)."""
+"""Pure statistics for the experiment: success intervals, paired tests and the paper's MMD (eq. 1)."""
 
 import math
 
@@ -14,6 +14,34 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mcnemar_exact(wins: int, losses: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant pairs of a paired comparison.
+
+    Args:
+        wins: pairs (same training seed, same evaluation seed) that the first condition solved
+            and the second did not.
+        losses: pairs the second solved and the first did not.
+
+    Returns:
+        P(a split at least this uneven | each discordant pair equally likely either way), from the
+        binomial(wins + losses, 1/2) distribution; 1.0 with no discordant pair.
+    """
+    n = wins + losses
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(wins, losses) + 1)) / 2**n
+    return min(1.0, 2 * tail)
+
+
+def paired_outcomes(a: dict, b: dict) -> tuple[int, int, int]:
+    """(wins, losses, shared pairs) of condition a over b, from {pair key: success} dicts; only
+    the keys both hold count."""
+    shared = a.keys() & b.keys()
+    wins = sum(a[k] and not b[k] for k in shared)
+    losses = sum(b[k] and not a[k] for k in shared)
+    return wins, losses, len(shared)
 
 
 def subsample(x: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:

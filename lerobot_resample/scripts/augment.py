@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from ..algorithm.exploration import Explorer
 from ..algorithm.policy_runner import PolicyRunner
+from ..algorithm.scoring import coverage_traces, selection_diagnostics
 from ..algorithm.triggers import log_trigger_mode
 from ..branching import get_branching_backend
 from ..configs.augment import AugmentConfig
@@ -131,6 +132,8 @@ class AugmentSummary:
     env_steps: int
     seconds: dict
     rejected_short: int = 0
+    # How this run's scoring chose at its scored triggers (`algorithm.scoring.selection_diagnostics`).
+    selection: dict | None = None
 
     def table(self) -> str:
         def fmt(x):
@@ -148,6 +151,7 @@ class AugmentSummary:
             ("rejected as too short", self.rejected_short),
             ("mean c, exploratory segment", fmt(self.c_exploratory)),
             ("mean c, recovery segment", fmt(self.c_recovery)),
+            ("top candidate not argmax recovery / deviation", _selection_text(self.selection)),
             ("frames kept / budget", f"{self.frames} / {budget}"),
             ("env steps executed", self.env_steps),
             ("time (s)", ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.seconds.items()))),
@@ -252,6 +256,15 @@ def _run_rollouts(
     return records
 
 
+def _selection_text(selection: dict | None) -> str:
+    if not selection or not selection["triggers"]:
+        return "n/a"
+    return (
+        f"{selection['not_argmax_recovery']:.0%} / {selection['not_argmax_deviation']:.0%} "
+        f"of {selection['triggers']} scored triggers"
+    )
+
+
 def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root: Path) -> AugmentSummary:
     episodes = [e for r in records for e in r["episodes"]]
     seconds = Timers()
@@ -278,6 +291,13 @@ def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root
         budget=budget,
         env_steps=sum(r["env_steps"] for r in records),
         seconds=dict(seconds.seconds),
+        selection=selection_diagnostics(
+            coverage_traces([t for r in records for t in r.get("scored_triggers", [])]),
+            cfg.exploratory_steps,
+            cfg.score,
+        )
+        if cfg.strategy == "resample"
+        else None,
     )
 
 
@@ -309,6 +329,10 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
             "config": cfg.record(),
             "summary": asdict(summary),
             "episodes": provenance,
+            # Every scored trigger's candidates, so other scorings can be compared on them.
+            "scored_triggers": [
+                {"rollout": i, **t} for i, r in enumerate(records) for t in r.get("scored_triggers", [])
+            ],
             "source": {
                 "repo_id": cfg.dataset.repo_id,
                 "root": str(cfg.dataset.path),

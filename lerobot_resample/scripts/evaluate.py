@@ -26,6 +26,8 @@ from .common import validate_or_exit
 class EvalConfig(PathFlags):
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
     n_episodes: int = 50
+    # Episodes run in lockstep, one batched policy call per step; outcomes do not depend on it.
+    batch_size: int = 1
     seed: int = EVAL_SEED
     output_dir: str = "outputs/eval"
     device: str = "cpu"
@@ -38,6 +40,8 @@ class EvalConfig(PathFlags):
     def validate(self) -> PreTrainedConfig:
         if self.n_episodes < 1:
             raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
+        if self.batch_size < 1:
+            raise ValueError(f"--batch_size must be >= 1, got {self.batch_size}.")
         if not self.policy_path or not Path(self.policy_path, "config.json").is_file():
             raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
         if Path(self.output_dir, INFO).exists() and not self.overwrite:
@@ -55,7 +59,9 @@ class EvalConfig(PathFlags):
 def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dict:
     """Runs the episodes, writes `eval_info.json` and `rollouts.npz`, returns the info dict."""
     policy_cfg = policy_cfg or cfg.validate()
-    return evaluate_policy(policy_cfg, cfg.env, cfg.n_episodes, cfg.seed, Path(cfg.output_dir))
+    return evaluate_policy(
+        policy_cfg, cfg.env, cfg.n_episodes, cfg.seed, Path(cfg.output_dir), cfg.batch_size
+    )
 
 
 @parser.wrap()

@@ -6,6 +6,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 
 TERMINAL_VALUES = ("absorbing", "zero")
+BOOTSTRAPS = ("policy", "dataset")
 
 
 @PreTrainedConfig.register_subclass("coverage_critic")
@@ -16,7 +17,8 @@ class CoverageCriticConfig(PreTrainedConfig):
     Trained on demonstration transitions (s, a, s') with
 
         L = (C(s,a) - y)^2 + alpha * (mean_{ã~π(s)} C(s,ã) - C(s,a)) [+ alpha * mean_{u~U} C(s,u)],
-        y = 1 + gamma * mean_{a'~π(s')} C_target(s', a'),
+        y = 1 + gamma * mean_{a'~π(s')} C_target(s', a')      (bootstrap="policy", eq. 3)
+        y = 1 + gamma * C_target(s', a'_demo)                 (bootstrap="dataset", in-sample)
 
     where the base-policy samples ã, a' come from a cache (`sample_cache`) built once by
     `lerobot-resample train-critic`. C is bounded to [0, 1/(1-gamma)]; `coverage()` returns the
@@ -39,6 +41,11 @@ class CoverageCriticConfig(PreTrainedConfig):
     # Bootstrap at the end of a demo (success): "absorbing" uses the maximal value 1/(1-gamma),
     # "zero" gives y = 1.
     terminal_value: str = "absorbing"
+    # The action at s' in the target: "policy" (base-policy samples, eq. 3 as written) or
+    # "dataset" (the demo's own next chunk, SARSA/IQL-style in-sample learning). With "policy" the
+    # conservative term pushes down exactly what the target bootstraps from, so value barely
+    # propagates along the demos (docs/method.md, "The coverage critic").
+    bootstrap: str = "policy"
     hidden_dims: tuple[int, ...] = (256, 256)
     # Safetensors file of base-policy samples (frames, M, chunk_length, action_dim) for training.
     sample_cache: str | None = None
@@ -77,6 +84,8 @@ class CoverageCriticConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.terminal_value must be one of {TERMINAL_VALUES}, got {self.terminal_value!r}."
             )
+        if self.bootstrap not in BOOTSTRAPS:
+            raise ValueError(f"--policy.bootstrap must be one of {BOOTSTRAPS}, got {self.bootstrap!r}.")
         if not self.hidden_dims or min(self.hidden_dims) < 1:
             raise ValueError(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
 

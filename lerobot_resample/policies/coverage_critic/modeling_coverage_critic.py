@@ -153,7 +153,11 @@ class CoverageCriticPolicy(PreTrainedPolicy):
 
         value = self._value(self.net, state, actions)
         with torch.no_grad():
-            next_value = self._value(self.target_net, next_state, samples_next).mean(-1)
+            if cfg.bootstrap == "dataset":  # the demo's own next chunk
+                next_actions = self._demo.actions[next_index].to(device)
+                next_value = self._value(self.target_net, next_state, next_actions)
+            else:  # base-policy samples at s' (eq. 3)
+                next_value = self._value(self.target_net, next_state, samples_next).mean(-1)
             terminal_bootstrap = cfg.max_value if cfg.terminal_value == "absorbing" else 0.0
             target = 1.0 + cfg.gamma * torch.where(
                 terminal, torch.full_like(next_value, terminal_bootstrap), next_value
