@@ -243,6 +243,7 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
         ({"strategy": "greedy"}, "--strategy must be one of"),
         ({"validity_checks": 4}, "--validity_checks must be in [1, --num_candidates=3]"),
         ({"min_episode_frames": 0}, "--min_episode_frames must be >= 1"),
+        ({"score": "best"}, "--score must be one of ('affine', 'zscore', 'rank', 'log', 'raw')"),
     ],
 )
 def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tmp_path, overrides, message):

@@ -7,6 +7,7 @@ import pytest
 
 from lerobot_resample.experiment.config import ExperimentConfig, Variant
 from lerobot_resample.experiment.evaluation import INFO, load_rollouts
+from lerobot_resample.scripts.evaluate import EvalConfig
 
 from .conftest import SMALL_DIFFUSION, run_cli
 
@@ -212,10 +213,17 @@ def test_experiment_cli_refuses_bad_settings_before_any_work(tmp_path):
     assert result.returncode == 2 and "pick-place-v9" in result.stderr and not (tmp_path / "out").exists()
 
 
+def test_eval_refuses_a_batch_size_below_one(tmp_path):
+    cfg = EvalConfig(policy_path=str(tmp_path), output_dir=str(tmp_path / "out"), batch_size=0)
+    with pytest.raises(ValueError, match="--batch_size must be >= 1"):
+        cfg.validate()
+
+
 @pytest.mark.parametrize(
     "settings, message",
     [
         ({"ratio": 0.5, "augment_budget": 0.4}, "--augment_budget"),
+        ({"eval_batch_size": 0}, "--eval_batch_size must be >= 1"),
         ({"variants": {"K-16": Variant()}}, "--variants.*K-16"),
         ({"ratio_sweep_from": "resample_long"}, "--ratio_sweep_from"),
     ],

@@ -77,6 +77,9 @@ class ExperimentConfig:
     variants: dict[str, Variant] = field(default_factory=dict)
     finetune_steps: int = 1000
     eval_episodes: int = 50
+    # Evaluation episodes run in lockstep (`eval --batch_size`); 1 keeps the stage keys of runs
+    # made before batched evaluation existed.
+    eval_batch_size: int = 1
     eval_seed: int = EVAL_SEED
     # A second critic trained on the RESample mix, for the before/after coverage map.
     critic_after: bool = True
@@ -128,6 +131,7 @@ class ExperimentConfig:
             "augment_episodes",
             "finetune_steps",
             "eval_episodes",
+            "eval_batch_size",
         ):
             if getattr(self, flag) < 1:
                 raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}.")

@@ -135,6 +135,7 @@ class Plan:
                 *self.env_flags(task),
                 f"--n_episodes={self.cfg.eval_episodes}",
                 f"--seed={self.cfg.eval_seed}",
+                *([f"--batch_size={self.cfg.eval_batch_size}"] if self.cfg.eval_batch_size > 1 else []),
                 f"--output_dir={out}",
             ],
             [out],
