@@ -112,22 +112,34 @@ def _mix_recovery_frames(
     return frames[np.isin(episodes, [e["mix_episode"] for e in sidecar["recovery_episodes"]])]
 
 
+def _stage_costs(runner, task: str, seed: int) -> dict:
+    """Wall time and peak memory of every finished stage of a run, and of the task's demos."""
+    markers = sorted(runner.markers.glob(f"{task}__seed{seed}__*.json"))
+    costs = {}
+    for marker in [json.loads(p.read_text()) for p in markers] + [runner.marker(f"{task}/demos")]:
+        if marker:
+            name = marker["name"].split("/")[-1]
+            costs[name] = {"seconds": marker["seconds"], "max_rss_mb": marker["max_rss_mb"]}
+    return costs
+
+
+def _evaluation_entry(info: dict) -> dict:
+    agg = info["aggregated"]
+    return {
+        # Each evaluation episode, so that conditions pair by (training seed, evaluation seed).
+        "episodes": [{"seed": e["seed"], "success": bool(e["success"])} for e in info["per_episode"]],
+        "successes": agg["successes"],
+        "n_episodes": agg["n_episodes"],
+        "success": agg["successes"] / agg["n_episodes"],
+        "wilson_95": agg["wilson_95"],
+        "recovery_frames": 0,
+        "recovery_share": 0.0,
+    }
+
+
 def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
-    prefix = f"{task}/seed{seed}"
     keys = None
-    out = {"task": task, "seed": seed, "conditions": {}, "stages": {}}
-    for marker_path in sorted(runner.markers.glob(f"{prefix.replace('/', '__')}__*.json")):
-        marker = json.loads(marker_path.read_text())
-        out["stages"][marker["name"].split("/")[-1]] = {
-            "seconds": marker["seconds"],
-            "max_rss_mb": marker["max_rss_mb"],
-        }
-    demos_marker = runner.marker(f"{task}/demos")
-    if demos_marker:
-        out["stages"]["demos"] = {
-            "seconds": demos_marker["seconds"],
-            "max_rss_mb": demos_marker["max_rss_mb"],
-        }
+    out = {"task": task, "seed": seed, "conditions": {}, "stages": _stage_costs(runner, task, seed)}
     base_eval = plan.eval_dir(task, seed, "base")
     probe = None
     if (base_eval / INFO).is_file():
@@ -147,18 +159,7 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
         eval_dir = plan.eval_dir(task, seed, condition)
         if not (eval_dir / INFO).is_file():
             continue
-        info = json.loads((eval_dir / INFO).read_text())
-        agg = info["aggregated"]
-        entry = {
-            # Each evaluation episode, so that conditions pair by (training seed, evaluation seed).
-            "episodes": [{"seed": e["seed"], "success": bool(e["success"])} for e in info["per_episode"]],
-            "successes": agg["successes"],
-            "n_episodes": agg["n_episodes"],
-            "success": agg["successes"] / agg["n_episodes"],
-            "wilson_95": agg["wilson_95"],
-            "recovery_frames": 0,
-            "recovery_share": 0.0,
-        }
+        entry = _evaluation_entry(json.loads((eval_dir / INFO).read_text()))
         selection = _selection_by_mode(plan.recovery(task, seed, condition))
         if selection:
             entry["selection"] = selection
