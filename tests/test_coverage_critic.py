@@ -327,6 +327,27 @@ def test_train_critic_refuses_a_folder_without_a_dataset(tmp_path):
         cfg.validate()
 
 
+def test_by_progress_bins_each_episode_from_its_first_to_its_last_frame():
+    from lerobot_resample.policies.coverage_critic.report import by_progress
+
+    # Two episodes of 5 and 10 frames whose value is their own progress t / n.
+    episode = np.array([0] * 5 + [1] * 10)
+    values = np.concatenate([np.arange(5) / 5, np.arange(10) / 10])
+    profile = by_progress(values, episode, bins=5)
+    np.testing.assert_allclose(
+        profile,
+        [
+            (0 + 0 + 0.1) / 3,
+            (0.2 + 0.2 + 0.3) / 3,
+            (0.4 + 0.4 + 0.5) / 3,
+            (0.6 + 0.6 + 0.7) / 3,
+            (0.8 + 0.8 + 0.9) / 3,
+        ],
+    )
+    sparse = by_progress(np.ones(3), np.zeros(3, int))  # progress 0, 1/3, 2/3: bins 2 and 4 stay empty
+    assert sparse[0] == sparse[1] == sparse[3] == 1 and np.isnan(sparse[2]) and np.isnan(sparse[4])
+
+
 def test_auroc_matches_pairwise_definition():
     from lerobot_resample.policies.coverage_critic.report import auroc
 

@@ -34,6 +34,20 @@ def auroc(positive: np.ndarray, negative: np.ndarray) -> float:
     return float((ranks[:n_pos].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
+PROGRESS_BINS = 5
+
+
+def by_progress(values: np.ndarray, episode_index: np.ndarray, bins: int = PROGRESS_BINS) -> list[float]:
+    """Mean of per-frame `values` in `bins` equal bins of each frame's progress through its
+    episode (frame t of an episode of length n sits at t / n), pooled over the episodes."""
+    progress = np.empty(len(values))
+    for episode in np.unique(episode_index):
+        where = np.flatnonzero(episode_index == episode)
+        progress[where] = np.arange(len(where)) / len(where)
+    which = np.minimum((progress * bins).astype(int), bins - 1)
+    return [float(values[which == b].mean()) if (which == b).any() else float("nan") for b in range(bins)]
+
+
 @dataclass
 class CriticReport:
     episodes: list[int]
@@ -47,6 +61,10 @@ class CriticReport:
     # Fraction of states where the demo action outscores its noisy copy: action discrimination
     # without the state-to-state spread of c (time to success) that the pooled AUROC includes.
     paired_win_demo_vs_noisy: float
+    # Mean c of the demo actions by progress through their episode, in PROGRESS_BINS equal bins
+    # (first to last frame): does coverage mean support along the whole demo, or only "a few
+    # steps before success"?
+    c_demo_by_progress: list[float] | None = None
 
     @property
     def ordered(self) -> bool:
@@ -61,6 +79,14 @@ class CriticReport:
                 f"  AUROC demo vs noisy {self.auroc_demo_vs_noisy:.3f} (same-state win rate "
                 f"{self.paired_win_demo_vs_noisy:.3f}); "
                 f"order demo > policy > random: {'yes' if self.ordered else 'NO'}",
+                *(
+                    [
+                        "  mean c of demo actions along the episode (5 bins, start to end): "
+                        + " ".join(f"{c:.3f}" for c in self.c_demo_by_progress)
+                    ]
+                    if self.c_demo_by_progress
+                    else []
+                ),
             ]
         )
 
@@ -108,6 +134,7 @@ def critic_report(
         c_random=float(scores["random"].mean()),
         auroc_demo_vs_noisy=auroc(scores["demo"], scores["noisy"]),
         paired_win_demo_vs_noisy=float((scores["demo"] > scores["noisy"]).mean()),
+        c_demo_by_progress=by_progress(scores["demo"], columns["episode_index"][rows]),
     )
     return report, scores
 
