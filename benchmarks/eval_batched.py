@@ -5,8 +5,8 @@
 
 Both runs evaluate the same episodes (seeds 1 000 000 + i) with `experiment.evaluation`, the code
 behind `lerobot-resample eval`; the first is B = 1, the second B episodes in lockstep with one
-batched policy call per step. It prints episodes/s of each, the speed-up, and whether every
-episode's outcome and every visited state-action is identical in the two runs.
+batched policy call per step. It prints episodes/s of each, the speed-up, how many episodes kept
+their outcome and length, and the largest difference of the actions taken.
 """
 
 import argparse
@@ -17,7 +17,6 @@ from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-import numpy as np  # noqa: E402
 from lerobot.configs.policies import PreTrainedConfig  # noqa: E402
 
 from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
@@ -45,16 +44,26 @@ def main() -> None:
             args.policy, args.task, args.episodes, args.batch_size, Path(tmp, "bn")
         )
         a, b = load_rollouts(Path(tmp, "b1")), load_rollouts(Path(tmp, "bn"))
-        same_rollouts = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    pairs = list(zip(single["per_episode"], batched["per_episode"], strict=True))
+    same_success = sum(x["success"] == y["success"] for x, y in pairs)
+    same_steps = sum(x["steps"] == y["steps"] for x, y in pairs)
     steps = sum(e["steps"] for e in single["per_episode"])
     print(f"{args.episodes} episodes of {args.task}, {steps} env steps, policy {args.policy}")
-    print(f"  B = 1:  {single_s:7.1f} s, {args.episodes / single_s:.3f} episodes/s")
-    print(f"  B = {args.batch_size}: {batched_s:7.1f} s, {args.episodes / batched_s:.3f} episodes/s")
-    print(f"  speed-up {single_s / batched_s:.2f}x")
+    for name, seconds, info in (("B = 1", single_s, single), (f"B = {args.batch_size}", batched_s, batched)):
+        loop = info["aggregated"]["eval_s"]
+        print(
+            f"  {name:<7} {seconds:6.1f} s in all, {loop:6.1f} s in the episode loop, "
+            f"{args.episodes / loop:.3f} episodes/s; successes {info['aggregated']['successes']}"
+        )
     print(
-        f"  outcomes identical: {single['per_episode'] == batched['per_episode']}; "
-        f"state-actions identical: {same_rollouts}"
+        f"  speed-up of the episode loop {single['aggregated']['eval_s'] / batched['aggregated']['eval_s']:.2f}x, "
+        f"in all {single_s / batched_s:.2f}x"
     )
+    print(
+        f"  episodes with the same outcome: {same_success} of {args.episodes}; with the same length: {same_steps}"
+    )
+    if a["action"].shape == b["action"].shape:
+        print(f"  largest action difference: {abs(a['action'] - b['action']).max():.2e}")
 
 
 if __name__ == "__main__":
