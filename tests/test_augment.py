@@ -248,13 +248,7 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
 )
 def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tmp_path, overrides, message):
     cfg, _ = demo_dataset
-    aug = _config(
-        cfg,
-        tmp_path / "no_policy",
-        tmp_path / "no_critic",
-        tmp_path / "out",
-        MetaworldStateEnvConfig(task="pick-place-v3"),
-    )
+    aug = _config_without_models(cfg, tmp_path)
     aug = dataclasses.replace(aug, **{**FAST_SETTINGS, **overrides})
     with pytest.raises(ValueError, match=re.escape(message)):
         aug.validate()
@@ -303,13 +297,7 @@ def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tmp_path):
     info = json.loads(info_path.read_text())
     info["features"]["observation.environment_state"]["shape"] = [18]
     info_path.write_text(json.dumps(info))
-    aug = _config(
-        cfg,
-        tmp_path / "no_policy",
-        tmp_path / "no_critic",
-        tmp_path / "out",
-        MetaworldStateEnvConfig(task="pick-place-v3"),
-    )
+    aug = _config_without_models(cfg, tmp_path)
     aug.dataset.root = str(tmp_path / "demos")
     with pytest.raises(
         ValueError, match=re.escape("observation.environment_state: env float32[35] vs dataset float32[18]")
@@ -358,6 +346,12 @@ def _config(demo_cfg, policy, critic, out, env):
         policy_path=str(policy),
         critic_path=str(critic),
     )
+
+
+def _config_without_models(demo_cfg, tmp_path):
+    """Settings whose checkpoints do not exist: for refusals found before any model is read."""
+    env = MetaworldStateEnvConfig(task="pick-place-v3")
+    return _config(demo_cfg, tmp_path / "no_policy", tmp_path / "no_critic", tmp_path / "out", env)
 
 
 def test_augment_refuses_an_env_without_branching_backend(

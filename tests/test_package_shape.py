@@ -1,5 +1,5 @@
-"""The package's import graph has no cycles, neither between modules (deferred imports included)
-nor between its role folders (algorithm, datasets, envs, ..., scripts)."""
+"""The package's import graph has no cycles, neither between modules (deferred and
+type-checking-only imports included) nor between its role folders (algorithm, datasets, envs, ..., scripts)."""
 
 import ast
 from pathlib import Path
@@ -18,15 +18,9 @@ def module_names() -> dict[str, Path]:
     return names
 
 
-def _is_type_checking_block(node: ast.AST) -> bool:
-    return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
-
-
 def _imports(tree: ast.AST):
-    """Every import statement, at any depth, except those only for type checkers."""
+    """Every import statement, at any depth (deferred and type-checking-only ones included)."""
     for node in ast.iter_child_nodes(tree):
-        if _is_type_checking_block(node):
-            continue
         if isinstance(node, ast.Import | ast.ImportFrom):
             yield node
         yield from _imports(node)

@@ -13,6 +13,17 @@ from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 
 from .conftest import FAST_AUGMENT, SMALL_DIFFUSION, run_cli
 
+# `lerobot-train` for two steps at batch 4: an image policy that exists, not one that works.
+TWO_TRAINING_STEPS = [
+    "--batch_size=4",
+    "--steps=2",
+    "--save_freq=2",
+    "--log_freq=1",
+    "--num_workers=0",
+    "--wandb.enable=false",
+    "--env_eval_freq=0",
+]
+
 PIXEL_ENV = [
     "--env.type=metaworld_state",
     "--env.task=pick-place-v3",
@@ -86,13 +97,7 @@ def pixel_chain(tmp_path_factory):
         *SMALL_DIFFUSION,
         "--policy.crop_shape=[56,56]",
         "--policy.pretrained_backbone_weights=null",  # no ImageNet download
-        "--batch_size=4",
-        "--steps=2",
-        "--save_freq=2",
-        "--log_freq=1",
-        "--num_workers=0",
-        "--wandb.enable=false",
-        "--env_eval_freq=0",
+        *TWO_TRAINING_STEPS,
         f"--output_dir={policy_dir}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
@@ -152,13 +157,7 @@ def test_lerobot_train_fine_tunes_on_the_pixel_mix(pixel_chain):
         "--dataset.repo_id=local/pixel_recovery_mix",
         f"--dataset.root={mix}",
         f"--policy.path={policy}",
-        "--batch_size=4",
-        "--steps=2",
-        "--save_freq=2",
-        "--log_freq=1",
-        "--num_workers=0",
-        "--wandb.enable=false",
-        "--env_eval_freq=0",
+        *TWO_TRAINING_STEPS,
         f"--output_dir={root / 'finetune'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]

@@ -18,26 +18,39 @@ See docs/method.md for every choice made here.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 import torch
+from lerobot.datasets import LeRobotDatasetMetadata
 
 from ..datasets.frames import make_frame
 from ..utils.timing import Timers
 from .candidates import Brancher, Step, branch_coverage
+from .policy_runner import PolicyRunner
 from .scoring import actions_valid, candidate_scores, selection_order
 from .triggers import TriggerSchedule
 
-if TYPE_CHECKING:
-    from ..configs.augment import AugmentConfig
-    from ..scripts.augment import AugmentContext
+
+@dataclass
+class AugmentContext:
+    """What a run needs loaded: the demos' metadata, the env, its branching backend, the base
+    policy as a branchable runner, the critic and the task string of the recovery episodes."""
+
+    meta: LeRobotDatasetMetadata
+    env: object
+    backend: object
+    runner: PolicyRunner
+    critic: object
+    task: str
 
 
 class Explorer:
     """Runs source rollouts and returns, per rollout, its kept episodes and counters."""
 
-    def __init__(self, cfg: AugmentConfig, ctx: AugmentContext):
+    def __init__(self, cfg, ctx: AugmentContext):
+        """`cfg` is the run's `configs.augment.AugmentConfig` (not imported: configs build on
+        this package)."""
         self.cfg, self.ctx = cfg, ctx
         self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, Timers())
         space = ctx.env.action_space

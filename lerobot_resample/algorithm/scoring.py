@@ -68,17 +68,22 @@ def _standardise(x: np.ndarray) -> np.ndarray:
     return (x - x.mean()) / (x.std() + ZSCORE_EPS)
 
 
+def mean_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of x (1 the smallest), tied values sharing the mean of their ranks."""
+    x = np.asarray(x)
+    ranks = np.empty(len(x))
+    ranks[np.argsort(x, kind="stable")] = np.arange(1, len(x) + 1)
+    for value in np.unique(x):
+        tied = x == value
+        ranks[tied] = ranks[tied].mean()
+    return ranks
+
+
 def _ranks01(x: np.ndarray) -> np.ndarray:
     """Ranks of x in [0, 1] (0 the smallest), ties sharing their mean rank; 1 for one candidate."""
     if len(x) == 1:
         return np.ones(1)
-    ranks = np.empty(len(x))
-    order = np.argsort(x, kind="stable")
-    ranks[order] = np.arange(len(x), dtype=np.float64)
-    for value in np.unique(x):
-        tied = x == value
-        ranks[tied] = ranks[tied].mean()
-    return ranks / (len(x) - 1)
+    return (mean_ranks(x) - 1) / (len(x) - 1)
 
 
 def _log_scores(coverage: np.ndarray, exploratory_steps: int) -> tuple[np.ndarray, np.ndarray]:

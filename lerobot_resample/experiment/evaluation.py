@@ -114,8 +114,9 @@ class EpisodeNoise:
             )
         return cls((policy_cfg.horizon, policy_cfg.action_feature.shape[0]) if diffusion else None)
 
-    def start(self, seed: int) -> None:
-        self.generators[seed] = torch.Generator().manual_seed(seed)
+    def start(self, seeds: list[int]) -> None:
+        """New generators for the episodes of one batch (those of the previous batch are dropped)."""
+        self.generators = {s: torch.Generator().manual_seed(s) for s in seeds}
 
     def draw(self, seeds: list[int]) -> torch.Tensor | None:
         """(len(seeds), *shape) noise, row i from episode seeds[i]'s generator; None without a shape."""
@@ -131,8 +132,8 @@ def _run_lockstep(
     seeds = [seed + i for i in indices]
     torch.manual_seed(seeds[0])
     raw, states, outcomes = [], [], []
+    noise.start(seeds)
     for env, s in zip(envs, seeds, strict=False):
-        noise.start(s)
         raw_obs, _ = env.reset(seed=s)
         raw.append(raw_obs)
         states.append(RunnerState(runner.pushed((), runner.encode(raw_obs)), ()))

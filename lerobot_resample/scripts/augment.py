@@ -25,7 +25,7 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 from tqdm import tqdm
 
-from ..algorithm.exploration import Explorer
+from ..algorithm.exploration import AugmentContext, Explorer
 from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
 from ..algorithm.triggers import log_trigger_mode
@@ -39,19 +39,6 @@ from ..policies.coverage_critic.sample_cache import load_base_policy
 from ..utils.timing import Timers
 from .common import refuse_or_exit, validate_or_exit
 from .mix import MixConfig, mix
-
-
-@dataclass
-class AugmentContext:
-    """What a run needs loaded: the demos' metadata, the env, its branching backend, the base
-    policy as a branchable runner, the critic and the task string of the recovery episodes."""
-
-    meta: LeRobotDatasetMetadata
-    env: object
-    backend: object
-    runner: PolicyRunner
-    critic: object
-    task: str
 
 
 def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None) -> AugmentContext:

@@ -16,6 +16,7 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot.utils.constants import ACTION
 
+from ...algorithm.scoring import mean_ranks
 from ...algorithm.transitions import chunk_indices
 from ...datasets.frames import read_frame_columns
 from .modeling_coverage_critic import CoverageCriticPolicy
@@ -23,13 +24,7 @@ from .modeling_coverage_critic import CoverageCriticPolicy
 
 def auroc(positive: np.ndarray, negative: np.ndarray) -> float:
     """P(score of a random positive > score of a random negative), ties counting one half."""
-    scores = np.concatenate([positive, negative])
-    ranks = np.empty(len(scores))
-    order = np.argsort(scores, kind="mergesort")
-    ranks[order] = np.arange(1, len(scores) + 1)
-    for value in np.unique(scores):  # average ranks over ties
-        tied = scores == value
-        ranks[tied] = ranks[tied].mean()
+    ranks = mean_ranks(np.concatenate([positive, negative]))
     n_pos, n_neg = len(positive), len(negative)
     return float((ranks[:n_pos].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
