@@ -19,10 +19,13 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
+from lerobot.policies.act.configuration_act import ACTConfig
+from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
-from lerobot_resample.configs.augment import MixOptions
+from lerobot_resample.configs.augment import MixOptions, min_trainable_frames
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.scripts.augment import work_dir
@@ -244,6 +247,11 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
         ({"validity_checks": 4}, "--validity_checks must be in [1, --num_candidates=3]"),
         ({"min_episode_frames": 0}, "--min_episode_frames must be >= 1"),
         ({"score": "best"}, "--score must be one of ('affine', 'zscore', 'rank', 'log', 'raw')"),
+        ({"exploratory_frames": "some"}, "--exploratory_frames must be one of ('keep', 'drop')"),
+        (
+            {"exploratory_frames": "drop", "prefix_steps": 2},
+            "--prefix_steps > 0 with --exploratory_frames=drop would join",
+        ),
     ],
 )
 def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tmp_path, overrides, message):
@@ -450,6 +458,63 @@ def test_branches_shorter_than_min_episode_frames_are_not_kept(
     sidecar = json.loads((out / "meta" / SIDECAR).read_text())
     assert sidecar["episodes"] and all(e["length"] >= 45 for e in sidecar["episodes"])
     assert sidecar["summary"]["rejected_short"] > 0 and "rejected as too short" in result.stdout
+
+
+def test_dropped_exploratory_frames_leave_each_branch_from_where_the_deviation_led(
+    recovery, demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
+    keep_root, _ = recovery
+    cfg, _ = demo_dataset
+    drop_root = tmp_path / "drop"
+    result = run_cli(
+        "lerobot-resample",
+        *augment_args(
+            cfg, tiny_diffusion, critic_path, drop_root, "--n_episodes=3", "--exploratory_frames=drop"
+        ),
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    keep_prov, drop_prov = (
+        json.loads((r / "meta" / SIDECAR).read_text())["episodes"] for r in (keep_root, drop_root)
+    )
+    # Same seeds, same candidates, same choice: only what is stored differs.
+    assert [(p["seed"], p["trigger_step"], p["candidate"]) for p in drop_prov] == [
+        (p["seed"], p["trigger_step"], p["candidate"]) for p in keep_prov
+    ]
+    h_e = 4  # FAST_AUGMENT's --exploratory_steps
+    assert {p["first_step"] for p in keep_prov} == {0} and {p["first_step"] for p in drop_prov} == {h_e}
+    keep, drop = _data(keep_root), _data(drop_root)
+    for e, prov in enumerate(drop_prov):
+        kept, dropped = keep[keep.episode_index == e], drop[drop.episode_index == e]
+        assert len(dropped) == prov["length"] == len(kept) - h_e
+        for key in ("observation.state", "observation.environment_state", "action"):
+            np.testing.assert_array_equal(
+                np.stack(dropped[key].to_numpy()), np.stack(kept[key].to_numpy())[h_e:]
+            )
+
+
+def test_the_shortest_kept_episode_is_what_the_policy_can_train_on(recovery, tiny_diffusion):
+    out, result = recovery
+    summary = json.loads((out / "meta" / SIDECAR).read_text())["summary"]
+    drop_n_last = PreTrainedConfig.from_pretrained(tiny_diffusion).drop_n_last_frames
+    assert summary["min_episode_frames"] == drop_n_last + 1 == min_trainable_frames(DiffusionConfig())
+    assert f"rejected as too short (< {drop_n_last + 1} frames)" in result.stdout
+    assert min_trainable_frames(ACTConfig()) == 1  # ACT's sampler drops no frame
+
+
+def test_a_min_episode_length_with_nothing_to_train_on_is_refused(
+    demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
+    cfg, _ = demo_dataset
+    env = MetaworldStateEnvConfig(task="pick-place-v3")
+    aug = dataclasses.replace(
+        _config(cfg, tiny_diffusion, critic_path, tmp_path / "out", env), min_episode_frames=3
+    )
+    with pytest.raises(
+        ValueError, match="--min_episode_frames=3 keeps episodes in which the diffusion"
+    ) as refused:
+        aug.validate()
+    assert "drop_n_last_frames=7" in str(refused.value) and "--min_episode_frames>=8" in str(refused.value)
+    dataclasses.replace(aug, min_episode_frames=8).validate()  # the least that trains is accepted
 
 
 def test_augment_that_keeps_nothing_says_so_without_a_traceback(

@@ -6,8 +6,9 @@ batched call, executes each for H_e steps (the exploratory segment) and lets the
 for H - H_e steps (the recovery segment), all from the same snapshot (`candidates.py`). The
 critic scores every step of every candidate; the candidates are ranked by min(J_dev, J_rec)
 (`scoring.py`, eqs. 4-6) and continued in that order to the time limit until one is valid
-(finite in-bounds actions and, by default, task success). That branch, from the trigger state to
-success, is a recovery episode. The main rollout then goes on from the snapshot along the
+(finite in-bounds actions and, by default, task success). That branch, from the trigger state (or,
+with `--exploratory_frames=drop`, from where the exploratory segment led) to success, is a
+recovery episode when it holds at least the frames the fine-tuned policy can train on. The main rollout then goes on from the snapshot along the
 policy's own path, so later triggers lie where the policy itself goes.
 
 Baselines (paper Table III): `naive` keeps successful plain rollouts; `random` replaces the
@@ -56,6 +57,7 @@ class Explorer:
         space = ctx.env.action_space
         self.low, self.high = space.low, space.high
         self.trigger_cfg = cfg.trigger.resolved(cfg.env.type)
+        self.min_frames = cfg.episode_min_frames(ctx.runner.cfg)
 
     @property
     def timers(self) -> Timers:
@@ -150,17 +152,18 @@ class Explorer:
         return coverage, *candidate_scores(coverage, cfg.exploratory_steps, cfg.score)
 
     def _first_valid(self, segments: list, order: np.ndarray, counts: dict) -> tuple[int, list[Step]] | None:
-        """Candidates in `order`, each run on to the episode's end: the first valid one that is at
-        least `min_episode_frames` long, as (its index, its steps)."""
+        """Candidates in `order`, each run on to the episode's end: the first valid one whose stored
+        steps (from the trigger, or from the end of the exploratory segment when its frames are
+        dropped) are at least `min_frames` long, as (its index, those steps)."""
         for k in order:
             counts["checked"] += 1
             steps, success = self._continued(segments[k], counts)
             if not (self._valid(steps) and (success or not self.cfg.require_success)):
                 counts["rejected_invalid"] += 1
-            elif len(steps) < self.cfg.min_episode_frames:
+            elif len(steps) - self.cfg.first_kept_step < self.min_frames:
                 counts["rejected_short"] += 1
             else:
-                return int(k), steps
+                return int(k), steps[self.cfg.first_kept_step :]
         return None
 
     def _continued(self, segment, counts: dict) -> tuple[list[Step], bool]:
@@ -182,6 +185,8 @@ class Explorer:
         return {
             "strategy": self.cfg.strategy,
             "candidate": k,
+            # Steps after the trigger at which the stored episode starts (H_e when dropped).
+            "first_step": self.cfg.first_kept_step,
             "j_dev": _float(j_dev[k]),
             "j_rec": _float(j_rec[k]),
             "score": _float(min(j_dev[k], j_rec[k])),

@@ -28,6 +28,13 @@ from ..utils.paths import PathFlags
 
 STRATEGIES = ("resample", "naive", "random")
 RANDOM_MODES = ("uniform", "gaussian")
+EXPLORATORY_FRAMES = ("keep", "drop")
+
+
+def min_trainable_frames(policy_cfg) -> int:
+    """The shortest episode that holds a frame `lerobot-train` samples for this policy: its
+    sampler never starts a training window in an episode's last `drop_n_last_frames` frames."""
+    return (getattr(policy_cfg, "drop_n_last_frames", None) or 0) + 1
 
 
 @dataclass
@@ -61,9 +68,14 @@ class AugmentConfig(PathFlags):
     validity_checks: int = 1
     # Frames of the main rollout before the trigger to prepend to a kept episode.
     prefix_steps: int = 0
-    # Shortest branch (trigger to success) worth keeping: one triggered just before success holds
-    # a frame or two of "recovery", and a high coverage score would put it first in the mix.
-    min_episode_frames: int = 1
+    # The exploratory segment's frames in a kept episode: `keep` them (their labels are the inserted
+    # actions, so the fine-tune also imitates the deviation) or `drop` them (the episode starts in the
+    # state the deviation led to, and every label is the policy's own recovery).
+    exploratory_frames: str = "keep"
+    # Shortest kept episode, in stored frames. Unset: the fewest the fine-tuned policy can train on
+    # (`min_trainable_frames`: 8 for LeRobot's diffusion policy), so a branch triggered just before
+    # success, a frame or two long and scored high, never fills the mix with frames nothing samples.
+    min_episode_frames: int | None = None
     random_mode: str = "uniform"
     # Std of the Gaussian random mode, in action units around the policy's chunk.
     random_noise_std: float = 0.3
@@ -143,8 +155,17 @@ class AugmentConfig(PathFlags):
             raise ValueError(f"--max_frames must be >= 1, got {self.max_frames}.")
         if self.prefix_steps < 0:
             raise ValueError(f"--prefix_steps must be >= 0, got {self.prefix_steps}.")
-        if self.min_episode_frames < 1:
+        if self.min_episode_frames is not None and self.min_episode_frames < 1:
             raise ValueError(f"--min_episode_frames must be >= 1, got {self.min_episode_frames}.")
+        if self.exploratory_frames not in EXPLORATORY_FRAMES:
+            raise ValueError(
+                f"--exploratory_frames must be one of {EXPLORATORY_FRAMES}, got {self.exploratory_frames!r}."
+            )
+        if self.exploratory_frames == "drop" and self.prefix_steps:
+            raise ValueError(
+                "--prefix_steps > 0 with --exploratory_frames=drop would join the main rollout to the "
+                "deviated state across the dropped frames: set --prefix_steps=0 or --exploratory_frames=keep."
+            )
         self.trigger.validate()
 
     def _validate_policy(self) -> None:
@@ -152,6 +173,13 @@ class AugmentConfig(PathFlags):
             raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
         policy_cfg = PreTrainedConfig.from_pretrained(self.policy_path)
         check_policy_fits_env(policy_cfg, self.env, self.policy_path)
+        trainable = min_trainable_frames(policy_cfg)
+        if self.min_episode_frames is not None and self.min_episode_frames < trainable:
+            raise ValueError(
+                f"--min_episode_frames={self.min_episode_frames} keeps episodes in which the {policy_cfg.type} "
+                f"policy trains on no frame (lerobot-train never samples an episode's last "
+                f"drop_n_last_frames={trainable - 1}): use --min_episode_frames>={trainable}, or leave it unset."
+            )
         chunk = getattr(policy_cfg, "n_action_steps", None)
         if self.strategy == "resample" and chunk is not None and self.exploratory_steps > chunk:
             raise ValueError(
@@ -171,6 +199,15 @@ class AugmentConfig(PathFlags):
                 f"--critic.path={self.critic_path} is a {cfg.type!r} policy, not a coverage_critic."
             )
         check_critic_fits_env(cfg, self.env, self.critic_path)
+
+    def episode_min_frames(self, policy_cfg) -> int:
+        """`--min_episode_frames`, or the policy's `min_trainable_frames` when unset."""
+        return self.min_episode_frames or min_trainable_frames(policy_cfg)
+
+    @property
+    def first_kept_step(self) -> int:
+        """Index, within a branch from the trigger, of its first stored frame."""
+        return self.exploratory_steps if self.exploratory_frames == "drop" else 0
 
     @property
     def uses_critic(self) -> bool:

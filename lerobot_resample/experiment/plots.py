@@ -64,13 +64,12 @@ def _recovery_columns(plan, task, seed, strategy, keys) -> tuple[dict, dict] | N
     return columns, sidecar
 
 
-def _exploratory_rows(columns: dict, sidecar: dict) -> np.ndarray:
-    """Frames of each kept episode's exploratory segment (after any prefix)."""
-    h_e, prefix = sidecar["config"]["exploratory_steps"], sidecar["config"]["prefix_steps"]
-    _, starts, lengths = np.unique(columns["episode_index"], return_index=True, return_counts=True)
-    return np.concatenate(
-        [s + np.arange(prefix, min(prefix + h_e, n)) for s, n in zip(starts, lengths, strict=True)]
-    )
+def _exploratory_coverage(sidecar: dict) -> np.ndarray:
+    """c of the inserted actions: the first H_e steps of each kept episode's coverage trace, as the
+    critic scored them during `augment` (the frames themselves may have been dropped)."""
+    h_e = sidecar["config"]["exploratory_steps"]
+    traces = [e["coverage"][:h_e] for e in sidecar["episodes"] if e.get("coverage")]
+    return np.array([c for trace in traces for c in trace if c is not None], dtype=np.float64)
 
 
 def plot_separation(plan, task, seed, path: Path) -> bool:
@@ -89,12 +88,11 @@ def plot_separation(plan, task, seed, path: Path) -> bool:
         )
     }
     for strategy, label in (("resample", "RESample-inserted actions"), ("random", "random-inserted actions")):
-        found = _recovery_columns(plan, task, seed, strategy, critic.observation_keys)
-        if found is None:
-            continue
-        columns, sidecar = found
-        rows = _exploratory_rows(columns, sidecar)
-        scores[label] = _score(critic, columns, rows, _chunks(columns, length, rows))
+        sidecar_path = plan.recovery(task, seed, strategy) / "meta" / AUGMENT_SIDECAR
+        if sidecar_path.is_file():
+            inserted = _exploratory_coverage(json.loads(sidecar_path.read_text()))
+            if len(inserted):
+                scores[label] = inserted
     fig, ax = plt.subplots(figsize=(6, 3.5))
     bins = np.linspace(0, 1, 41)
     for label, c in scores.items():
@@ -169,6 +167,11 @@ def plot_coverage_map(plan, task, seed, path: Path, dims=(0, 1), n=41) -> bool:
     if found is None:
         return False
     columns, sidecar = found
+    if sidecar["config"].get("exploratory_frames") == "drop":
+        logging.info(
+            "coverage map of %s seed %s: no trigger frame stored (exploratory frames dropped)", task, seed
+        )
+        return False
     scores = [e.get("score") if e.get("score") is not None else -np.inf for e in sidecar["episodes"]]
     episode = int(np.argmax(scores))
     row = int(np.flatnonzero(columns["episode_index"] == episode)[0]) + sidecar["config"]["prefix_steps"]

@@ -119,6 +119,8 @@ class AugmentSummary:
     env_steps: int
     seconds: dict
     rejected_short: int = 0
+    # The shortest episode kept, in stored frames (`--min_episode_frames` or the policy's minimum).
+    min_episode_frames: int | None = None
     # How this run's scoring chose at its scored triggers (`algorithm.scoring.selection_diagnostics`).
     selection: dict | None = None
 
@@ -135,7 +137,7 @@ class AugmentSummary:
             ("candidates", self.candidates),
             ("kept episodes", self.kept),
             ("rejected by validity", self.rejected_invalid),
-            ("rejected as too short", self.rejected_short),
+            (f"rejected as too short (< {self.min_episode_frames} frames)", self.rejected_short),
             ("mean c, exploratory segment", fmt(self.c_exploratory)),
             ("mean c, recovery segment", fmt(self.c_recovery)),
             ("top candidate not argmax recovery / deviation", _selection_text(self.selection)),
@@ -174,7 +176,7 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
     journal = _open_journal(cfg, root)
     budget = cfg.frame_budget(ctx.meta.total_frames)
     records = _run_rollouts(cfg, ctx, journal, budget)
-    summary = _summarise(cfg, records, budget, root)
+    summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
     if summary.kept == 0:
         raise RuntimeError(
             f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
@@ -252,7 +254,9 @@ def _selection_text(selection: dict | None) -> str:
     )
 
 
-def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root: Path) -> AugmentSummary:
+def _summarise(
+    cfg: AugmentConfig, records: list[dict], budget: int | None, root: Path, min_frames: int
+) -> AugmentSummary:
     episodes = [e for r in records for e in r["episodes"]]
     seconds = Timers()
     for r in records:
@@ -272,6 +276,7 @@ def _summarise(cfg: AugmentConfig, records: list[dict], budget: int | None, root
         kept=len(episodes),
         rejected_invalid=sum(r["rejected_invalid"] for r in records),
         rejected_short=sum(r.get("rejected_short", 0) for r in records),
+        min_episode_frames=min_frames,
         c_exploratory=mean_of("c_exploratory"),
         c_recovery=mean_of("c_recovery"),
         frames=sum(e["length"] for e in episodes),

@@ -156,7 +156,8 @@ def dataset_card_text(record: dict) -> str:
             f"- base policy: `{aug.get('policy_path')}`",
             f"- coverage critic: `{aug.get('critic_path')}`",
             f"- strategy: {aug.get('strategy')}, K={aug.get('num_candidates')}, H_e={aug.get('exploratory_steps')}, "
-            f"H={aug.get('horizon')}, score={aug.get('score')}",
+            f"H={aug.get('horizon')}, score={aug.get('score')}, exploratory frames "
+            f"{aug.get('exploratory_frames', 'keep')}",
             f"- env: {aug.get('env', {}).get('type')} / {aug.get('env', {}).get('task')}, source rollout seeds "
             f"from {aug.get('seed')}",
         ]
