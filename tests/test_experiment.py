@@ -93,7 +93,7 @@ augment_args: ["--num_candidates=3", "--validity_checks=3", "--exploratory_steps
 augment_budget: 0.4
 ratio: 0.2
 ratio_sweep: [0.3]
-ratio_sweep_from: resample_k2
+ratio_sweep_from: [resample_k2, naive]
 variants:
   k2:
     augment_args: ["--num_candidates=2", "--validity_checks=2"]
@@ -124,7 +124,8 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         "naive",
         "random",
         "resample",
-        "resample@0.3",
+        "resample_k2@0.3",
+        "naive@0.3",
         "resample_k2",
         "resample_alpha0",
     }
@@ -177,7 +178,10 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         ).read_text()
     )
     assert k2["config"]["num_candidates"] == 2  # the variant's flag wins over augment_args'
-    assert any(a.endswith("/recovery_resample_k2") for a in argv("mix_resample@0.3"))  # the sweep's source
+    # Each sweep point mixes its own source's recovery data: a variant's, and a baseline's (dose control).
+    assert any(a.endswith("/recovery_resample_k2") for a in argv("mix_resample_k2@0.3"))
+    assert any(a.endswith("/recovery_naive") for a in argv("mix_naive@0.3"))
+    assert argv("mix_naive@0.3")[-1] == "--ratio=0.300000"
     assert "--critic.alpha=0" in argv("critic_resample_alpha0") and "--critic.alpha=0" not in argv("critic")
     critic_of = {
         s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path="))
@@ -225,7 +229,7 @@ def test_eval_refuses_a_batch_size_below_one(tmp_path):
         ({"ratio": 0.5, "augment_budget": 0.4}, "--augment_budget"),
         ({"eval_batch_size": 0}, "--eval_batch_size must be >= 1"),
         ({"variants": {"K-16": Variant()}}, "--variants.*K-16"),
-        ({"ratio_sweep_from": "resample_long"}, "--ratio_sweep_from"),
+        ({"ratio_sweep": [0.1], "ratio_sweep_from": ["resample_long"]}, "--ratio_sweep_from.*resample_long"),
     ],
 )
 def test_experiment_refuses_bad_settings(tmp_path, settings, message):

@@ -68,11 +68,12 @@ class ExperimentConfig:
     augment_budget: float = 0.4
     # Recovery share of the fine-tuning data, the same for every strategy.
     ratio: float = 0.2
-    # Extra RESample mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one),
-    # from the recovery data of `ratio_sweep_from`: `resample`, or a variant with more source
-    # rollouts when the main run has too few frames for the larger shares.
+    # Extra mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one), each
+    # condition `<source>@<share>`, from the recovery data of every `ratio_sweep_from` entry: a strategy
+    # (naive and random next to resample tell "any added data hurts" from "this data hurts"), or a
+    # variant with more source rollouts when the main run has too few frames for the larger shares.
     ratio_sweep: list[float] = field(default_factory=list)
-    ratio_sweep_from: str = "resample"
+    ratio_sweep_from: list[str] = field(default_factory=lambda: ["resample"])
     # RESample variants by name (lower-case letters, digits, `_`), each its own condition.
     variants: dict[str, Variant] = field(default_factory=dict)
     finetune_steps: int = 1000
@@ -106,10 +107,12 @@ class ExperimentConfig:
             )
         if self.variants and "resample" not in self.conditions:
             raise ValueError("--variants are RESample variants: add 'resample' to --conditions.")
-        if self.ratio_sweep_from not in ("resample", *self.variant_conditions):
+        sources = [*self.strategies, *self.variant_conditions]
+        unknown = [source for source in self.ratio_sweep_from if source not in sources]
+        if self.ratio_sweep and unknown:
             raise ValueError(
-                f"--ratio_sweep_from must be 'resample' or a variant's condition "
-                f"{self.variant_conditions}, got {self.ratio_sweep_from!r}."
+                f"--ratio_sweep_from entries must be strategies in --conditions or variants' conditions "
+                f"{sources}, got {unknown}."
             )
         if not self.tasks or not self.seeds:
             raise ValueError("--tasks and --seeds need at least one entry each.")
@@ -156,8 +159,8 @@ class ExperimentConfig:
         return [variant_condition(name) for name in self.variants]
 
 
-def ratio_condition(ratio: float) -> str:
-    return f"resample@{ratio:g}"
+def ratio_condition(source: str, ratio: float) -> str:
+    return f"{source}@{ratio:g}"
 
 
 def variant_condition(name: str) -> str:
@@ -167,5 +170,6 @@ def variant_condition(name: str) -> str:
 def condition_names(cfg) -> list[str]:
     names = list(cfg.conditions)
     if "resample" in cfg.conditions:
-        names += [ratio_condition(r) for r in cfg.ratio_sweep] + cfg.variant_conditions
+        names += cfg.variant_conditions
+    names += [ratio_condition(source, r) for source in cfg.ratio_sweep_from for r in cfg.ratio_sweep]
     return names

@@ -206,30 +206,28 @@ def plot_coverage_map(plan, task, seed, path: Path, dims=(0, 1), n=41) -> bool:
 
 
 def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
+    """Success against the recovery share reached, one line per `ratio_sweep_from` source."""
     if not cfg.ratio_sweep:
         return False
-    source = cfg.ratio_sweep_from
-    points = [(0.0, "refine"), (cfg.ratio, source), *((r, ratio_condition(r)) for r in cfg.ratio_sweep)]
-    measured = []
-    for ratio, condition in points:
-        info_path = plan.eval_dir(task, seed, condition) / INFO
-        if not info_path.is_file():
-            continue
-        agg = json.loads(info_path.read_text())["aggregated"]
-        mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
-        if mix_sidecar.is_file():  # the share reached, which falls short when recovery frames ran out
-            ratio = json.loads(mix_sidecar.read_text())["summary"]["achieved_ratio"]
-        measured.append(
-            (100 * ratio, agg["pc_success"], 100 * agg["wilson_95"][0], 100 * agg["wilson_95"][1])
-        )
-    if len(measured) < 2:
-        return False
-    # Ordered by the share reached: the equal-budget point can lie below a nominally smaller one.
-    xs, ys, low, high = zip(*sorted(measured), strict=True)
-    lo = [y - w for y, w in zip(ys, low, strict=True)]
-    hi = [w - y for y, w in zip(ys, high, strict=True)]
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=f"{source} mix, fine-tuned")
+    drawn = 0
+    for source in cfg.ratio_sweep_from:
+        points = [
+            (0.0, "refine"),
+            (cfg.ratio, source),
+            *((r, ratio_condition(source, r)) for r in cfg.ratio_sweep),
+        ]
+        measured = sorted(m for m in (_sweep_point(plan, task, seed, c, r) for r, c in points) if m)
+        if len(measured) < 2:
+            continue
+        # Ordered by the share reached: the equal-budget point can lie below a nominally smaller one.
+        xs, ys, low, high = zip(*measured, strict=True)
+        yerr = [[y - w for y, w in zip(ys, low, strict=True)], [w - y for y, w in zip(ys, high, strict=True)]]
+        ax.errorbar(xs, ys, yerr=yerr, marker="o", capsize=3, label=f"{source} mix, fine-tuned")
+        drawn += 1
+    if not drawn:
+        plt.close(fig)
+        return False
     base_info = plan.eval_dir(task, seed, "base") / INFO
     if base_info.is_file():
         ax.axhline(
@@ -243,6 +241,18 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
         "success (%)",
         f"Success vs mixing ratio, {task} seed {seed}",
     )
+
+
+def _sweep_point(plan, task, seed, condition: str, ratio: float) -> tuple | None:
+    """(share reached %, success %, Wilson low %, high %) of an evaluated condition."""
+    info_path = plan.eval_dir(task, seed, condition) / INFO
+    if not info_path.is_file():
+        return None
+    agg = json.loads(info_path.read_text())["aggregated"]
+    mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
+    if mix_sidecar.is_file():  # the share reached, which falls short when recovery frames ran out
+        ratio = json.loads(mix_sidecar.read_text())["summary"]["achieved_ratio"]
+    return 100 * ratio, agg["pc_success"], 100 * agg["wilson_95"][0], 100 * agg["wilson_95"][1]
 
 
 def plot_success(cfg, plan, task, seed, path: Path) -> bool:

@@ -98,10 +98,8 @@ class Experiment:
             self.finetune_and_eval(task, seed, strategy, strategy, ratio)
         if cfg.critic_after and "resample" in augmented and self.runner.marker(f"{prefix}/mix_resample"):
             self.attempt(plan.critic_stage(task, seed, after=True))
-        if "resample" not in augmented:
-            return
-        recovered = {"resample"}
-        for condition in cfg.variant_conditions:
+        recovered = set(augmented)
+        for condition in cfg.variant_conditions if "resample" in augmented else []:
             own_critic = plan.critic(task, seed, condition=condition).name != "critic"
             if own_critic and not self.attempt(plan.critic_stage(task, seed, condition=condition)):
                 continue
@@ -109,9 +107,9 @@ class Experiment:
                 recovered.add(condition)
                 # The main conditions' budget: a variant that kept fewer frames mixes all it has.
                 self.finetune_and_eval(task, seed, condition, condition, ratio)
-        if cfg.ratio_sweep_from in recovered:
+        for source in [s for s in cfg.ratio_sweep_from if s in recovered]:
             for r in cfg.ratio_sweep:
-                self.finetune_and_eval(task, seed, ratio_condition(r), cfg.ratio_sweep_from, r)
+                self.finetune_and_eval(task, seed, ratio_condition(source, r), source, r)
 
     def finetune_and_eval(self, task: str, seed: int, condition: str, recovery: str, ratio: float) -> None:
         plan = self.plan

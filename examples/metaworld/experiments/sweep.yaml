@@ -15,6 +15,6 @@ ratio: 0.2
 variants:
   long: {augment_args: ["--n_episodes=150"]}
 ratio_sweep: [0.1, 0.2, 0.4]
-ratio_sweep_from: resample_long
+ratio_sweep_from: [resample_long]
 finetune_steps: 1000
 eval_episodes: 50
