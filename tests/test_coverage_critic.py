@@ -411,3 +411,30 @@ def test_cache_stores_the_demo_columns_it_was_drawn_on(sample_cache):
         for key in ("observation.state", "observation.environment_state", "action", "episode_index"):
             torch.testing.assert_close(columns[key][i], item[key].to(columns[key].dtype))
     assert len(samples) == len(dataset)
+
+
+def test_coverage_along_rollouts_profiles_succeeded_and_failed_rollouts_apart():
+    from lerobot_resample.algorithm.transitions import chunk_indices
+    from lerobot_resample.policies.coverage_critic.report import by_progress, coverage_along_rollouts
+
+    torch.manual_seed(0)
+    critic = CoverageCriticPolicy(_config(hidden_dims=(8,), chunk_length=2))
+    critic.eval()
+    rng = np.random.default_rng(0)
+    episode = np.array([0] * 6 + [1] * 4 + [2] * 5)
+    rollouts = {
+        "observation.state": rng.normal(size=(15, 2)).astype(np.float32),
+        "observation.environment_state": rng.normal(size=(15, 1)).astype(np.float32),
+        "action": rng.normal(size=(15, 1)).astype(np.float32),
+        "episode_index": episode,
+    }
+    # Batches of 4 frames cut across episodes; chunks must still end at each episode's last frame.
+    along = coverage_along_rollouts(critic, rollouts, {0: True, 1: False, 2: True}, batch=4)
+    obs = {k: torch.from_numpy(rollouts[k]) for k in critic.observation_keys}
+    with torch.inference_mode():
+        c = critic.coverage(obs, torch.from_numpy(rollouts["action"][chunk_indices(episode, 2)])).numpy()
+    succeeded = np.isin(episode, [0, 2])
+    np.testing.assert_allclose(along["succeeded"], by_progress(c[succeeded], episode[succeeded]), rtol=1e-6)
+    np.testing.assert_allclose(along["failed"], by_progress(c[~succeeded], episode[~succeeded]), rtol=1e-6)
+    assert not np.allclose(along["succeeded"], along["failed"])
+    assert coverage_along_rollouts(critic, rollouts, dict.fromkeys(range(3), True))["failed"] is None

@@ -143,6 +143,11 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
     assert "selection" not in run["conditions"]["naive"]
     paired = results["tasks"]["pick-place-v3"]["claims"]["resample > naive"]
     assert paired["pairs"] == 2 and 0 <= paired["p_mcnemar"] <= 1
+    # The critic's c along the base policy's evaluation rollouts, by outcome (5 progress bins).
+    along = run["critic_along_base_rollouts"]
+    for outcome in ("succeeded", "failed"):
+        has = any(e["success"] == (outcome == "succeeded") for e in run["conditions"]["base"]["episodes"])
+        assert (along[outcome] is not None) == has and (not has or len(along[outcome]) == 5)
     # The demos-only conditions train on the demos: their data MMD is the same number.
     assert run["conditions"]["base"]["mmd_data"] == run["conditions"]["refine"]["mmd_data"]
     for stage in (

@@ -28,7 +28,10 @@ from lerobot.datasets import LeRobotDataset
 from ..algorithm.scoring import SCORE_MODES, coverage_traces, selection_diagnostics
 from ..datasets.frames import read_frame_columns
 from ..datasets.outputs import AUGMENT_SIDECAR
+from ..policies.coverage_critic import CoverageCriticPolicy
+from ..policies.coverage_critic.report import coverage_along_rollouts
 from ..utils.files import atomic_write
+from ..utils.paths import LAST_CHECKPOINT
 from .config import condition_names
 from .evaluation import INFO, load_rollouts
 from .stats import (
@@ -112,6 +115,16 @@ def _mix_recovery_frames(
     return frames[np.isin(episodes, [e["mix_episode"] for e in sidecar["recovery_episodes"]])]
 
 
+def _critic_along_rollouts(critic_path: Path, eval_dir: Path) -> dict:
+    """c of the base policy's own chunks along its evaluation rollouts (5 bins, start to end),
+    succeeded and failed apart, by the critic RESample branched with."""
+    critic = CoverageCriticPolicy.from_pretrained(str(critic_path))
+    critic.eval()
+    info = json.loads((eval_dir / INFO).read_text())
+    succeeded = {e["episode_ix"]: bool(e["success"]) for e in info["per_episode"]}
+    return coverage_along_rollouts(critic, load_rollouts(eval_dir), succeeded)
+
+
 def _stage_costs(runner, task: str, seed: int) -> dict:
     """Wall time and peak memory of every finished stage of a run, and of the task's demos."""
     markers = sorted(runner.markers.glob(f"{task}__seed{seed}__*.json"))
@@ -155,6 +168,9 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
             "demos_to_other_demos": distance.demos_to_other_demos(),
             "base_rollouts": distance.of(base_obs),
         }
+        critic = plan.critic(task, seed) / LAST_CHECKPOINT
+        if critic.is_dir():
+            out["critic_along_base_rollouts"] = _critic_along_rollouts(critic, base_eval)
     for condition in condition_names(cfg):
         eval_dir = plan.eval_dir(task, seed, condition)
         if not (eval_dir / INFO).is_file():
@@ -318,6 +334,13 @@ def markdown(cfg, results: dict) -> str:
             lines.append(
                 f"\n{run['task']} seed {run['seed']}, references for `to demos`: demo frames to another demo "
                 f"{d['demos_to_other_demos']:.2f}, base-policy rollouts {d['base_rollouts']:.2f}."
+            )
+        along = run.get("critic_along_base_rollouts")
+        if along:
+            bins = {k: " ".join(f"{c:.3f}" for c in v) if v else "none" for k, v in along.items()}
+            lines.append(
+                f"\n{run['task']} seed {run['seed']}, critic's c of the base policy's own chunks along its "
+                f"evaluation rollouts (5 bins, start to end): succeeded {bins['succeeded']}; failed {bins['failed']}."
             )
     lines += [
         "",

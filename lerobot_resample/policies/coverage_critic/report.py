@@ -134,6 +134,41 @@ def critic_report(
     return report, scores
 
 
+@torch.inference_mode()
+def coverage_along_rollouts(
+    critic: CoverageCriticPolicy,
+    rollouts: dict[str, np.ndarray],
+    succeeded: dict[int, bool],
+    batch: int = 8192,
+) -> dict[str, list[float] | None]:
+    """Mean c of the chunks a policy executed, by progress through its rollouts, for the rollouts that
+    succeeded and those that failed: a critic whose coverage means support should see the failing
+    ones leave it, well before their end.
+
+    Args:
+        rollouts: frames under LeRobot keys with their `episode_index` (`experiment.evaluation.load_rollouts`).
+        succeeded: each rollout's outcome, by episode index.
+    """
+    episodes = rollouts["episode_index"]
+    chunks = rollouts[ACTION][chunk_indices(episodes, critic.config.chunk_length)]
+    c = np.concatenate(
+        [
+            critic.coverage(
+                {k: torch.from_numpy(rollouts[k][i : i + batch]) for k in critic.observation_keys},
+                torch.from_numpy(chunks[i : i + batch]),
+            ).numpy()
+            for i in range(0, len(chunks), batch)
+        ]
+    )
+    outcome = np.array([succeeded[int(e)] for e in episodes])
+    return {
+        name: by_progress(c[outcome == value], episodes[outcome == value])
+        if (outcome == value).any()
+        else None
+        for name, value in (("succeeded", True), ("failed", False))
+    }
+
+
 def plot_coverage_separation(scores: dict[str, np.ndarray], path: Path, noise_std: float) -> None:
     import matplotlib
 
