@@ -101,6 +101,7 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     for prov, length in zip(episodes, lengths, strict=True):
         assert prov["strategy"] == "resample" and prov["length"] == length
         assert prov["seed"] >= 100_000 and prov["trigger_step"] >= 2
+        assert set(prov["trigger_cues"]) <= {"gripper", "contact"}  # the cues engaged at the trigger
         assert 0 <= prov["candidate"] < 3 and prov["score"] == pytest.approx(
             min(prov["j_dev"], prov["j_rec"])
         )

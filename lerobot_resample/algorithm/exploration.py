@@ -19,6 +19,7 @@ See docs/method.md for every choice made here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,8 @@ from .triggers import TriggerSchedule
 @dataclass
 class AugmentContext:
     """What a run needs loaded: the demos' metadata, the env, its branching backend, the base
-    policy as a branchable runner, the critic and the task string of the recovery episodes."""
+    policy as a branchable runner, the critic, the task string of the recovery episodes and, with
+    the contact trigger cue on, the env's contact test (`branching.contact.ContactCue`)."""
 
     meta: LeRobotDatasetMetadata
     env: object
@@ -44,6 +46,7 @@ class AugmentContext:
     runner: PolicyRunner
     critic: object
     task: str
+    contact: Callable[[], bool] | None = None
 
 
 class Explorer:
@@ -86,7 +89,8 @@ class Explorer:
         main: list[Step] = []
         while True:
             obs = brancher.observe(raw_obs)
-            if cfg.strategy != "naive" and schedule(len(main), obs):
+            contact = self.ctx.contact() if self.ctx.contact is not None else None
+            if cfg.strategy != "naive" and schedule(len(main), obs, contact):
                 counts["triggers"] += 1
                 branch, coverage = self._branch(raw_obs, obs, rng, counts)
                 if self.ctx.critic is not None:
@@ -96,7 +100,8 @@ class Explorer:
                 if branch is not None:
                     steps, provenance = branch
                     prefix = main[max(0, len(main) - cfg.prefix_steps) :] if cfg.prefix_steps else []
-                    kept.append(([*prefix, *steps], {**provenance, "trigger_step": len(main), "seed": seed}))
+                    where = {"trigger_step": len(main), "trigger_cues": schedule.last_cues, "seed": seed}
+                    kept.append(([*prefix, *steps], {**provenance, **where}))
             step, raw_obs = brancher.step(raw_obs, obs)
             main.append(step)
             counts["env_steps"] += 1

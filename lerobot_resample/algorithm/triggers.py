@@ -1,11 +1,14 @@
 """When to branch: the interaction score and the trigger schedule (docs/method.md, "When to branch").
 
-    eta_t = engaged(g_t) * exp(-|Δx_t| / v0),   trigger when eta_t > threshold
+    eta_t = engaged_t * exp(-|Δx_t| / v0),   trigger when eta_t > threshold
+    engaged_t = gripper engaged (g_t below/above a value)  or  end-effector in contact
 
 `Δx_t` is the end-effector displacement since the last step and `g_t` the gripper reading, both
-read from one observation key at configurable indices. Env types with known cues have presets;
-an env with neither a preset nor explicit indices triggers every `every_n_steps` steps instead.
-A cooldown and a per-episode cap keep one episode from producing many near-identical branches.
+read from one observation key at configurable indices; the contact cue comes from the simulator
+(`branching.contact`). Either cue can be switched off; with neither, the end-effector counts as
+always engaged and speed alone decides. Env types with known cues have presets; an env with neither
+a preset nor explicit indices triggers every `every_n_steps` steps instead. A cooldown and a
+per-episode cap keep one episode from producing many near-identical branches.
 """
 
 import logging
@@ -25,6 +28,9 @@ PRESETS: dict[str, dict] = {
         "gripper_index": 3,
         "gripper_engaged_below": 0.9,
         "v0": 0.005,
+        # The Sawyer's `hand` body carries both fingers and their pads.
+        "contact_cue": True,
+        "contact_bodies": ["hand"],
     },
 }
 
@@ -38,6 +44,12 @@ class InteractionConfig:
     # The gripper counts as engaged when its reading is below / above this value.
     gripper_engaged_below: float | None = None
     gripper_engaged_above: float | None = None
+    # The gripper cue (the two settings above); off: the gripper reading plays no part.
+    gripper_cue: bool = True
+    # The contact cue: the end-effector (these bodies and their children) touches a movable body that
+    # is not part of the robot. None: the env type's preset (off where it names no bodies).
+    contact_cue: bool | None = None
+    contact_bodies: list[str] | None = None
     # Speed scale of exp(-|Δx| / v0), in observation units per step.
     v0: float | None = None
     threshold: float = 0.5
@@ -70,6 +82,13 @@ class InteractionConfig:
         cfg = replace(self, **filled)
         if cfg.uses_cues and cfg.v0 is None:
             raise ValueError("--trigger.v0 (end-effector speed scale) is required with --trigger.ee_indices.")
+        if cfg.contact_cue is None:
+            cfg = replace(cfg, contact_cue=False)
+        if cfg.contact_cue and not cfg.contact_bodies:
+            raise ValueError(
+                "--trigger.contact_cue=true needs --trigger.contact_bodies (the end-effector's body names), "
+                f"which --env.type={env_type} has no preset for."
+            )
         return cfg
 
     @property
@@ -81,12 +100,21 @@ class InteractionConfig:
         )
 
 
-def gripper_engaged(gripper: float, below: float | None, above: float | None) -> bool:
+def gripper_engaged(gripper: float, below: float | None, above: float | None) -> bool | None:
+    """Whether the gripper reading says engaged; None when no threshold is set (no gripper cue)."""
     if below is not None:
         return gripper < below
     if above is not None:
         return gripper > above
-    return True
+    return None
+
+
+def active_cues(gripper: bool | None, contact: bool | None) -> list[str] | None:
+    """The cues that say engaged; None when no cue is in use (always engaged: speed alone decides)."""
+    cues = {"gripper": gripper, "contact": contact}
+    if all(v is None for v in cues.values()):
+        return None
+    return [name for name, value in cues.items() if value]
 
 
 def interaction_score(ee_prev: np.ndarray, ee: np.ndarray, engaged: bool, v0: float) -> float:
@@ -102,22 +130,29 @@ class TriggerSchedule:
         self.triggers = 0
         self.last_trigger: int | None = None
         self.prev_ee: np.ndarray | None = None
+        # The cues that said engaged at the latest trigger ([] none, None: no cue in use).
+        self.last_cues: list[str] | None = None
 
-    def score(self, observation: dict) -> float:
+    def score(self, observation: dict, contact: bool | None = None) -> tuple[float, list[str] | None]:
+        """eta at this observation, and the engagement cues active there."""
         cfg = self.cfg
         state = np.asarray(observation[cfg.observation_key]).reshape(-1)
         ee = state[cfg.ee_indices]
         prev = ee if self.prev_ee is None else self.prev_ee
         self.prev_ee = ee
-        engaged = gripper_engaged(
-            state[cfg.gripper_index], cfg.gripper_engaged_below, cfg.gripper_engaged_above
+        gripper = (
+            gripper_engaged(state[cfg.gripper_index], cfg.gripper_engaged_below, cfg.gripper_engaged_above)
+            if cfg.gripper_cue
+            else None
         )
-        return interaction_score(prev, ee, engaged, cfg.v0)
+        cues = active_cues(gripper, contact if cfg.contact_cue else None)
+        return interaction_score(prev, ee, cues is None or bool(cues), cfg.v0), cues
 
-    def __call__(self, step: int, observation: dict) -> bool:
-        """Whether to branch at `step`, given the observation (LeRobot keys) there."""
+    def __call__(self, step: int, observation: dict, contact: bool | None = None) -> bool:
+        """Whether to branch at `step`, given the observation (LeRobot keys) there and, with the
+        contact cue on, whether the end-effector touches a movable body."""
         cfg = self.cfg
-        eta = self.score(observation) if cfg.uses_cues else None
+        eta, cues = self.score(observation, contact) if cfg.uses_cues else (None, None)
         if step < cfg.min_step or self.triggers >= cfg.max_triggers_per_episode:
             return False
         if self.last_trigger is not None and step - self.last_trigger < max(cfg.cooldown, 1):
@@ -126,16 +161,21 @@ class TriggerSchedule:
         if fire:
             self.triggers += 1
             self.last_trigger = step
+            self.last_cues = cues
         return fire
 
 
 def log_trigger_mode(cfg: InteractionConfig, env_type: str) -> None:
     if cfg.uses_cues:
+        cues = [
+            *([f"gripper [{cfg.gripper_index}]"] if cfg.gripper_cue else []),
+            *([f"contact of {cfg.contact_bodies}"] if cfg.contact_cue else []),
+        ]
         logging.info(
-            "Triggers on %s[%s] (end-effector) and [%d] (gripper): eta = engaged * exp(-|dx|/%g) > %g.",
+            "Triggers on %s[%s] (end-effector), engaged by %s: eta = engaged * exp(-|dx|/%g) > %g.",
             cfg.observation_key,
             ",".join(map(str, cfg.ee_indices)),
-            cfg.gripper_index,
+            " or ".join(cues) or "nothing (always engaged)",
             cfg.v0,
             cfg.threshold,
         )

@@ -58,6 +58,11 @@ def _box_pose():
 
 @register_branching_backend("aloha")
 class AlohaBackend:
+    def mujoco_handles(self, env: gym.Env) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The live model and data of the dm_control physics (for cues such as contact)."""
+        physics = _layers(env)[-2].physics
+        return physics.model.ptr, physics.data.ptr
+
     def snapshot(self, env: gym.Env) -> AlohaState:
         layers = _layers(env)
         aloha, control_env, task = layers[-3:]

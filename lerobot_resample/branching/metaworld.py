@@ -80,6 +80,11 @@ class MujocoGymBackend:
             self._selectors[sim] = AttributeSelector(sim)
         return self._selectors[sim]
 
+    def mujoco_handles(self, env: gym.Env) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The live model and data (for cues such as contact)."""
+        sim = _layers(env)[1]
+        return sim.model, sim.data
+
     def snapshot(self, env: gym.Env) -> MujocoEnvState:
         layers, sim = _layers(env)
         model, data = sim.model, sim.data

@@ -9,6 +9,9 @@ import gymnasium as gym
 
 
 class BranchingBackend(Protocol):
+    """`snapshot` and `restore`; a MuJoCo backend also has `mujoco_handles(env) -> (MjModel, MjData)`,
+    the live simulation, which the contact trigger cue reads (`branching.contact`)."""
+
     def snapshot(self, env: gym.Env) -> Any: ...
 
     def restore(self, env: gym.Env, state: Any) -> None: ...

@@ -108,6 +108,11 @@ class RobosuiteBackend:
         self._selectors: weakref.WeakKeyDictionary[Any, AttributeSelector] = weakref.WeakKeyDictionary()
         self._models: weakref.WeakKeyDictionary[Any, dict[str, np.ndarray]] = weakref.WeakKeyDictionary()
 
+    def mujoco_handles(self, env: gym.Env) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The live model and data of the robosuite simulator (for cues such as contact)."""
+        sim = _simulator(_walk(wrapper_chain(env)[1]))
+        return sim.model._model, sim.data._data
+
     def snapshot(self, env: gym.Env) -> RobosuiteState:
         wrappers, inner = wrapper_chain(env)
         objects = _walk(inner)

@@ -167,6 +167,7 @@ class AugmentConfig(PathFlags):
                 "deviated state across the dropped frames: set --prefix_steps=0 or --exploratory_frames=keep."
             )
         self.trigger.validate()
+        self.trigger.resolved(self.env.type)
 
     def _validate_policy(self) -> None:
         if not self.policy_path or not Path(self.policy_path, "config.json").is_file():

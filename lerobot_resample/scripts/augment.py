@@ -30,6 +30,7 @@ from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
 from ..algorithm.triggers import log_trigger_mode
 from ..branching import get_branching_backend
+from ..branching.contact import contact_cue
 from ..configs.augment import AugmentConfig
 from ..datasets import outputs
 from ..datasets.journal import RolloutJournal
@@ -64,6 +65,10 @@ def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None)
             "success: pass --require_success=false (keep branches that stay valid to the time limit)."
         )
     backend = get_branching_backend(cfg.env.type) if cfg.strategy != "naive" else None
+    trigger = cfg.trigger.resolved(cfg.env.type)
+    contact = None
+    if backend is not None and trigger.uses_cues and trigger.contact_cue:
+        contact = contact_cue(backend, env, trigger.contact_bodies, cfg.env.type)
     critic = _load_critic(cfg) if cfg.uses_critic else None
     policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
     _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
@@ -78,7 +83,7 @@ def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None)
         np.asarray(meta.stats[ACTION]["std"]),
         cfg.deterministic_noise_std,
     )
-    return AugmentContext(meta, env, backend, runner, critic, task)
+    return AugmentContext(meta, env, backend, runner, critic, task, contact)
 
 
 def _load_critic(cfg: AugmentConfig):

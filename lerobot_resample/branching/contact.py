@@ -1,0 +1,71 @@
+"""Contact cues from a MuJoCo simulation: is the end-effector touching something it can move?
+
+The paper's interaction-critical stage is a slow end-effector with the gripper engaged *or in
+contact*. Pressing, pulling, sliding and turning (Meta-World's button-press, window-open,
+plate-slide, faucet-open, ...) never close the gripper, so a gripper cue alone never fires there.
+
+A contact counts when a geom of the end-effector (the bodies named by `--trigger.contact_bodies`
+and everything below them) touches a geom of a body that is not part of the robot (it lies in
+another kinematic tree) and can move (it is not welded to the world): the object, a button, a
+handle, a door; not the table, a wall or a mocap target. Backends with a MuJoCo simulation expose
+its live model and data through `mujoco_handles(env)`, so every such env type gets the cue.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+def body_names(model: mujoco.MjModel) -> list[str]:
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or "" for b in range(model.nbody)]
+
+
+class ContactCue:
+    """Called after each step: whether the end-effector touches a movable non-robot body."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, effector_bodies: list[str]):
+        names = body_names(model)
+        missing = [n for n in effector_bodies if n not in names]
+        if missing:
+            raise ValueError(
+                f"--trigger.contact_bodies: {missing} are not bodies of this simulation; it has "
+                f"{[n for n in names if n]}."
+            )
+        effector = [names.index(n) for n in effector_bodies]
+        # Every body's chain of parents, to find the end-effector's subtree.
+        below = np.zeros(model.nbody, dtype=bool)
+        for b in range(model.nbody):
+            a = b
+            while True:
+                if a in effector:
+                    below[b] = True
+                    break
+                if a == 0:
+                    break
+                a = model.body_parentid[a]
+        robot = np.isin(model.body_rootid, model.body_rootid[effector])
+        movable = model.body_weldid != 0
+        self.data = data
+        self.geom_body = model.geom_bodyid.copy()
+        self.effector = below
+        self.partner = movable & ~robot
+
+    def __call__(self) -> bool:
+        contacts = self.data.contact[: self.data.ncon]
+        if not len(contacts):
+            return False
+        b1, b2 = self.geom_body[contacts.geom1], self.geom_body[contacts.geom2]
+        return bool(np.any((self.effector[b1] & self.partner[b2]) | (self.effector[b2] & self.partner[b1])))
+
+
+def contact_cue(backend, env, effector_bodies: list[str], env_type: str) -> ContactCue:
+    """The cue for a branching backend's env, or a ValueError naming the flag to turn it off."""
+    handles = getattr(backend, "mujoco_handles", None)
+    if handles is None:
+        raise ValueError(
+            f"--env.type={env_type} has no MuJoCo simulation for the contact cue: "
+            "set --trigger.contact_cue=false."
+        )
+    model, data = handles(env)
+    return ContactCue(model, data, effector_bodies)
