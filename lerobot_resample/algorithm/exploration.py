@@ -31,14 +31,15 @@ from ..utils.timing import Timers
 from .candidates import Brancher, Step, branch_coverage
 from .policy_runner import PolicyRunner
 from .scoring import actions_valid, candidate_scores, selection_order
-from .triggers import TriggerSchedule
+from .triggers import InteractionConfig, TriggerSchedule
 
 
 @dataclass
 class AugmentContext:
     """What a run needs loaded: the demos' metadata, the env, its branching backend, the base
     policy as a branchable runner, the critic, the task string of the recovery episodes and, with
-    the contact trigger cue on, the env's contact test (`branching.contact.ContactCue`)."""
+    the contact trigger cue on, the env's contact test (`branching.contact.ContactCue`), and the
+    trigger settings resolved for the env type (and calibrated on the demos if asked)."""
 
     meta: LeRobotDatasetMetadata
     env: object
@@ -46,6 +47,7 @@ class AugmentContext:
     runner: PolicyRunner
     critic: object
     task: str
+    trigger: InteractionConfig
     contact: Callable[[], bool] | None = None
 
 
@@ -59,7 +61,7 @@ class Explorer:
         self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, Timers())
         space = ctx.env.action_space
         self.low, self.high = space.low, space.high
-        self.trigger_cfg = cfg.trigger.resolved(cfg.env.type)
+        self.trigger_cfg = ctx.trigger
         self.min_frames = cfg.episode_min_frames(ctx.runner.cfg)
 
     @property

@@ -53,6 +53,11 @@ class InteractionConfig:
     # Speed scale of exp(-|Δx| / v0), in observation units per step.
     v0: float | None = None
     threshold: float = 0.5
+    # Lower the threshold from the demos (replayed for the contact cue) until at least `calibrate_share`
+    # of them hold a trigger point; speed alone where the cues stay off (docs/method.md). None: whenever
+    # the demos can be replayed (`collect` recorded their reset seeds) or the contact cue is off.
+    calibrate: bool | None = None
+    calibrate_share: float = 0.9
     # Steps after a trigger before the next one may fire.
     cooldown: int = 16
     max_triggers_per_episode: int = 3
@@ -67,6 +72,8 @@ class InteractionConfig:
                 "--trigger.cooldown must be >= 0, --trigger.max_triggers_per_episode and "
                 "--trigger.every_n_steps >= 1."
             )
+        if not 0 < self.calibrate_share <= 1:
+            raise ValueError(f"--trigger.calibrate_share must be in (0, 1], got {self.calibrate_share}.")
         if self.gripper_engaged_below is not None and self.gripper_engaged_above is not None:
             raise ValueError(
                 "Set one of --trigger.gripper_engaged_below / --trigger.gripper_engaged_above, not both."
@@ -132,6 +139,7 @@ class TriggerSchedule:
         self.prev_ee: np.ndarray | None = None
         # The cues that said engaged at the latest trigger ([] none, None: no cue in use).
         self.last_cues: list[str] | None = None
+        self.last_eta = 0.0  # eta at the latest step
 
     def score(self, observation: dict, contact: bool | None = None) -> tuple[float, list[str] | None]:
         """eta at this observation, and the engagement cues active there."""
@@ -153,6 +161,7 @@ class TriggerSchedule:
         contact cue on, whether the end-effector touches a movable body."""
         cfg = self.cfg
         eta, cues = self.score(observation, contact) if cfg.uses_cues else (None, None)
+        self.last_eta = eta or 0.0
         if step < cfg.min_step or self.triggers >= cfg.max_triggers_per_episode:
             return False
         if self.last_trigger is not None and step - self.last_trigger < max(cfg.cooldown, 1):

@@ -18,6 +18,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
 from ..algorithm.scoring import SCORE_MODES
+from ..algorithm.trigger_points import check_replayable
 from ..algorithm.triggers import InteractionConfig
 from ..branching import get_branching_backend
 from ..datasets import outputs
@@ -108,6 +109,9 @@ class AugmentConfig(PathFlags):
             raise ValueError(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
         check_dataset_matches_env(meta, self.env)
+        trigger = self.trigger.resolved(self.env.type)
+        if trigger.calibrate and self.strategy != "naive":
+            check_replayable(trigger, root, self.env)
         self._validate_policy()
         if self.uses_critic:
             self._validate_critic()

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from ..algorithm.exploration import AugmentContext, Explorer
 from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
+from ..algorithm.trigger_points import dataset_triggers, wants_calibration
 from ..algorithm.triggers import log_trigger_mode
 from ..branching import get_branching_backend
 from ..branching.contact import contact_cue
@@ -69,6 +70,10 @@ def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None)
     contact = None
     if backend is not None and trigger.uses_cues and trigger.contact_cue:
         contact = contact_cue(backend, env, trigger.contact_bodies, cfg.env.type)
+    if cfg.strategy != "naive" and wants_calibration(trigger, cfg.dataset.path, cfg.env):
+        trigger, _, _ = dataset_triggers(
+            trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path
+        )
     critic = _load_critic(cfg) if cfg.uses_critic else None
     policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
     _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
@@ -83,7 +88,7 @@ def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None)
         np.asarray(meta.stats[ACTION]["std"]),
         cfg.deterministic_noise_std,
     )
-    return AugmentContext(meta, env, backend, runner, critic, task, contact)
+    return AugmentContext(meta, env, backend, runner, critic, task, trigger, contact)
 
 
 def _load_critic(cfg: AugmentConfig):
@@ -324,6 +329,8 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
         AUGMENT_SIDECAR,
         {
             "config": cfg.record(),
+            # The trigger settings the rollouts used: the preset filled in, the threshold calibrated.
+            "trigger": asdict(ctx.trigger),
             "summary": asdict(summary),
             "episodes": provenance,
             # Every scored trigger's candidates, so other scorings can be compared on them.

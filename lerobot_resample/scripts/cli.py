@@ -26,6 +26,11 @@ COMMANDS = {
         "train_critic_main",
         "base-policy sample cache + coverage critic training + report",
     ),
+    "triggers": (
+        "lerobot_resample.scripts.triggers",
+        "triggers_main",
+        "where the trigger cues fire along a dataset's episodes (replayed in the env)",
+    ),
     "augment": (
         "lerobot_resample.scripts.augment",
         "augment_main",

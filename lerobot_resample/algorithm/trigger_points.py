@@ -1,0 +1,241 @@
+"""Where triggers fall along recorded episodes, and a trigger threshold calibrated from the demos.
+
+`collect` records each episode's reset seed (`meta/resample_collect.json`) next to its actions, so
+an episode replays exactly from `reset(seed)`. The replay gives what the dataset does not store:
+the simulator's contact cue. Every replayed observation must equal the recorded one, so a dataset
+recorded in another task or simulator version is refused, not misread.
+
+Calibration (`--trigger.calibrate=true`) lowers the threshold only as far as needed for at least
+`--trigger.calibrate_share` of the demos to hold a trigger point, so the fixed threshold stays
+wherever the demos already trigger. Where the engagement cues stay off in too many demos (a task
+with no physical interaction, such as reach), it falls back to speed alone (both cues off) and
+says so.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from lerobot.datasets import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION
+
+from ..datasets.frames import flatten_observation, read_frame_columns
+from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
+from .triggers import InteractionConfig, TriggerSchedule
+
+REPLAY_ATOL = 1e-4
+
+
+@dataclass
+class EpisodeTriggers:
+    episode: int
+    frames: int
+    # eta at every frame (0 before `min_step` counts too), and the steps where the schedule fired,
+    # with the cues engaged there (None: no cue in use).
+    eta: np.ndarray
+    steps: list[int]
+    cues: list[list[str] | None]
+
+    @property
+    def max_eta(self) -> float:
+        return float(self.eta.max()) if len(self.eta) else 0.0
+
+
+def replayed_contacts(
+    env,
+    env_cfg: EnvConfig,
+    contact,
+    seed: int,
+    actions: np.ndarray,
+    recorded: dict[str, np.ndarray],
+    episode: int,
+) -> np.ndarray:
+    """The contact cue at every frame of a recorded episode, replayed from `reset(seed)`.
+
+    Raises:
+        ValueError: a replayed observation differs from the recorded one (another task or env).
+    """
+    raw, _ = env.reset(seed=seed)
+    flags = np.zeros(len(actions), dtype=bool)
+    for t, action in enumerate(actions):
+        for raw_key, value in flatten_observation(raw).items():
+            key = env_cfg.features_map.get(raw_key)
+            if key in recorded and not np.allclose(np.asarray(value), recorded[key][t], atol=REPLAY_ATOL):
+                raise ValueError(
+                    f"Replaying episode {episode} (seed {seed}) in --env.type={env_cfg.type} --env.task={env_cfg.task} "
+                    f"diverged from the dataset at frame {t} ({key}): the dataset was recorded in another env or "
+                    "task. Use the flags it was collected with."
+                )
+        flags[t] = contact()
+        raw, *_ = env.step(np.asarray(action, dtype=np.float32))
+    return flags
+
+
+def episode_triggers(
+    cfg: InteractionConfig, episode: int, observations: np.ndarray, contacts: np.ndarray | None
+) -> EpisodeTriggers:
+    """Run the trigger schedule along one recorded episode (`observations`: its `cfg.observation_key` rows)."""
+    schedule = TriggerSchedule(cfg)
+    eta, steps, cues = np.zeros(len(observations)), [], []
+    for t, row in enumerate(observations):
+        contact = None if contacts is None else bool(contacts[t])
+        if schedule(t, {cfg.observation_key: row}, contact):
+            steps.append(t)
+            cues.append(schedule.last_cues)
+        eta[t] = schedule.last_eta if t >= cfg.min_step else 0.0
+    return EpisodeTriggers(episode, len(observations), eta, steps, cues)
+
+
+def along_episodes(
+    cfg: InteractionConfig, columns: dict[str, np.ndarray], contacts: dict[int, np.ndarray] | None
+) -> list[EpisodeTriggers]:
+    """`episode_triggers` for every episode of dataset `columns` (`datasets.frames.read_frame_columns`)."""
+    episodes = columns["episode_index"]
+    return [
+        episode_triggers(
+            cfg,
+            int(e),
+            columns[cfg.observation_key][episodes == e],
+            None if contacts is None else contacts[int(e)],
+        )
+        for e in np.unique(episodes)
+    ]
+
+
+def replay_contacts(
+    env, env_cfg: EnvConfig, contact, columns: dict[str, np.ndarray], seeds: dict[int, int], actions_key: str
+) -> dict[int, np.ndarray]:
+    """`replayed_contacts` of every episode in `columns`, which holds the recorded observations."""
+    recorded_keys = [k for k in env_cfg.features_map.values() if k in columns]
+    out = {}
+    for e in np.unique(columns["episode_index"]):
+        rows = columns["episode_index"] == e
+        recorded = {k: columns[k][rows] for k in recorded_keys}
+        out[int(e)] = replayed_contacts(
+            env, env_cfg, contact, seeds[int(e)], columns[actions_key][rows], recorded, int(e)
+        )
+    return out
+
+
+def calibrated_threshold(cfg: InteractionConfig, etas: list[np.ndarray], share: float) -> float | None:
+    """The threshold under which at least `share` of the demos (their eta traces under `cfg`) hold a
+    step above it: `cfg.threshold` if that already does, else just below the peak eta of the demo
+    that makes up the share; None when the cues leave too many demos at eta 0."""
+    need = max(1, math.ceil(share * len(etas)))
+    peaks = np.sort([float(e.max()) if len(e) else 0.0 for e in etas])[::-1]
+    if peaks[need - 1] <= 0:
+        return None
+    return min(cfg.threshold, float(np.nextafter(peaks[need - 1], -np.inf)))
+
+
+def speed_only(cfg: InteractionConfig) -> InteractionConfig:
+    return replace(cfg, gripper_cue=False, contact_cue=False)
+
+
+def calibrate(cfg: InteractionConfig, etas_under, share: float) -> tuple[InteractionConfig, str]:
+    """`cfg` with the calibrated threshold, falling back to speed alone when the engagement cues
+    leave too many demos without any; and a line saying what was chosen.
+
+    Args:
+        etas_under: `cfg -> the demos' eta traces` under that config.
+    """
+    threshold = calibrated_threshold(cfg, etas_under(cfg), share)
+    fallback = ""
+    if threshold is None:
+        cfg = speed_only(cfg)
+        threshold = calibrated_threshold(cfg, etas_under(cfg), share)
+        fallback = "; the engagement cues stayed off in too many demos, so speed alone decides"
+    if threshold is None:
+        raise ValueError(
+            f"--trigger.calibrate=true: too few demos are longer than --trigger.min_step={cfg.min_step} frames."
+        )
+    chosen = replace(cfg, threshold=threshold)
+    etas = etas_under(chosen)
+    held = sum(float(e.max(initial=0.0)) > threshold for e in etas)
+    note = (
+        f"trigger calibration: threshold {threshold:.4g} (fixed {cfg.threshold:g}), {held} of {len(etas)} "
+        f"demos hold a trigger point{fallback}"
+    )
+    logging.info(note)
+    return chosen, note
+
+
+def collect_record(root: Path, env_cfg: EnvConfig, flag: str = "--dataset.root") -> dict | None:
+    """The dataset's `collect` record (reset seeds per episode), None if `collect` did not write it.
+
+    Raises:
+        ValueError: `collect` recorded it in another env type or task than the flags say.
+    """
+    record = read_sidecar(root, COLLECT_SIDECAR)
+    if record is None:
+        return None
+    recorded = (record["env"]["type"], record["env"].get("task"))
+    if recorded != (env_cfg.type, env_cfg.task):
+        raise ValueError(
+            f"{flag}={root} was collected with --env.type={recorded[0]} --env.task={recorded[1]}, not "
+            f"--env.type={env_cfg.type} --env.task={env_cfg.task}: pass the flags it was collected with."
+        )
+    return record
+
+
+def check_replayable(
+    trigger: InteractionConfig, root: Path, env_cfg: EnvConfig, flag: str = "--dataset.root"
+) -> None:
+    """The contact cue along recorded episodes needs their reset seeds, which `collect` records."""
+    if not replayable(trigger, root, env_cfg, flag):
+        raise ValueError(
+            f"{flag}={root} has no {COLLECT_SIDECAR} (the reset seed of each episode, written by "
+            "`lerobot-resample collect`), so its episodes cannot be replayed for the contact cue: "
+            "set --trigger.contact_cue=false to use the recorded observations alone."
+        )
+
+
+def replayable(
+    trigger: InteractionConfig, root: Path, env_cfg: EnvConfig, flag: str = "--dataset.root"
+) -> bool:
+    """Whether `trigger`'s cues can be computed along the dataset's episodes."""
+    return not trigger.contact_cue or collect_record(root, env_cfg, flag) is not None
+
+
+def wants_calibration(trigger: InteractionConfig, root: Path, env_cfg: EnvConfig) -> bool:
+    """`--trigger.calibrate`, its unset default resolved: calibrate whenever the demos allow it."""
+    if trigger.calibrate is not None or not trigger.uses_cues:
+        return bool(trigger.calibrate) and trigger.uses_cues
+    if replayable(trigger, root, env_cfg):
+        return True
+    logging.warning(
+        "Trigger threshold not calibrated: the demos have no %s to replay them for the contact cue "
+        "(fixed --trigger.threshold=%g).",
+        COLLECT_SIDECAR,
+        trigger.threshold,
+    )
+    return False
+
+
+def dataset_triggers(
+    trigger: InteractionConfig, env_cfg: EnvConfig, env, contact, repo_id: str, root: Path
+) -> tuple[InteractionConfig, list[EpisodeTriggers], str | None]:
+    """Where `trigger` (resolved for the env type) fires along a dataset's episodes, replayed in
+    `env` for the contact cue; calibrated on those episodes first where `wants_calibration`.
+
+    Returns:
+        The settings used (calibrated or not), each episode's trigger points, the calibration note.
+    """
+    dataset = LeRobotDataset(repo_id, root=root)
+    state_keys = [k for k in env_cfg.features_map.values() if k in dataset.meta.features and "image" not in k]
+    columns = read_frame_columns(dataset, sorted({*state_keys, trigger.observation_key, ACTION} - {None}))
+    contacts = None
+    if trigger.contact_cue and trigger.uses_cues and replayable(trigger, root, env_cfg):
+        seeds = {e["episode_index"]: e["seed"] for e in collect_record(root, env_cfg)["episodes"]}
+        contacts = replay_contacts(env, env_cfg, contact, columns, seeds, ACTION)
+    note = None
+    if wants_calibration(trigger, root, env_cfg):
+        trigger, note = calibrate(
+            trigger, lambda c: [t.eta for t in along_episodes(c, columns, contacts)], trigger.calibrate_share
+        )
+    return trigger, along_episodes(trigger, columns, contacts), note
