@@ -1,12 +1,12 @@
-"""Trigger points per scripted demo on every Meta-World v3 task: old preset, new default, calibrated.
+"""Trigger points per scripted demo on every Meta-World v3 task: old preset, contact added, calibrated.
 
     .venv/bin/python benchmarks/trigger_table.py [--demos 10] [--tasks button-press-v3 ...]
 
 Per task it runs `collect`'s noisy scripted expert (noise 0.1, seeds 0, 1, ...; only successful
 episodes count, as `collect` keeps them), replays each demo for the contact cue (every replayed
 observation checked against the recorded one) and runs `augment`'s trigger schedule along it
-under three settings: the old `metaworld_state` preset (gripper cue only), the new default
-(gripper or contact) and the new default calibrated on the task's demos (`--trigger.calibrate=true`).
+under three settings: the old `metaworld_state` preset (gripper cue only, threshold 0.5), the
+gripper or contact cue at 0.5, and the default: that threshold calibrated on the task's demos.
 Prints a markdown table: mean trigger points per demo and the share of demos with at least one.
 """
 
@@ -75,7 +75,7 @@ def main() -> None:
     )
     print()
     print(
-        "| task | demos / attempts | old preset (gripper) | new default (gripper or contact) | calibrated |"
+        "| task | demos / attempts | old preset: gripper, 0.5 | gripper or contact, 0.5 | default: calibrated |"
     )
     print("|---|---|---|---|---|")
     for task in args.tasks or metaworld_task_names():

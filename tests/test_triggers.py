@@ -19,7 +19,8 @@ from .conftest import run_cli
 
 
 def _cue(env):
-    return contact_cue(get_branching_backend("metaworld_state"), env, ["hand"], "metaworld_state")
+    bodies = InteractionConfig().resolved("metaworld_state").contact_bodies
+    return contact_cue(get_branching_backend("metaworld_state"), env, bodies, "metaworld_state")
 
 
 def _touching(env) -> set[tuple[str, str]]:
@@ -216,3 +217,22 @@ def test_calibration_is_reproducible_and_falls_back_to_speed_alone_without_inter
     no_cues = replace(cfg, contact_cue=False)
     fallback, points, note = dataset_triggers(no_cues, env_cfg, env, None, "local/button", button_demos)
     assert not fallback.gripper_cue and "speed alone decides" in note and all(p.steps for p in points)
+
+
+def test_the_preset_end_effector_includes_the_wrist_that_pushes_a_window():
+    def contact_frames(bodies):
+        env = MetaworldStateEnv("window-open-v3")
+        cue = contact_cue(get_branching_backend("metaworld_state"), env, bodies, "metaworld_state")
+        expert = scripted_expert("window-open-v3")
+        obs, _ = env.reset(seed=0)
+        frames = 0
+        for _ in range(200):
+            action = expert.get_action(join_obs(obs["agent_pos"], obs["environment_state"]))
+            obs, _, terminated, _, _ = env.step(np.clip(action, -1, 1))
+            frames += cue()
+            if terminated:
+                break
+        return frames
+
+    assert contact_frames(InteractionConfig().resolved("metaworld_state").contact_bodies) > 0
+    assert contact_frames(["hand"]) == 0  # the fingers never touch the handle: the wrist does

@@ -28,9 +28,10 @@ PRESETS: dict[str, dict] = {
         "gripper_index": 3,
         "gripper_engaged_below": 0.9,
         "v0": 0.005,
-        # The Sawyer's `hand` body carries both fingers and their pads.
+        # The Sawyer's wrist (`right_hand`, with collision geoms of its own: it is what touches a
+        # window or door handle) and everything below it, the `hand` with both fingers and pads.
         "contact_cue": True,
-        "contact_bodies": ["hand"],
+        "contact_bodies": ["right_hand"],
     },
 }
 
