@@ -12,6 +12,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig, LiberoEnv
 
 from lerobot_resample.branching import register_branching_backend
+from lerobot_resample.branching.contact import contact_cue
 from lerobot_resample.branching.robosuite import PHYSICS_STATE, RobosuiteBackend
 from lerobot_resample.envs import LIBERO_ASSETS_REPO, libero_assets_dir, libero_assets_problem
 from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
@@ -144,3 +145,20 @@ def test_check_env_branches_libero_exactly():
         CheckEnvConfig(env=LiberoEnv(), n_branch_points=5, replay_steps=10, max_branch_step=30)
     )
     assert report.exact, report.mismatches[:3]
+
+
+def _teleport(model, data, body: str, to: str) -> None:
+    """Move a free body onto another body's position, and recompute the contacts."""
+    qpos = model.jnt_qposadr[model.body_jntadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)]]
+    data.qpos[qpos : qpos + 3] = data.xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, to)]
+    mujoco.mj_forward(model, data)
+
+
+def test_contact_cue_reads_the_robosuite_simulation():
+    env = LiftEnv()
+    env.reset(seed=0)
+    backend = RobosuiteBackend()
+    cue = contact_cue(backend, env, ["gripper0_right_gripper"], "test_robosuite_lift")
+    assert not cue()  # the gripper starts in free space above the cube
+    _teleport(*backend.mujoco_handles(env), "cube_main", "gripper0_finger_joint1_tip")
+    assert cue()
