@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets everything up, then runs the main job: the quick profile of the RESample ablation on one
-# Meta-World task (reach-v3), end to end -- scripted demos, a diffusion base policy, the coverage
+# Meta-World task (drawer-close-v3), end to end -- scripted demos, a diffusion base policy, the coverage
 # critic, augment with each strategy, mixes, fine-tunes, evaluation -- then prints the results
 # table and where the datasets, checkpoints and plots are. About 11 minutes on 2 CPU cores.
 # Running it again skips every finished stage.
@@ -8,5 +8,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export HF_HUB_OFFLINE=1 WANDB_MODE=disabled
-.venv/bin/lerobot-resample check-env --env.type=metaworld_state --env.task=reach-v3 --n_branch_points=5
+.venv/bin/lerobot-resample check-env --env.type=metaworld_state --env.task=drawer-close-v3 --n_branch_points=5
 .venv/bin/lerobot-resample experiment --config_path=examples/metaworld/experiments/quick.yaml "$@"

@@ -100,6 +100,7 @@ variants:
   alpha0:
     critic_args: ["--critic.alpha=0"]
 finetune_steps: 2
+finetune_args: ["--policy.optimizer_lr=5e-5"]
 eval_episodes: 2
 """
 
@@ -177,6 +178,11 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
 
     assert argv("augment_resample_k2")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
+    # Every fine-tune, the demos-only control included, gets the same extra training flags.
+    assert all(
+        "--policy.optimizer_lr=5e-5" in argv(f"finetune_{c}") for c in ("refine", "naive", "resample_k2")
+    )
+    assert "--policy.optimizer_lr=5e-5" not in argv("base")
     k2 = json.loads(
         (
             out / "pick-place-v3" / "seed0" / "recovery_resample_k2" / "meta" / "resample_augment.json"

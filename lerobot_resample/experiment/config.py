@@ -77,6 +77,10 @@ class ExperimentConfig:
     # RESample variants by name (lower-case letters, digits, `_`), each its own condition.
     variants: dict[str, Variant] = field(default_factory=dict)
     finetune_steps: int = 1000
+    # Extra `lerobot-train` flags of every fine-tune, `refine` included (`--policy.path` restarts the
+    # optimizer and its warmup and schedule, which can set back a converged base policy: e.g.
+    # `--policy.optimizer_lr=1e-5`). Empty keeps the stage keys of earlier runs.
+    finetune_args: list[str] = field(default_factory=list)
     eval_episodes: int = 50
     # Evaluation episodes run in lockstep (`eval --batch_size`); 1 keeps the stage keys of runs
     # made before batched evaluation existed.

@@ -242,7 +242,7 @@ class Plan:
             out,
             repo,
             root,
-            [f"--policy.path={self.checkpoint(task, seed, 'base')}"],
+            [f"--policy.path={self.checkpoint(task, seed, 'base')}", *self.cfg.finetune_args],
             self.cfg.finetune_steps,
             seed,
             [f"{task}/seed{seed}/base", data_stage],
