@@ -13,9 +13,16 @@ base_steps: 6000
 critic_steps: 10000
 critic_args: ["--critic.optimizer_lr=1e-3", "--batch_size=256", "--critic.bootstrap=dataset"]
 augment_episodes: 40
-augment_args: ["--score=rank", "--exploratory_labels=drop"]
+augment_args: ["--score=rank", "--exploratory_frames=drop"]
 ratio: 0.2
 finetune_steps: 1000
 eval_episodes: 200
 eval_batch_size: 16
 critic_after: false
+# Which of the revisions matter, on the same source rollouts, critic and budget: the exploratory
+# frames kept as labels, and the previous defaults (eq. 3's critic, affine scoring, frames kept).
+variants:
+  keep: {augment_args: ["--exploratory_frames=keep"]}
+  prev:
+    augment_args: ["--score=affine", "--exploratory_frames=keep"]
+    critic_args: ["--critic.bootstrap=policy"]
