@@ -36,21 +36,26 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subpro
     )
 
 
-@pytest.fixture(scope="session")
-def demo_dataset(tmp_path_factory):
-    """A real 6-episode pick-place-v3 LeRobotDataset written by `collect`."""
+def collect_demos(root: Path, task: str, repo_id: str, episodes: int):
+    """Noisy scripted Meta-World demos written by `collect` (seed 0, noise 0.1): its config and summary."""
     from lerobot_resample.envs import MetaworldStateEnvConfig
     from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
 
-    root = tmp_path_factory.mktemp("demos") / "pick_place"
     cfg = CollectConfig(
-        env=MetaworldStateEnvConfig(task="pick-place-v3"),
-        dataset=CollectDatasetConfig(repo_id="local/pick_place", root=str(root), num_episodes=6),
+        env=MetaworldStateEnvConfig(task=task),
+        dataset=CollectDatasetConfig(repo_id=repo_id, root=str(root), num_episodes=episodes),
         noise_std=0.1,
         seed=0,
     )
-    summary = collect(cfg)
-    return cfg, summary
+    return cfg, collect(cfg)
+
+
+@pytest.fixture(scope="session")
+def demo_dataset(tmp_path_factory):
+    """A real 6-episode pick-place-v3 LeRobotDataset written by `collect`."""
+    return collect_demos(
+        tmp_path_factory.mktemp("demos") / "pick_place", "pick-place-v3", "local/pick_place", 6
+    )
 
 
 # `augment` on policies trained for a few steps: small K, H_e and H, validity without success (such a

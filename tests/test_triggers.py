@@ -15,7 +15,7 @@ from lerobot_resample.datasets.outputs import COLLECT_SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.envs.metaworld_state import MetaworldStateEnv, join_obs, scripted_expert
 
-from .conftest import run_cli
+from .conftest import collect_demos, run_cli
 
 
 def _cue(env):
@@ -121,16 +121,8 @@ def test_contact_cue_needs_bodies_and_a_mujoco_simulation():
 @pytest.fixture(scope="module")
 def button_demos(tmp_path_factory):
     """A real 3-episode button-press-v3 dataset written by `collect`: a press with an open gripper."""
-    from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
-
     root = tmp_path_factory.mktemp("demos") / "button"
-    cfg = CollectConfig(
-        env=MetaworldStateEnvConfig(task="button-press-v3"),
-        dataset=CollectDatasetConfig(repo_id="local/button", root=str(root), num_episodes=3),
-        noise_std=0.1,
-        seed=0,
-    )
-    collect(cfg)
+    collect_demos(root, "button-press-v3", "local/button", 3)
     return root
 
 
