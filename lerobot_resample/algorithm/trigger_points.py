@@ -5,11 +5,11 @@ an episode replays exactly from `reset(seed)`. The replay gives what the dataset
 the simulator's contact cue. Every replayed observation must equal the recorded one, so a dataset
 recorded in another task or simulator version is refused, not misread.
 
-Calibration (`--trigger.calibrate=true`) lowers the threshold only as far as needed for at least
-`--trigger.calibrate_share` of the demos to hold a trigger point, so the fixed threshold stays
-wherever the demos already trigger. Where the engagement cues stay off in too many demos (a task
-with no physical interaction, such as reach), it falls back to speed alone (both cues off) and
-says so.
+Calibration (`--trigger.calibrate`, on whenever the demos can be replayed) lowers the threshold
+only as far as needed for at least `--trigger.calibrate_share` of the demos to hold a trigger
+point, so the fixed threshold stays wherever the demos already trigger. Where the engagement cues
+stay off in too many demos (a task with no physical interaction, such as reach), it falls back to
+speed alone (both cues off) and says so.
 """
 
 from __future__ import annotations
@@ -40,10 +40,6 @@ class EpisodeTriggers:
     eta: np.ndarray
     steps: list[int]
     cues: list[list[str] | None]
-
-    @property
-    def max_eta(self) -> float:
-        return float(self.eta.max()) if len(self.eta) else 0.0
 
 
 def replayed_contacts(
