@@ -26,3 +26,6 @@ variants:
   prev:
     augment_args: ["--score=affine", "--exploratory_frames=keep"]
     critic_args: ["--critic.bootstrap=policy"]
+# Dose control: half the recovery share, for the default RESample setting and both baselines.
+ratio_sweep: [0.1]
+ratio_sweep_from: [resample_prev, naive, random]
