@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from lerobot_resample.algorithm.trigger_points import along_episodes, calibrate, replay_contacts
+from lerobot_resample.algorithm.trigger_points import along_episodes, calibrate_on, replay_contacts
 from lerobot_resample.algorithm.triggers import InteractionConfig
 from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.branching.contact import contact_cue
@@ -55,7 +55,7 @@ def row(task: str, demos: int, noise_std: float) -> str:
     for cfg in (replace(new, contact_cue=False), new):
         counts = [len(e.steps) for e in along_episodes(cfg, columns, contacts)]
         cells.append(f"{np.mean(counts):.2f} / {np.mean([c > 0 for c in counts]):.0%}")
-    calibrated, _ = calibrate(new, lambda c: [e.eta for e in along_episodes(c, columns, contacts)], 0.9)
+    calibrated, _ = calibrate_on(new, lambda c: [e.eta for e in along_episodes(c, columns, contacts)], 0.9)
     counts = [len(e.steps) for e in along_episodes(calibrated, columns, contacts)]
     speed = " (speed alone)" if not (calibrated.gripper_cue or calibrated.contact_cue) else ""
     cells.append(

@@ -201,13 +201,15 @@ def test_calibration_is_reproducible_and_falls_back_to_speed_alone_without_inter
     env_cfg = MetaworldStateEnvConfig(task="button-press-v3")
     env = MetaworldStateEnv("button-press-v3")
     cfg = InteractionConfig(threshold=0.99, calibrate=True).resolved("metaworld_state")
-    runs = [dataset_triggers(cfg, env_cfg, env, _cue(env), "local/button", button_demos) for _ in range(2)]
+    runs = [
+        dataset_triggers(cfg, env_cfg, env, _cue(env), "local/button", button_demos, True) for _ in range(2)
+    ]
     (first, points, note), (second, _, _) = runs
     assert first.threshold == second.threshold < 0.99 and "3 of 3 demos hold a trigger point" in note
     assert all(p.steps for p in points)
     # No engagement cue at all (contact off, a gripper that never closes): speed alone decides.
     no_cues = replace(cfg, contact_cue=False)
-    fallback, points, note = dataset_triggers(no_cues, env_cfg, env, None, "local/button", button_demos)
+    fallback, points, note = dataset_triggers(no_cues, env_cfg, env, None, "local/button", button_demos, True)
     assert not fallback.gripper_cue and "speed alone decides" in note and all(p.steps for p in points)
 
 

@@ -8,8 +8,9 @@ critic scores every step of every candidate; the candidates are ranked by min(J_
 (`scoring.py`, eqs. 4-6) and continued in that order to the time limit until one is valid
 (finite in-bounds actions and, by default, task success). That branch, from the trigger state (or,
 with `--exploratory_frames=drop`, from where the exploratory segment led) to success, is a
-recovery episode when it holds at least the frames the fine-tuned policy can train on. The main rollout then goes on from the snapshot along the
-policy's own path, so later triggers lie where the policy itself goes.
+recovery episode when it holds at least the frames the fine-tuned policy can train on. The main
+rollout then goes on from the snapshot along the policy's own path, so later triggers lie where
+the policy itself goes.
 
 Baselines (paper Table III): `naive` keeps successful plain rollouts; `random` replaces the
 candidate chunks by random actions and picks among the valid branches at random.

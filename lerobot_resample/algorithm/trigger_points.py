@@ -24,6 +24,8 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION
 
+from ..branching import get_branching_backend
+from ..branching.contact import ContactCue, contact_cue
 from ..datasets.frames import flatten_observation, read_frame_columns
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from .triggers import InteractionConfig, TriggerSchedule
@@ -42,7 +44,7 @@ class EpisodeTriggers:
     cues: list[list[str] | None]
 
 
-def replayed_contacts(
+def episode_contacts(
     env,
     env_cfg: EnvConfig,
     contact,
@@ -106,13 +108,13 @@ def along_episodes(
 def replay_contacts(
     env, env_cfg: EnvConfig, contact, columns: dict[str, np.ndarray], seeds: dict[int, int], actions_key: str
 ) -> dict[int, np.ndarray]:
-    """`replayed_contacts` of every episode in `columns`, which holds the recorded observations."""
+    """`episode_contacts` of every episode in `columns`, which holds the recorded observations."""
     recorded_keys = [k for k in env_cfg.features_map.values() if k in columns]
     out = {}
     for e in np.unique(columns["episode_index"]):
         rows = columns["episode_index"] == e
         recorded = {k: columns[k][rows] for k in recorded_keys}
-        out[int(e)] = replayed_contacts(
+        out[int(e)] = episode_contacts(
             env, env_cfg, contact, seeds[int(e)], columns[actions_key][rows], recorded, int(e)
         )
     return out
@@ -133,7 +135,7 @@ def speed_only(cfg: InteractionConfig) -> InteractionConfig:
     return replace(cfg, gripper_cue=False, contact_cue=False)
 
 
-def calibrate(cfg: InteractionConfig, etas_under, share: float) -> tuple[InteractionConfig, str]:
+def calibrate_on(cfg: InteractionConfig, etas_under, share: float) -> tuple[InteractionConfig, str]:
     """`cfg` with the calibrated threshold, falling back to speed alone when the engagement cues
     leave too many demos without any; and a line saying what was chosen.
 
@@ -148,7 +150,8 @@ def calibrate(cfg: InteractionConfig, etas_under, share: float) -> tuple[Interac
         fallback = "; the engagement cues stayed off in too many demos, so speed alone decides"
     if threshold is None:
         raise ValueError(
-            f"--trigger.calibrate=true: too few demos are longer than --trigger.min_step={cfg.min_step} frames."
+            f"Trigger calibration: too few demos are longer than --trigger.min_step={cfg.min_step} frames "
+            "(or set --trigger.calibrate=false)."
         )
     chosen = replace(cfg, threshold=threshold)
     etas = etas_under(chosen)
@@ -213,11 +216,24 @@ def wants_calibration(trigger: InteractionConfig, root: Path, env_cfg: EnvConfig
     return False
 
 
+def trigger_contact(trigger: InteractionConfig, env, env_type: str) -> ContactCue | None:
+    """The contact test of `env` that `trigger` (resolved) asks for; None with the cue off."""
+    if not (trigger.uses_cues and trigger.contact_cue):
+        return None
+    return contact_cue(get_branching_backend(env_type), env, trigger.contact_bodies, env_type)
+
+
 def dataset_triggers(
-    trigger: InteractionConfig, env_cfg: EnvConfig, env, contact, repo_id: str, root: Path
+    trigger: InteractionConfig,
+    env_cfg: EnvConfig,
+    env,
+    contact,
+    repo_id: str,
+    root: Path,
+    calibrate: bool,
 ) -> tuple[InteractionConfig, list[EpisodeTriggers], str | None]:
     """Where `trigger` (resolved for the env type) fires along a dataset's episodes, replayed in
-    `env` for the contact cue; calibrated on those episodes first where `wants_calibration`.
+    `env` for the contact cue; with `calibrate` (`wants_calibration`), calibrated on them first.
 
     Returns:
         The settings used (calibrated or not), each episode's trigger points, the calibration note.
@@ -230,8 +246,8 @@ def dataset_triggers(
         seeds = {e["episode_index"]: e["seed"] for e in collect_record(root, env_cfg)["episodes"]}
         contacts = replay_contacts(env, env_cfg, contact, columns, seeds, ACTION)
     note = None
-    if wants_calibration(trigger, root, env_cfg):
-        trigger, note = calibrate(
+    if calibrate:
+        trigger, note = calibrate_on(
             trigger, lambda c: [t.eta for t in along_episodes(c, columns, contacts)], trigger.calibrate_share
         )
     return trigger, along_episodes(trigger, columns, contacts), note

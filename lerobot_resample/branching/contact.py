@@ -33,17 +33,11 @@ class ContactCue:
                 f"{[n for n in names if n]}."
             )
         effector = [names.index(n) for n in effector_bodies]
-        # Every body's chain of parents, to find the end-effector's subtree.
+        # The end-effector's subtree: MuJoCo numbers every body after its parent.
         below = np.zeros(model.nbody, dtype=bool)
-        for b in range(model.nbody):
-            a = b
-            while True:
-                if a in effector:
-                    below[b] = True
-                    break
-                if a == 0:
-                    break
-                a = model.body_parentid[a]
+        below[effector] = True
+        for b in range(1, model.nbody):
+            below[b] |= below[model.body_parentid[b]]
         robot = np.isin(model.body_rootid, model.body_rootid[effector])
         movable = model.body_weldid != 0
         self.data = data

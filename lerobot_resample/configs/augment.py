@@ -103,13 +103,12 @@ class AugmentConfig(PathFlags):
         Raises:
             ValueError: naming the flag to change and how.
         """
-        self._validate_flags()
+        trigger = self._validate_flags()
         root = self.dataset.path
         if not outputs.is_dataset(root):
             raise ValueError(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
         check_dataset_matches_env(meta, self.env)
-        trigger = self.trigger.resolved(self.env.type)
         if trigger.calibrate and self.strategy != "naive":
             check_replayable(trigger, root, self.env)
         self._validate_policy()
@@ -126,7 +125,8 @@ class AugmentConfig(PathFlags):
             )
         return meta
 
-    def _validate_flags(self) -> None:
+    def _validate_flags(self) -> InteractionConfig:
+        """The checks of the flags alone; returns the trigger settings resolved for the env type."""
         require_simulator(self.env)
         if not self.dataset.repo_id:
             raise ValueError("--dataset.repo_id is required (the demonstrations the recovery data extends).")
@@ -171,7 +171,7 @@ class AugmentConfig(PathFlags):
                 "deviated state across the dropped frames: set --prefix_steps=0 or --exploratory_frames=keep."
             )
         self.trigger.validate()
-        self.trigger.resolved(self.env.type)
+        return self.trigger.resolved(self.env.type)
 
     def _validate_policy(self) -> None:
         if not self.policy_path or not Path(self.policy_path, "config.json").is_file():

@@ -28,10 +28,9 @@ from tqdm import tqdm
 from ..algorithm.exploration import AugmentContext, Explorer
 from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
-from ..algorithm.trigger_points import dataset_triggers, wants_calibration
+from ..algorithm.trigger_points import dataset_triggers, trigger_contact, wants_calibration
 from ..algorithm.triggers import log_trigger_mode
 from ..branching import get_branching_backend
-from ..branching.contact import contact_cue
 from ..configs.augment import AugmentConfig
 from ..datasets import outputs
 from ..datasets.journal import RolloutJournal
@@ -67,12 +66,10 @@ def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None)
         )
     backend = get_branching_backend(cfg.env.type) if cfg.strategy != "naive" else None
     trigger = cfg.trigger.resolved(cfg.env.type)
-    contact = None
-    if backend is not None and trigger.uses_cues and trigger.contact_cue:
-        contact = contact_cue(backend, env, trigger.contact_bodies, cfg.env.type)
-    if cfg.strategy != "naive" and wants_calibration(trigger, cfg.dataset.path, cfg.env):
+    contact = trigger_contact(trigger, env, cfg.env.type) if backend is not None else None
+    if backend is not None and wants_calibration(trigger, cfg.dataset.path, cfg.env):
         trigger, _, _ = dataset_triggers(
-            trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path
+            trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path, calibrate=True
         )
     critic = _load_critic(cfg) if cfg.uses_critic else None
     policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)

@@ -15,10 +15,15 @@ from lerobot.configs import parser
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
-from ..algorithm.trigger_points import EpisodeTriggers, check_replayable, dataset_triggers
+from ..algorithm.trigger_points import (
+    EpisodeTriggers,
+    check_replayable,
+    dataset_triggers,
+    trigger_contact,
+    wants_calibration,
+)
 from ..algorithm.triggers import InteractionConfig, log_trigger_mode
 from ..branching import get_branching_backend
-from ..branching.contact import contact_cue
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..envs import MetaworldStateEnvConfig, make_single_env, require_simulator
@@ -67,10 +72,10 @@ def summary_line(episodes: list[EpisodeTriggers]) -> str:
 
 def _load(cfg: TriggersConfig, trigger: InteractionConfig):
     env = make_single_env(cfg.env)
-    contact = None
-    if trigger.contact_cue and trigger.uses_cues:
-        contact = contact_cue(get_branching_backend(cfg.env.type), env, trigger.contact_bodies, cfg.env.type)
-    return dataset_triggers(trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path)
+    root = cfg.dataset.path
+    contact = trigger_contact(trigger, env, cfg.env.type)
+    calibrate = wants_calibration(trigger, root, cfg.env)
+    return dataset_triggers(trigger, cfg.env, env, contact, cfg.dataset.repo_id, root, calibrate)
 
 
 @parser.wrap()
