@@ -13,18 +13,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
 from ..algorithm.scoring import SCORE_MODES
-from ..algorithm.trigger_points import check_replayable
+from ..algorithm.trigger_points import check_replayable, collect_record
 from ..algorithm.triggers import InteractionConfig
 from ..branching import get_branching_backend
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
 from ..envs.compatibility import check_critic_fits_env, check_dataset_matches_env, check_policy_fits_env
+from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.paths import PathFlags
 
 STRATEGIES = ("resample", "naive", "random")
@@ -105,10 +105,22 @@ class AugmentConfig(PathFlags):
         """
         trigger = self._validate_flags()
         root = self.dataset.path
+        inputs = {
+            "--dataset.root": root,
+            "--policy.path": self.policy_path,
+            "--critic.path": self.critic_path,
+        }
+        outputs.check_apart("--output.root", self.output.path, inputs)
+        if self.mix.ratio is not None:
+            outputs.check_apart(
+                "--mix.root", self.mix_ref.path, {**inputs, "--output.root": self.output.path}
+            )
         if not outputs.is_dataset(root):
             raise ValueError(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
+        check_dataset_files(root, "--dataset.root")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
         check_dataset_matches_env(meta, self.env)
+        collect_record(root, self.env)  # demos `collect` wrote in another task are refused
         if trigger.calibrate and self.strategy != "naive":
             check_replayable(trigger, root, self.env)
         self._validate_policy()
@@ -174,9 +186,7 @@ class AugmentConfig(PathFlags):
         return self.trigger.resolved(self.env.type)
 
     def _validate_policy(self) -> None:
-        if not self.policy_path or not Path(self.policy_path, "config.json").is_file():
-            raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
-        policy_cfg = PreTrainedConfig.from_pretrained(self.policy_path)
+        policy_cfg = check_checkpoint(self.policy_path, "--policy.path")
         check_policy_fits_env(policy_cfg, self.env, self.policy_path)
         trainable = min_trainable_frames(policy_cfg)
         if self.min_episode_frames is not None and self.min_episode_frames < trainable:
@@ -198,11 +208,7 @@ class AugmentConfig(PathFlags):
                 f"--critic.path={self.critic_path} is not a coverage critic checkpoint; --strategy=resample "
                 "needs one (train it with `lerobot-resample train-critic`)."
             )
-        cfg = PreTrainedConfig.from_pretrained(self.critic_path)
-        if cfg.type != "coverage_critic":
-            raise ValueError(
-                f"--critic.path={self.critic_path} is a {cfg.type!r} policy, not a coverage_critic."
-            )
+        cfg = check_checkpoint(self.critic_path, "--critic.path", critic=True)
         check_critic_fits_env(cfg, self.env, self.critic_path)
 
     def episode_min_frames(self, policy_cfg) -> int:

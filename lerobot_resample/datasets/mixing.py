@@ -25,6 +25,9 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
     b = {k: v for k, v in recovery.features.items() if k not in DEFAULT_FEATURES}
     if a.keys() != b.keys():
         problems.append(f"features {sorted(a.keys() ^ b.keys())} in only one of them")
+    foreign = sorted(set(recovery.tasks.index) - set(demos.tasks.index))
+    if foreign:
+        problems.append(f"--recovery's tasks {foreign} are not among the demos' {sorted(demos.tasks.index)}")
     if problems:
         raise ValueError(
             "--demos and --recovery cannot be mixed: "

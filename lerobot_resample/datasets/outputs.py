@@ -49,10 +49,21 @@ def staging_root(root: Path) -> Path:
     return root.parent / f".{root.name}.partial"
 
 
+# Bytes the longest hidden sibling name (`.<name>.partial`) adds to an output's folder name; a file
+# system's names end at 255 bytes.
+_SIBLING_EXTRA = len("..partial")
+MAX_NAME_BYTES = 255 - _SIBLING_EXTRA
+
+
 def check_output_root(root: Path, *, resume: bool, overwrite: bool, flag: str = "--dataset.root") -> None:
     """Refuse to touch an existing output unless the user said what to do with it."""
     if resume and overwrite:
         raise ValueError("--resume and --overwrite exclude each other: pick one.")
+    if len(root.name.encode()) > MAX_NAME_BYTES:
+        raise ValueError(
+            f"{flag}: the folder name {root.name[:40]}... is {len(root.name.encode())} bytes; its staging "
+            f"folder beside it needs it at most {MAX_NAME_BYTES} bytes (a name ends at 255). Shorten it."
+        )
     if not root.exists() or (root.is_dir() and not any(root.iterdir())):
         return
     if not is_dataset(root):
@@ -62,6 +73,29 @@ def check_output_root(root: Path, *, resume: bool, overwrite: bool, flag: str = 
             f"{flag}={root} already holds a dataset. Pass --resume=true to add to it or "
             "--overwrite=true to replace it, or choose another folder."
         )
+
+
+def check_apart(output_flag: str, output: Path, inputs: dict[str, str | Path | None]) -> None:
+    """Refuse an output that equals, holds or sits inside one of the command's inputs.
+
+    Writing it would replace or pollute that input, so no flag (`--overwrite` included) allows it.
+
+    Args:
+        output_flag: the output's flag, for the message.
+        output: the output folder.
+        inputs: each input's flag and path (None: not given).
+    """
+    out = output.resolve()
+    for flag, path in inputs.items():
+        if path is None:
+            continue
+        given = Path(path).resolve()
+        if out == given or given in out.parents or out in given.parents:
+            relation = "is" if out == given else ("is inside" if given in out.parents else "holds")
+            raise ValueError(
+                f"{output_flag}={output} {relation} the input {flag}={path}: writing it would destroy "
+                f"that input, whatever --overwrite says. Choose an output folder apart from the inputs."
+            )
 
 
 def prepare_staging(root: Path) -> Path:

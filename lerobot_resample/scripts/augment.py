@@ -37,6 +37,7 @@ from ..datasets.journal import RolloutJournal
 from ..datasets.outputs import AUGMENT_SIDECAR
 from ..envs import make_single_env
 from ..policies.coverage_critic.sample_cache import load_base_policy
+from ..utils.locks import OutputLock
 from ..utils.timing import Timers
 from .common import refuse_or_exit, validate_or_exit
 from .mix import MixConfig, mix
@@ -172,13 +173,21 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
 
     Raises:
         RuntimeError: no episode was kept (nothing is written).
-        ValueError: `--resume` on an output written with other settings.
+        ValueError: `--resume` on an output written with other settings, or another run is writing
+            the output.
     """
     if ctx is None:
         ctx = load_context(cfg, cfg.validate())
     root = cfg.output.path
-    if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
-        return _completed_run(cfg, root)
+    with OutputLock(root, "--output.root"):
+        # Checked again under the lock: another run may have finished this output since.
+        outputs.check_output_root(root, resume=cfg.resume, overwrite=cfg.overwrite, flag="--output.root")
+        if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
+            return _completed_run(cfg, root)
+        return _augment(cfg, ctx, root)
+
+
+def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:
     start = time.perf_counter()
     journal = _open_journal(cfg, root)
     budget = cfg.frame_budget(ctx.meta.total_frames)
@@ -349,22 +358,19 @@ def augment_main(cfg: AugmentConfig) -> AugmentSummary:
     meta = validate_or_exit(cfg)
     ctx = refuse_or_exit(load_context, cfg, meta)
     try:
-        summary = augment(cfg, ctx)
-    except (RuntimeError, ValueError) as err:  # nothing kept, or an interrupted run with other settings
+        summary = refuse_or_exit(augment, cfg, ctx)  # another writer, or a resume with other settings
+    except RuntimeError as err:  # nothing kept
         logging.error(str(err))
         sys.exit(1)
     print(f"augment: {summary.kept} recovery episodes, {summary.frames} frames -> {summary.root}")
     print(summary.table())
     if cfg.mix.ratio is not None:
-        print(
-            mix(
-                MixConfig(
-                    demos=cfg.dataset,
-                    recovery=cfg.output,
-                    output=cfg.mix_ref,
-                    ratio=cfg.mix.ratio,
-                    overwrite=cfg.overwrite,
-                )
-            )
+        mix_cfg = MixConfig(
+            demos=cfg.dataset,
+            recovery=cfg.output,
+            output=cfg.mix_ref,
+            ratio=cfg.mix.ratio,
+            overwrite=cfg.overwrite,
         )
+        print(refuse_or_exit(mix, mix_cfg))
     return summary

@@ -23,7 +23,8 @@ from ..datasets.frames import dataset_features_for_env, make_frame
 from ..datasets.outputs import COLLECT_SIDECAR
 from ..envs import MetaworldStateEnvConfig, env_record, make_single_env
 from ..envs.experts import make_scripted_expert
-from .common import validate_or_exit
+from ..utils.locks import OutputLock
+from .common import refuse_or_exit, validate_or_exit
 
 
 @dataclass
@@ -61,6 +62,10 @@ class CollectConfig:
                 f"{self.dataset.num_episodes}."
             )
         make_scripted_expert(self.env)
+        self.check_output()
+
+    def check_output(self) -> None:
+        """The checks of what the output folder holds (again under the output's lock)."""
         outputs.check_output_root(self.root, resume=self.resume, overwrite=self.overwrite)
         if self.resume and outputs.is_dataset(self.root):
             previous = outputs.read_sidecar(self.root, COLLECT_SIDECAR)
@@ -120,10 +125,16 @@ def collect(cfg: CollectConfig) -> CollectSummary:
         episodes asked for, nothing runs and the summary describes that dataset.
 
     Raises:
-        ValueError: bad settings (naming the flag).
+        ValueError: bad settings (naming the flag), or another run is writing the output.
         RuntimeError: no attempt succeeded; nothing is written.
     """
     cfg.validate()
+    with OutputLock(cfg.root, "--dataset.root"):
+        cfg.check_output()  # another run may have written it since
+        return _collect(cfg)
+
+
+def _collect(cfg: CollectConfig) -> CollectSummary:
     start = time.perf_counter()
     root = cfg.root
     resuming = cfg.resume and outputs.is_dataset(root)
@@ -214,7 +225,7 @@ def _collect_episodes(cfg: CollectConfig, dataset: LeRobotDataset, record: dict)
 @parser.wrap()
 def collect_main(cfg: CollectConfig) -> CollectSummary:
     validate_or_exit(cfg)
-    summary = collect(cfg)
+    summary = refuse_or_exit(collect, cfg)
     print(summary)
     print(f"settings: {asdict(cfg.dataset)}, noise_std={cfg.noise_std}, seed={cfg.seed}")
     return summary

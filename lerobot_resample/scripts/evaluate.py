@@ -18,8 +18,10 @@ from lerobot.envs.configs import EnvConfig
 from ..envs import MetaworldStateEnvConfig
 from ..envs.compatibility import check_policy_fits_env
 from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
+from ..utils.inputs import check_checkpoint
+from ..utils.locks import OutputLock
 from ..utils.paths import PathFlags
-from .common import validate_or_exit
+from .common import refuse_or_exit, validate_or_exit
 
 
 @dataclass
@@ -42,14 +44,14 @@ class EvalConfig(PathFlags):
             raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
         if self.batch_size < 1:
             raise ValueError(f"--batch_size must be >= 1, got {self.batch_size}.")
-        if not self.policy_path or not Path(self.policy_path, "config.json").is_file():
-            raise ValueError(f"--policy.path={self.policy_path} is not a policy checkpoint (no config.json).")
+        if Path(self.output_dir).exists() and not Path(self.output_dir).is_dir():
+            raise ValueError(f"--output_dir={self.output_dir} is a file: choose a folder.")
         if Path(self.output_dir, INFO).exists() and not self.overwrite:
             raise ValueError(
                 f"--output_dir={self.output_dir} already holds an evaluation: pass --overwrite=true "
                 "or choose another folder."
             )
-        policy_cfg = PreTrainedConfig.from_pretrained(self.policy_path)
+        policy_cfg = check_checkpoint(self.policy_path, "--policy.path")
         check_policy_fits_env(policy_cfg, self.env, self.policy_path)
         policy_cfg.device = self.device
         policy_cfg.pretrained_path = Path(self.policy_path)  # make_policy loads weights only when this is set
@@ -57,17 +59,22 @@ class EvalConfig(PathFlags):
 
 
 def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dict:
-    """Runs the episodes, writes `eval_info.json` and `rollouts.npz`, returns the info dict."""
+    """Runs the episodes, writes `eval_info.json` and `rollouts.npz`, returns the info dict.
+
+    Raises:
+        ValueError: bad settings (naming the flag), or another run is writing `--output_dir`.
+    """
     policy_cfg = policy_cfg or cfg.validate()
-    return evaluate_policy(
-        policy_cfg, cfg.env, cfg.n_episodes, cfg.seed, Path(cfg.output_dir), cfg.batch_size
-    )
+    with OutputLock(cfg.output_dir, "--output_dir"):
+        return evaluate_policy(
+            policy_cfg, cfg.env, cfg.n_episodes, cfg.seed, Path(cfg.output_dir), cfg.batch_size
+        )
 
 
 @parser.wrap()
 def eval_main(cfg: EvalConfig) -> dict:
     policy_cfg = validate_or_exit(cfg)
-    info = evaluate(cfg, policy_cfg)
+    info = refuse_or_exit(evaluate, cfg, policy_cfg)
     agg = info["aggregated"]
     low, high = agg["wilson_95"]
     logging.info("eval: %d/%d successes", agg["successes"], agg["n_episodes"])

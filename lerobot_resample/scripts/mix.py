@@ -21,7 +21,9 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from ..datasets import outputs
 from ..datasets.mixing import check_compatible, mix_datasets, select_recovery_episodes
 from ..datasets.outputs import AUGMENT_SIDECAR, MIX_SIDECAR, DatasetRef
-from .common import validate_or_exit
+from ..utils.inputs import check_dataset_files
+from ..utils.locks import OutputLock
+from .common import refuse_or_exit, validate_or_exit
 
 CARD = "README.md"
 # Mirrors LeRobotDataset.push_to_hub, which skips the image cache folder.
@@ -55,8 +57,18 @@ class MixConfig:
                 raise ValueError(
                     f"{flag}.root={ref.path} holds no LeRobotDataset (set {flag}.repo_id and {flag}.root)."
                 )
+            check_dataset_files(ref.path, f"{flag}.root")
             metas[flag] = LeRobotDatasetMetadata(ref.repo_id, root=ref.path)
         check_compatible(metas["--demos"], metas["--recovery"])
+        outputs.check_apart(
+            "--output.root",
+            self.output.path,
+            {"--demos.root": self.demos.path, "--recovery.root": self.recovery.path},
+        )
+        self.check_output()
+
+    def check_output(self) -> None:
+        """What the output folder holds (again under the output's lock)."""
         outputs.check_output_root(
             self.output.path, resume=False, overwrite=self.overwrite, flag="--output.root"
         )
@@ -93,8 +105,17 @@ def mix(cfg: MixConfig) -> MixSummary:
 
     Returns:
         The frame counts and the recovery share reached (also in `meta/resample_mix.json`).
+
+    Raises:
+        ValueError: bad settings (naming the flag), or another run is writing the output.
     """
     cfg.validate()
+    with OutputLock(cfg.output.path, "--output.root"):
+        cfg.check_output()  # another run may have written it since
+        return _mix(cfg)
+
+
+def _mix(cfg: MixConfig) -> MixSummary:
     demos = LeRobotDatasetMetadata(cfg.demos.repo_id, root=cfg.demos.path)
     recovery = LeRobotDataset(cfg.recovery.repo_id, root=cfg.recovery.path)
     augment_record = outputs.read_sidecar(cfg.recovery.path, AUGMENT_SIDECAR) or {}
@@ -195,6 +216,6 @@ def push(cfg: MixConfig, root: Path, record: dict) -> None:
 @parser.wrap()
 def mix_main(cfg: MixConfig) -> MixSummary:
     validate_or_exit(cfg)
-    summary = mix(cfg)
+    summary = refuse_or_exit(mix, cfg)
     print(summary)
     return summary

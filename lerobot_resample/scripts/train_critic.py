@@ -32,8 +32,10 @@ from ..policies.coverage_critic.sample_cache import (
     check_base_policy,
     load_policy_samples,
 )
+from ..utils.inputs import check_checkpoint, check_dataset_files
+from ..utils.locks import OutputLock
 from ..utils.paths import LAST_CHECKPOINT, PathFlags
-from .common import validate_or_exit
+from .common import refuse_or_exit, validate_or_exit
 
 
 @dataclass
@@ -67,16 +69,15 @@ class TrainCriticConfig(PathFlags):
             raise ValueError("--dataset.repo_id is required.")
         if not outputs.is_dataset(self.root):
             raise ValueError(f"--dataset.root={self.root} holds no LeRobotDataset (no meta/info.json).")
+        check_dataset_files(self.root, "--dataset.root")
         if not self.base_policy_path:
             raise ValueError(
                 "--policy.path=<base policy checkpoint> is required: the critic is trained against its samples."
             )
-        if not Path(self.base_policy_path, "config.json").is_file():
-            raise ValueError(
-                f"--policy.path={self.base_policy_path} is not a policy checkpoint (no config.json)."
-            )
+        check_checkpoint(self.base_policy_path, "--policy.path")
         if Path(self.output_dir).exists():
             raise ValueError(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
+        outputs.check_apart("--output_dir", Path(self.output_dir), {"--dataset.root": self.root})
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
         if not 0 <= self.holdout_episodes < meta.total_episodes:
             raise ValueError(
@@ -145,8 +146,18 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
     Returns:
         (the critic checkpoint's path, the held-out `CriticReport`); the report is also written
         as `critic_report.json` and `coverage_separation.png` in `--output_dir`.
+
+    Raises:
+        ValueError: bad settings (naming the flag), or another run is writing `--output_dir`.
     """
     meta = meta or cfg.validate()
+    with OutputLock(cfg.output_dir, "--output_dir"):
+        if Path(cfg.output_dir).exists():  # again under the lock: another run may have made it since
+            raise ValueError(f"--output_dir={cfg.output_dir} exists: choose another folder or remove it.")
+        return _train_critic(cfg, meta)
+
+
+def _train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata):
     policy_path = Path(cfg.base_policy_path)
     spec = SampleSpec(
         n_samples=cfg.critic.n_policy_samples,
@@ -186,7 +197,7 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
 @parser.wrap()
 def train_critic_main(cfg: TrainCriticConfig):
     meta = validate_or_exit(cfg)
-    checkpoint, report = train_critic(cfg, meta)
+    checkpoint, report = refuse_or_exit(train_critic, cfg, meta)
     print(report.summary())
     print(
         f"critic: {checkpoint}\nreport: {Path(cfg.output_dir) / 'critic_report.json'}, "

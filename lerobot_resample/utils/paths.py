@@ -3,9 +3,12 @@
 LeRobot's parser reads `--<name>.path=<checkpoint>` before draccus sees it (draccus would try to
 parse `--policy.path` as a field of a nested config); a config lists such names in
 `__get_path_fields__` and picks the value up in `__post_init__`. `PathFlags` does both from one
-table, for every command that loads a checkpoint.
+table, for every command that loads a checkpoint. A repeated path flag counts its last value, like
+every other draccus flag (LeRobot's own lookup keeps the first).
 """
 
+import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
@@ -24,8 +27,18 @@ class PathFlags:
 
     def __post_init__(self):
         for flag, field_name in self.PATH_FLAGS.items():
-            setattr(self, field_name, parser.get_path_arg(flag) or getattr(self, field_name))
+            setattr(self, field_name, last_path_arg(flag) or getattr(self, field_name))
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:
         return list(cls.PATH_FLAGS)
+
+
+def last_path_arg(field_name: str, args: Sequence[str] | None = None) -> str | None:
+    """`--<field_name>.path`'s last value on the command line (`args`, default `sys.argv[1:]`),
+    else the one a `--config_path` file gave, else None."""
+    args = sys.argv[1:] if args is None else list(args)
+    option = f"{field_name}.{parser.PATH_KEY}"
+    values = [parser.parse_arg(option, args[i : i + 2]) for i in range(len(args))]
+    given = [v for v in values if v is not None]
+    return given[-1] if given else parser.get_path_arg(field_name, [])

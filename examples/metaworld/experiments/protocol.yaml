@@ -3,6 +3,9 @@
 # demo-only steps still move it), 200 evaluation episodes per condition on shared seeds, batched,
 # and RESample in its revised form: the critic bootstrapped from the demos' own next action,
 # rank scoring, exploratory frames dropped and branches too short to train on rejected.
+# Fine-tunes continue the base's schedule instead of restarting it: a constant-then-cosine 1e-5
+# with no warmup, about the base's own learning rate over its last 1000 steps. (Restarting at the
+# preset's 1e-4 with 500 warmup steps cost `refine` 6.5 points; docs/experiments.md.)
 name: protocol
 output_dir: outputs/experiments/protocol
 report_dir: docs/results
@@ -16,16 +19,13 @@ augment_episodes: 40
 augment_args: ["--score=rank", "--exploratory_frames=drop"]
 ratio: 0.2
 finetune_steps: 1000
+finetune_args: ["--policy.optimizer_lr=1e-5", "--policy.scheduler_warmup_steps=0"]
 eval_episodes: 200
 eval_batch_size: 16
 critic_after: false
-# Which of the revisions matter, on the same source rollouts, critic and budget: the exploratory
-# frames kept as labels, and the previous defaults (eq. 3's critic, affine scoring, frames kept).
+# The previous defaults (eq. 3's critic, affine scoring, exploratory frames kept: the CLI's
+# defaults today) on the same source rollouts and budget.
 variants:
-  keep: {augment_args: ["--exploratory_frames=keep"]}
   prev:
     augment_args: ["--score=affine", "--exploratory_frames=keep"]
     critic_args: ["--critic.bootstrap=policy"]
-# Dose control: half the recovery share, for the default RESample setting and both baselines.
-ratio_sweep: [0.1]
-ratio_sweep_from: [resample_prev, naive, random]

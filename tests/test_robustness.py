@@ -1,0 +1,288 @@
+"""What a careful user's bad inputs and faults do, run for real against the commands: a second
+writer on one output, an output that is an input, names too long for the file system, repeated
+path flags. Each is refused before any work, exit 2, with no traceback, or survived."""
+
+import hashlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from lerobot.datasets import LeRobotDataset
+
+from lerobot_resample.utils.locks import OutputLock, lock_path
+
+from .conftest import VENV_BIN, collect_demos, run_cli
+
+COLLECT = ["lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=reach-v3"]
+
+
+def tree_digest(root: Path) -> str:
+    """Every file's relative path and bytes under `root`, hashed: equal digests, identical trees."""
+    digest = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
+    return digest.hexdigest()
+
+
+def wait_for_lock(root: Path, pid: int, timeout: float = 120) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if lock_path(root).is_file() and lock_path(root).read_text().strip() == str(pid):
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"pid {pid} never took the lock of {root}")
+
+
+def test_a_second_writer_is_refused_naming_the_holder_and_a_killed_holders_lock_is_taken_over(tmp_path):
+    root = tmp_path / "demos"
+    flags = ["--dataset.repo_id=local/reach", f"--dataset.root={root}"]
+    first = subprocess.Popen(
+        [str(VENV_BIN / COLLECT[0]), *COLLECT[1:], *flags, "--dataset.num_episodes=500"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )
+    try:
+        wait_for_lock(root, first.pid)
+        second = run_cli(*COLLECT, *flags, "--dataset.num_episodes=1")
+        assert second.returncode == 2 and "Traceback" not in second.stderr
+        assert f"is being written by another run (pid {first.pid})" in second.stderr
+        assert first.poll() is None  # the first writer carries on
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    assert not root.exists()  # the killed run never finished a dataset
+    third = run_cli(*COLLECT, *flags, "--dataset.num_episodes=2")
+    assert third.returncode == 0, third.stderr
+    assert LeRobotDataset("local/reach", root=root).meta.total_episodes == 2
+    assert not lock_path(root).exists()  # a run that ends removes its lock file
+
+
+def test_the_lock_in_one_process_refuses_another_and_is_free_once_released(tmp_path):
+    root = tmp_path / "out"
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"from lerobot_resample.utils.locks import OutputLock; OutputLock({str(root)!r}, 'x'); "
+            "print('held', flush=True); import time; time.sleep(600)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(
+            ValueError, match=rf"--output.root={root} is being written by another run \(pid {holder.pid}\)"
+        ):
+            OutputLock(root, "--output.root")
+    finally:
+        holder.kill()
+        holder.wait()
+    with OutputLock(root, "--output.root") as lock:  # the dead holder's lock is free
+        assert lock.path.read_text().strip() == str(os.getpid())
+    assert not lock.path.exists()
+
+
+def test_an_output_that_is_holds_or_sits_in_an_input_is_refused_whatever_overwrite_says(
+    demo_dataset, tmp_path
+):
+    cfg, _ = demo_dataset
+    demos = cfg.root
+    before = tree_digest(demos)
+    recovery, _ = collect_demos(tmp_path / "recovery", "pick-place-v3", "local/pick_place_more", 1)
+    mix = [
+        "lerobot-resample",
+        "mix",
+        "--demos.repo_id=local/pick_place",
+        f"--demos.root={demos}",
+        "--recovery.repo_id=local/pick_place_more",
+        f"--recovery.root={recovery.root}",
+        "--output.repo_id=local/mixed",
+        "--ratio=0.2",
+        "--overwrite=true",
+    ]
+    for output, relation in [(demos, "is"), (demos / "mixed", "is inside"), (demos.parent, "holds")]:
+        result = run_cli(*mix, f"--output.root={output}")
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert f"--output.root={output} {relation} the input --demos.root={demos}" in result.stderr
+        assert "whatever --overwrite says" in result.stderr and "--overwrite=true" not in result.stderr
+    augment = run_cli(
+        "lerobot-resample",
+        "augment",
+        "--env.type=metaworld_state",
+        "--env.task=pick-place-v3",
+        "--dataset.repo_id=local/pick_place",
+        f"--dataset.root={demos}",
+        "--output.repo_id=local/recovery",
+        f"--output.root={demos}",
+        f"--policy.path={tmp_path / 'no_policy_yet'}",
+        "--strategy=naive",
+        "--overwrite=true",
+    )
+    assert augment.returncode == 2 and "Traceback" not in augment.stderr, augment.stderr
+    assert f"--output.root={demos} is the input --dataset.root={demos}" in augment.stderr
+    assert tree_digest(demos) == before  # the demos are untouched
+
+
+def test_an_output_name_too_long_for_its_staging_folder_is_refused(tmp_path):
+    root = tmp_path / ("d" * 250)
+    result = run_cli(
+        *COLLECT, "--dataset.repo_id=local/long", f"--dataset.root={root}", "--dataset.num_episodes=1"
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "is 250 bytes" in result.stderr and "at most 246 bytes" in result.stderr
+    assert not any(tmp_path.iterdir())
+    ok = tmp_path / ("d" * 246)  # the longest name that works
+    assert (
+        run_cli(
+            *COLLECT, "--dataset.repo_id=local/long", f"--dataset.root={ok}", "--dataset.num_episodes=1"
+        ).returncode
+        == 0
+    )
+    assert LeRobotDataset("local/long", root=ok).meta.total_episodes == 1
+
+
+def test_a_repeated_policy_path_keeps_its_last_value_like_every_other_flag(tmp_path):
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={tmp_path / 'first'}",
+        f"--policy.path={tmp_path / 'second'}",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"--policy.path={tmp_path / 'second'} is not a policy checkpoint" in result.stderr
+    assert str(tmp_path / "first") not in result.stderr
+
+
+def test_eval_into_a_file_is_refused_before_any_episode(tmp_path):
+    target = tmp_path / "results.json"
+    target.write_text("{}")
+    result = run_cli("lerobot-resample", "eval", f"--policy.path={tmp_path}", f"--output_dir={target}")
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"--output_dir={target} is a file: choose a folder." in result.stderr
+    assert target.read_text() == "{}"
+
+
+def damaged_copies(demos: Path, tmp_path: Path) -> dict[str, tuple[Path, str]]:
+    """Copies of a good dataset, each damaged one way, with the refusal each must get."""
+    cases = {}
+    for name, damage, message in [
+        ("info", lambda d: truncate(d / "meta" / "info.json"), "info.json is not valid JSON"),
+        ("stats", lambda d: (d / "meta" / "stats.json").unlink(), "has no meta/stats.json"),
+        (
+            "parquet",
+            lambda d: truncate(next((d / "data").rglob("*.parquet"))),
+            "data/chunk-000/file-000.parquet is not a readable parquet file",
+        ),
+    ]:
+        copy = tmp_path / f"damaged_{name}"
+        shutil.copytree(demos, copy)
+        damage(copy)
+        cases[name] = (copy, message)
+    return cases
+
+
+def truncate(file: Path) -> None:
+    file.write_bytes(file.read_bytes()[: file.stat().st_size // 2])
+
+
+def test_damaged_datasets_are_refused_naming_the_file_before_any_work(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    for copy, message in damaged_copies(cfg.root, tmp_path).values():
+        out = tmp_path / f"mix_{copy.name}"
+        mixed = run_cli(
+            "lerobot-resample",
+            "mix",
+            "--demos.repo_id=local/pick_place",
+            f"--demos.root={copy}",
+            "--recovery.repo_id=local/pick_place",
+            f"--recovery.root={cfg.root}",
+            "--output.repo_id=local/mixed",
+            f"--output.root={out}",
+        )
+        assert mixed.returncode == 2 and "Traceback" not in mixed.stderr, mixed.stderr
+        assert f"--demos.root={copy}" in mixed.stderr and message in mixed.stderr and not out.exists()
+        augmented = run_cli(  # refused before the (missing) policy is even looked at
+            "lerobot-resample",
+            "augment",
+            "--env.type=metaworld_state",
+            "--env.task=pick-place-v3",
+            "--dataset.repo_id=local/pick_place",
+            f"--dataset.root={copy}",
+            "--output.repo_id=local/recovery",
+            f"--output.root={tmp_path / 'recovery'}",
+            f"--policy.path={tmp_path / 'no_policy'}",
+            "--strategy=naive",
+        )
+        assert augmented.returncode == 2 and message in augmented.stderr, augmented.stderr
+
+
+def test_inputs_of_another_task_are_refused_naming_both_sides(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    reach, _ = collect_demos(tmp_path / "reach", "reach-v3", "local/reach", 1)
+    mixed = run_cli(
+        "lerobot-resample",
+        "mix",
+        "--demos.repo_id=local/pick_place",
+        f"--demos.root={cfg.root}",
+        "--recovery.repo_id=local/reach",
+        f"--recovery.root={reach.root}",
+        "--output.repo_id=local/mixed",
+        f"--output.root={tmp_path / 'mixed'}",
+    )
+    assert mixed.returncode == 2 and "Traceback" not in mixed.stderr, mixed.stderr
+    assert (
+        "--recovery's tasks ['Reach a goal position'" in mixed.stderr
+        or "--recovery's tasks [" in mixed.stderr
+    )
+    assert "are not among the demos'" in mixed.stderr and not (tmp_path / "mixed").exists()
+    augmented = run_cli(
+        "lerobot-resample",
+        "augment",
+        "--env.type=metaworld_state",
+        "--env.task=reach-v3",
+        "--dataset.repo_id=local/pick_place",
+        f"--dataset.root={cfg.root}",
+        "--output.repo_id=local/recovery",
+        f"--output.root={tmp_path / 'recovery'}",
+        f"--policy.path={tmp_path / 'no_policy'}",
+        "--strategy=naive",
+    )
+    assert augmented.returncode == 2 and "Traceback" not in augmented.stderr, augmented.stderr
+    assert "was collected with --env.type=metaworld_state --env.task=pick-place-v3, not" in augmented.stderr
+
+
+def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_file(
+    tiny_diffusion, tiny_critic, tmp_path
+):
+    critic = tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
+    weights = tmp_path / "weights"
+    shutil.copytree(tiny_diffusion, weights)
+    truncate(weights / "model.safetensors")
+    config = tmp_path / "config"
+    shutil.copytree(tiny_diffusion, config)
+    truncate(config / "config.json")
+    for policy, message in [
+        (weights, "model.safetensors is "),
+        (config, "config.json is not valid JSON"),
+        (critic, "is a coverage critic, not a policy: give it as --critic.path"),
+    ]:
+        result = run_cli(
+            "lerobot-resample", "eval", f"--policy.path={policy}", f"--output_dir={tmp_path / 'eval'}"
+        )
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert f"--policy.path={policy}" in result.stderr and message in result.stderr
+    assert (
+        "its header describes"
+        in run_cli(
+            "lerobot-resample", "eval", f"--policy.path={weights}", f"--output_dir={tmp_path / 'eval'}"
+        ).stderr
+    )
+    assert not (tmp_path / "eval").exists()
