@@ -3,6 +3,7 @@ writer on one output, an output that is an input, names too long for the file sy
 path flags. Each is refused before any work, exit 2, with no traceback, or survived."""
 
 import hashlib
+import json
 import os
 import shutil
 import signal
@@ -14,9 +15,11 @@ from pathlib import Path
 import pytest
 from lerobot.datasets import LeRobotDataset
 
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
 from .conftest import VENV_BIN, collect_demos, run_cli
+from .test_augment import augment_args
 
 COLLECT = ["lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=reach-v3"]
 
@@ -286,3 +289,22 @@ def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_
         ).stderr
     )
     assert not (tmp_path / "eval").exists()
+
+
+@pytest.mark.parametrize("strategy", ["resample", "random"])
+def test_the_same_augment_twice_writes_byte_identical_data(
+    strategy, demo_dataset, tiny_diffusion, tiny_critic, tmp_path
+):
+    cfg, _ = demo_dataset
+    critic = tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
+    outs = [tmp_path / "first", tmp_path / "second"]
+    for out in outs:
+        args = augment_args(cfg, tiny_diffusion, critic, out, "--n_episodes=2", f"--strategy={strategy}")
+        result = run_cli("lerobot-resample", *args)
+        assert result.returncode == 0, result.stderr[-3000:]
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*.parquet"))
+    assert any(f.parts[0] == "data" for f in files)
+    for rel in files:
+        assert (outs[0] / rel).read_bytes() == (outs[1] / rel).read_bytes(), rel
+    first, second = (json.loads((out / "meta" / AUGMENT_SIDECAR).read_text()) for out in outs)
+    assert first["episodes"] == second["episodes"] and first["episodes"]

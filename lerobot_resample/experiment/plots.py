@@ -318,6 +318,7 @@ def make_plots(cfg, plan) -> list[Path]:
         for seed in cfg.seeds:
             for name, draw in figures:
                 path = out / f"{name}_{task}_seed{seed}.png"
+                path.unlink(missing_ok=True)  # a figure these settings no longer draw must not stay
                 try:
                     if draw(plan, task, seed, path):
                         made.append(path)
