@@ -1,6 +1,6 @@
 # The paired protocol on a second task, push-v3, where the base policy has headroom (24 % after
-# 3000 steps in screen.yaml): the same sizes and fine-tunes as protocol.yaml, and RESample at the
-# CLI's defaults (eq. 3's critic, affine scoring, exploratory frames kept).
+# 3000 steps in screen.yaml): everything as in protocol.yaml (sizes, fine-tunes that continue the
+# base's schedule, RESample revised as the main condition and the CLI's defaults as `prev`).
 name: protocol_push
 output_dir: outputs/experiments/protocol_push
 report_dir: docs/results
@@ -9,11 +9,16 @@ seeds: [0]
 demos: 50
 base_steps: 6000
 critic_steps: 10000
-critic_args: ["--critic.optimizer_lr=1e-3", "--batch_size=256"]
+critic_args: ["--critic.optimizer_lr=1e-3", "--batch_size=256", "--critic.bootstrap=dataset"]
 augment_episodes: 40
+augment_args: ["--score=rank", "--exploratory_frames=drop"]
 ratio: 0.2
 finetune_steps: 1000
 finetune_args: ["--policy.optimizer_lr=1e-5", "--policy.scheduler_warmup_steps=0"]
 eval_episodes: 200
 eval_batch_size: 16
 critic_after: false
+variants:
+  prev:
+    augment_args: ["--score=affine", "--exploratory_frames=keep"]
+    critic_args: ["--critic.bootstrap=policy"]
