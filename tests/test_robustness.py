@@ -5,17 +5,21 @@ path flags. Each is refused before any work, exit 2, with no traceback, or survi
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 from lerobot.datasets import LeRobotDataset
 
-from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, staging_root
+from lerobot_resample.envs import MetaworldStateEnvConfig
+from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
 from .conftest import VENV_BIN, collect_demos, run_cli
@@ -308,3 +312,57 @@ def test_the_same_augment_twice_writes_byte_identical_data(
         assert (outs[0] / rel).read_bytes() == (outs[1] / rel).read_bytes(), rel
     first, second = (json.loads((out / "meta" / AUGMENT_SIDECAR).read_text()) for out in outs)
     assert first["episodes"] == second["episodes"] and first["episodes"]
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real 8 MiB file system (tmpfs), for runs that do not fit."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(disk)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {mounted.stderr.decode().strip()}")
+    yield disk
+    subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_a_run_that_cannot_fit_is_refused_before_any_work(small_disk):
+    root = small_disk / "demos"
+    args = ["--dataset.repo_id=local/big", f"--dataset.root={root}", "--dataset.num_episodes=2000"]
+    result = run_cli(*COLLECT, *args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert re.search(
+        r"MiB free there, and this run needs about \d+\.\d MiB \(1000000 frames at most", result.stderr
+    )
+    assert not any(small_disk.iterdir())
+
+
+def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeeds(small_disk):
+    root = small_disk / "demos"
+    cfg = CollectConfig(
+        env=MetaworldStateEnvConfig(task="reach-v3"),
+        dataset=CollectDatasetConfig(repo_id="local/reach", root=str(root), num_episodes=5),
+    )
+    filler = small_disk / "filler"
+
+    def fill_the_disk_once_staging_starts():
+        while not staging_root(root).exists():
+            time.sleep(0.005)
+        try:
+            with filler.open("wb") as f:
+                while True:
+                    f.write(bytes(1 << 16))
+        except OSError:
+            pass
+
+    thread = threading.Thread(target=fill_the_disk_once_staging_starts)
+    thread.start()
+    with pytest.raises(ValueError, match="the disk filled up while writing it; its partial copy was removed"):
+        collect(cfg)
+    thread.join()
+    assert not staging_root(root).exists() and not root.exists() and not lock_path(root).exists()
+    filler.unlink()
+    assert collect(cfg).kept == 5
+    assert LeRobotDataset("local/reach", root=root).meta.total_episodes == 5

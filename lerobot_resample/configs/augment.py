@@ -131,11 +131,26 @@ class AugmentConfig(PathFlags):
         outputs.check_output_root(
             self.output.path, resume=self.resume, overwrite=self.overwrite, flag="--output.root"
         )
+        self._check_free_space(meta, trigger)
         if self.mix.ratio is not None:
             outputs.check_output_root(
                 self.mix_ref.path, resume=False, overwrite=self.overwrite, flag="--mix.root"
             )
         return meta
+
+    def _check_free_space(self, meta: LeRobotDatasetMetadata, trigger: InteractionConfig) -> None:
+        """Room for the most frames this run can keep, twice (the journal, then the dataset)."""
+        episode_length = getattr(self.env, "episode_length", 1000)
+        frames = self.n_episodes * max(episode_length, trigger.max_triggers_per_episode * self.horizon)
+        budget = self.frame_budget(meta.total_frames)
+        if budget is not None:
+            frames = min(frames, budget + episode_length)
+        outputs.check_free_space(
+            self.output.path,
+            2 * frames * outputs.frame_bytes(meta.features),
+            "--output.root",
+            f"{frames} recovery frames at most, twice: the journal, then the dataset",
+        )
 
     def _validate_flags(self) -> InteractionConfig:
         """The checks of the flags alone; returns the trigger settings resolved for the env type."""

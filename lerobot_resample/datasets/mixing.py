@@ -52,6 +52,11 @@ def select_recovery_episodes(
     return sorted(chosen)
 
 
+def parts_root(root: Path) -> Path:
+    """Where `mix_datasets` writes the chosen recovery subset before aggregating it into `root`."""
+    return root.parent / f"{root.name}.parts"
+
+
 def mix_datasets(
     demos: tuple[str, Path], recovery: LeRobotDataset, chosen: list[int], repo_id: str, root: Path
 ) -> None:
@@ -64,7 +69,7 @@ def mix_datasets(
         repo_id: the mix's repo id.
         root: an empty or absent folder for the mix (a staging folder, not the final output).
     """
-    parts_dir = root.parent / f"{root.name}.parts"
+    parts_dir = parts_root(root)
     shutil.rmtree(parts_dir, ignore_errors=True)
     sources = [demos]
     if chosen and len(chosen) < recovery.meta.total_episodes:

@@ -7,13 +7,17 @@ Each command records how a dataset was made in a JSON sidecar under `meta/`.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from ..utils.files import atomic_write
@@ -96,6 +100,48 @@ def check_apart(output_flag: str, output: Path, inputs: dict[str, str | Path | N
                 f"{output_flag}={output} {relation} the input {flag}={path}: writing it would destroy "
                 f"that input, whatever --overwrite says. Choose an output folder apart from the inputs."
             )
+
+
+def frame_bytes(features: dict[str, dict]) -> int:
+    """An upper bound on one frame's bytes on disk: 8 per number, 1 per pixel, plus LeRobot's own
+    columns (index, timestamps); parquet's compression only makes it smaller."""
+    per_value = {"image": 1, "video": 1, "uint8": 1}
+    return 64 + sum(int(np.prod(f["shape"])) * per_value.get(f["dtype"], 8) for f in features.values())
+
+
+def check_free_space(root: Path, needed: int, flag: str, what: str) -> None:
+    """Refuse a run whose output would not fit on the disk it goes to, before any work.
+
+    Args:
+        root: the output folder (it need not exist yet).
+        needed: the bytes the run writes at most (its staging copy included).
+        flag: the output's flag, for the message.
+        what: how `needed` was estimated, for the message.
+    """
+    existing = next(p for p in [root, *root.parents] if p.exists())
+    free = shutil.disk_usage(existing).free
+    if free < needed:
+        raise ValueError(
+            f"{flag}={root}: {free / 2**20:.1f} MiB free there, and this run needs about "
+            f"{needed / 2**20:.1f} MiB ({what}): free some space or choose another folder."
+        )
+
+
+@contextmanager
+def removed_if_disk_fills(root: Path, flag: str, *scratch: Path) -> Iterator[None]:
+    """Remove the run's scratch folders (staging, parts) when the disk fills up mid-write, so the
+    failed run does not keep the disk full, and say so naming the output's flag."""
+    try:
+        yield
+    except OSError as err:
+        if err.errno != errno.ENOSPC and "No space left on device" not in str(err):
+            raise
+        for path in scratch:
+            shutil.rmtree(path, ignore_errors=True)
+        raise ValueError(
+            f"{flag}={root}: the disk filled up while writing it; its partial copy was removed. Free "
+            "some space and run the command again."
+        ) from None
 
 
 def prepare_staging(root: Path) -> Path:

@@ -173,8 +173,8 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
 
     Raises:
         RuntimeError: no episode was kept (nothing is written).
-        ValueError: `--resume` on an output written with other settings, or another run is writing
-            the output.
+        ValueError: `--resume` on an output written with other settings, another run is writing
+            the output, or the disk filled up (the staging folder is removed, the journal kept).
     """
     if ctx is None:
         ctx = load_context(cfg, cfg.validate())
@@ -184,7 +184,8 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
         outputs.check_output_root(root, resume=cfg.resume, overwrite=cfg.overwrite, flag="--output.root")
         if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
             return _completed_run(cfg, root)
-        return _augment(cfg, ctx, root)
+        with outputs.removed_if_disk_fills(root, "--output.root", outputs.staging_root(root)):
+            return _augment(cfg, ctx, root)  # finished rollouts stay in the journal for a rerun
 
 
 def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:

@@ -67,6 +67,13 @@ class CollectConfig:
     def check_output(self) -> None:
         """The checks of what the output folder holds (again under the output's lock)."""
         outputs.check_output_root(self.root, resume=self.resume, overwrite=self.overwrite)
+        frames = self.dataset.num_episodes * getattr(self.env, "episode_length", 1000)
+        outputs.check_free_space(
+            self.root,
+            2 * frames * outputs.frame_bytes(dataset_features_for_env(self.env)),
+            "--dataset.root",
+            f"{frames} frames at most, twice for the staging copy",
+        )
         if self.resume and outputs.is_dataset(self.root):
             previous = outputs.read_sidecar(self.root, COLLECT_SIDECAR)
             if previous is None:
@@ -125,7 +132,8 @@ def collect(cfg: CollectConfig) -> CollectSummary:
         episodes asked for, nothing runs and the summary describes that dataset.
 
     Raises:
-        ValueError: bad settings (naming the flag), or another run is writing the output.
+        ValueError: bad settings (naming the flag), another run is writing the output, or the
+            disk filled up (the staging folder is removed).
         RuntimeError: no attempt succeeded; nothing is written.
     """
     cfg.validate()
@@ -144,6 +152,12 @@ def _collect(cfg: CollectConfig) -> CollectSummary:
             logging.info("%s already holds %d episodes: nothing to collect.", root, len(done["episodes"]))
             return _summary(root, done, time.perf_counter() - start)
     stage = outputs.prepare_staging(root)
+    with outputs.removed_if_disk_fills(root, "--dataset.root", stage):
+        return _collect_into(cfg, stage, resuming, start)
+
+
+def _collect_into(cfg: CollectConfig, stage: Path, resuming: bool, start: float) -> CollectSummary:
+    root = cfg.root
     dataset, record = _open_dataset(cfg, stage, resuming)
     attempted = _collect_episodes(cfg, dataset, record)
     dataset.finalize()

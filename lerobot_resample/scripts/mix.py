@@ -19,7 +19,7 @@ from lerobot.configs import parser
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
 from ..datasets import outputs
-from ..datasets.mixing import check_compatible, mix_datasets, select_recovery_episodes
+from ..datasets.mixing import check_compatible, mix_datasets, parts_root, select_recovery_episodes
 from ..datasets.outputs import AUGMENT_SIDECAR, MIX_SIDECAR, DatasetRef
 from ..utils.inputs import check_dataset_files
 from ..utils.locks import OutputLock
@@ -68,9 +68,21 @@ class MixConfig:
         self.check_output()
 
     def check_output(self) -> None:
-        """What the output folder holds (again under the output's lock)."""
+        """What the output folder holds (again under the output's lock), and room for the mix."""
         outputs.check_output_root(
             self.output.path, resume=False, overwrite=self.overwrite, flag="--output.root"
+        )
+        inputs = sum(
+            f.stat().st_size
+            for ref in (self.demos, self.recovery)
+            for f in ref.path.rglob("*")
+            if f.is_file()
+        )
+        outputs.check_free_space(
+            self.output.path,
+            2 * inputs,
+            "--output.root",
+            "twice the inputs: the chosen recovery subset, then the mix",
         )
 
 
@@ -107,7 +119,8 @@ def mix(cfg: MixConfig) -> MixSummary:
         The frame counts and the recovery share reached (also in `meta/resample_mix.json`).
 
     Raises:
-        ValueError: bad settings (naming the flag), or another run is writing the output.
+        ValueError: bad settings (naming the flag), another run is writing the output, or the
+            disk filled up (the partial mix is removed).
     """
     cfg.validate()
     with OutputLock(cfg.output.path, "--output.root"):
@@ -126,7 +139,8 @@ def _mix(cfg: MixConfig) -> MixSummary:
 
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    mix_datasets((cfg.demos.repo_id, cfg.demos.path), recovery, chosen, cfg.output.repo_id, stage)
+    with outputs.removed_if_disk_fills(root, "--output.root", stage, parts_root(stage)):
+        mix_datasets((cfg.demos.repo_id, cfg.demos.path), recovery, chosen, cfg.output.repo_id, stage)
 
     recovery_frames = sum(lengths[i] for i in chosen)
     summary = MixSummary(
