@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -45,6 +46,22 @@ def wait_for_lock(root: Path, pid: int, timeout: float = 120) -> None:
     raise AssertionError(f"pid {pid} never took the lock of {root}")
 
 
+@contextmanager
+def lock_held_elsewhere(root: Path):
+    """Another live process holding the output lock of `root` (killed, with SIGKILL, at the end)."""
+    code = (
+        f"from lerobot_resample.utils.locks import OutputLock; OutputLock({str(root)!r}, 'x'); "
+        "print('held', flush=True); import time; time.sleep(600)"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        yield holder
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def test_a_second_writer_is_refused_naming_the_holder_and_a_killed_holders_lock_is_taken_over(tmp_path):
     root = tmp_path / "demos"
     flags = ["--dataset.repo_id=local/reach", f"--dataset.root={root}"]
@@ -72,25 +89,13 @@ def test_a_second_writer_is_refused_naming_the_holder_and_a_killed_holders_lock_
 
 def test_the_lock_in_one_process_refuses_another_and_is_free_once_released(tmp_path):
     root = tmp_path / "out"
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            f"from lerobot_resample.utils.locks import OutputLock; OutputLock({str(root)!r}, 'x'); "
-            "print('held', flush=True); import time; time.sleep(600)",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert holder.stdout.readline().strip() == "held"
-        with pytest.raises(
+    with (
+        lock_held_elsewhere(root) as holder,
+        pytest.raises(
             ValueError, match=rf"--output.root={root} is being written by another run \(pid {holder.pid}\)"
-        ):
-            OutputLock(root, "--output.root")
-    finally:
-        holder.kill()
-        holder.wait()
+        ),
+    ):
+        OutputLock(root, "--output.root")
     with OutputLock(root, "--output.root") as lock:  # the dead holder's lock is free
         assert lock.path.read_text().strip() == str(os.getpid())
     assert not lock.path.exists()
@@ -366,3 +371,25 @@ def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeed
     filler.unlink()
     assert collect(cfg).kept == 5
     assert LeRobotDataset("local/reach", root=root).meta.total_episodes == 5
+
+
+def test_a_missing_or_broken_config_file_is_refused_without_a_traceback(tmp_path):
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("tasks: [pick-place-v3\n")
+    for path, message in [(tmp_path / "missing.yaml", "no such file"), (broken, "is not valid YAML or JSON")]:
+        result = run_cli("lerobot-resample", "experiment", f"--config_path={path}")
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert f"--config_path={path}" in result.stderr and message in result.stderr
+
+
+def test_a_second_experiment_on_one_output_dir_is_refused_before_any_stage(tmp_path):
+    out = tmp_path / "experiments"
+    config = tmp_path / "exp.yaml"
+    config.write_text(
+        f"name: locked\noutput_dir: {out}\nreport_dir: {tmp_path / 'report'}\nconditions: [base]\n"
+    )
+    with lock_held_elsewhere(out) as holder:
+        result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"--output_dir={out} is being written by another run (pid {holder.pid})" in result.stderr
+    assert not out.exists() and not (tmp_path / "report").exists()

@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
+from pathlib import Path
 
 # command -> (module, wrapped entry point, one-line help)
 COMMANDS = {
@@ -81,6 +82,10 @@ def main() -> None:
 
     init_logging()
     register_third_party_plugins()
+    problem = _config_file_problem(sys.argv[1:])
+    if problem:
+        logging.error(problem)
+        sys.exit(2)
     module_name, entry, _ = COMMANDS[command]
     try:
         getattr(importlib.import_module(module_name), entry)()
@@ -94,6 +99,26 @@ def main() -> None:
             message = message.replace(*NESTED_FLAG_PREFIXES[command])
         logging.error(message)
         sys.exit(2)
+
+
+def _config_file_problem(args: list[str]) -> str | None:
+    """What is wrong with the `--config_path` file, if one is given (draccus would raise a
+    traceback after the imports)."""
+    import yaml
+    from lerobot.configs import parser
+
+    path = parser.parse_arg("config_path", args)
+    if path is None:
+        return None
+    if not Path(path).is_file():
+        return f"--config_path={path}: no such file."
+    try:
+        content = yaml.safe_load(Path(path).read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        return f"--config_path={path} is not valid YAML or JSON: {err}"
+    if not isinstance(content, dict):
+        return f"--config_path={path} holds no settings (a YAML or JSON mapping of flag names to values)."
+    return None
 
 
 def _root_value_error(err: BaseException) -> ValueError | None:

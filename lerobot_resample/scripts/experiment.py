@@ -12,13 +12,16 @@ from ..experiment.config import ExperimentConfig
 from ..experiment.plan import Plan
 from ..experiment.plots import make_plots
 from ..experiment.runner import Experiment, where_things_are
-from .common import validate_or_exit
+from ..utils.locks import OutputLock
+from .common import refuse_or_exit, validate_or_exit
 
 
 @parser.wrap()
 def experiment_main(cfg: ExperimentConfig) -> dict:
     validate_or_exit(cfg)
-    results = Experiment(cfg).run()
+    # Two experiments on one output_dir would run the same stages into the same folders at once.
+    with refuse_or_exit(OutputLock, cfg.root, "--output_dir"):
+        results = Experiment(cfg).run()
     plots = make_plots(cfg, Plan(cfg))
     root = cfg.report_root
     print((root / f"{cfg.name}.md").read_text())

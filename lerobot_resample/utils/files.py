@@ -13,8 +13,9 @@ from pathlib import Path
 
 
 def temporary_path(path: Path) -> Path:
-    """The hidden name `path` is written under before it is renamed into place."""
-    return path.with_name(f".{path.name}.tmp")
+    """The hidden name `path` is written under before it is renamed into place: this process's
+    own, so two processes writing the same file never share one."""
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
 @contextmanager
