@@ -393,3 +393,75 @@ def test_a_second_experiment_on_one_output_dir_is_refused_before_any_stage(tmp_p
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert f"--output_dir={out} is being written by another run (pid {holder.pid})" in result.stderr
     assert not out.exists() and not (tmp_path / "report").exists()
+
+
+@pytest.fixture
+def immutable_dir(tmp_path):
+    """A folder nobody may write in, root included (`chattr +i`)."""
+    folder = tmp_path / "immutable"
+    folder.mkdir()
+    made = subprocess.run(["chattr", "+i", str(folder)], capture_output=True)
+    if made.returncode != 0:
+        pytest.skip(f"cannot make a folder immutable here: {made.stderr.decode().strip()}")
+    yield folder
+    subprocess.run(["chattr", "-i", str(folder)], check=True)
+
+
+def test_an_unwritable_output_is_refused_before_any_episode_or_training(
+    demo_dataset, tiny_diffusion, immutable_dir
+):
+    cfg, _ = demo_dataset
+    commands = {
+        "eval": ["eval", f"--policy.path={tiny_diffusion}", f"--output_dir={immutable_dir / 'eval'}"],
+        "train-critic": [
+            "train-critic",
+            f"--dataset.repo_id={cfg.dataset.repo_id}",
+            f"--dataset.root={cfg.root}",
+            f"--policy.path={tiny_diffusion}",
+            f"--output_dir={immutable_dir / 'critic'}",
+            f"--cache_dir={immutable_dir.parent / 'cache'}",
+        ],
+    }
+    for name, args in commands.items():
+        result = run_cli("lerobot-resample", *args)
+        assert result.returncode == 2 and "Traceback" not in result.stderr, (name, result.stderr)
+        assert f"cannot write in {immutable_dir} (Operation not permitted)" in result.stderr, name
+    assert not (immutable_dir.parent / "cache").exists()  # refused before the sample cache
+
+
+def test_augment_refuses_a_second_writer_and_a_damaged_critic(
+    demo_dataset, tiny_diffusion, tiny_critic, tmp_path
+):
+    cfg, _ = demo_dataset
+    critic = tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
+    out = tmp_path / "recovery"
+    with lock_held_elsewhere(out) as holder:
+        busy = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic, out, "--n_episodes=1"))
+    assert busy.returncode == 2 and "Traceback" not in busy.stderr, busy.stderr
+    assert f"--output.root={out} is being written by another run (pid {holder.pid})" in busy.stderr
+    assert not out.exists()
+    damaged = tmp_path / "critic"
+    shutil.copytree(critic, damaged)
+    truncate(damaged / "model.safetensors")
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, damaged, out, "--n_episodes=1"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"--critic.path={damaged}: model.safetensors is " in result.stderr and not out.exists()
+
+
+def test_mix_refuses_a_second_writer(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    out = tmp_path / "mixed"
+    args = [
+        f"--demos.repo_id={cfg.dataset.repo_id}",
+        f"--demos.root={cfg.root}",
+        f"--recovery.repo_id={cfg.dataset.repo_id}",
+        f"--recovery.root={cfg.root}",
+        "--output.repo_id=local/mixed",
+        f"--output.root={out}",
+    ]
+    with lock_held_elsewhere(out) as holder:
+        result = run_cli("lerobot-resample", "mix", *args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"--output.root={out} is being written by another run (pid {holder.pid})" in result.stderr
+    assert not out.exists()
+    assert run_cli("lerobot-resample", "mix", *args).returncode == 0  # free once the holder is gone
