@@ -268,7 +268,7 @@ def test_inputs_of_another_task_are_refused_naming_both_sides(demo_dataset, tmp_
         "--strategy=naive",
     )
     assert augmented.returncode == 2 and "Traceback" not in augmented.stderr, augmented.stderr
-    assert "was collected with --env.type=metaworld_state --env.task=pick-place-v3, not" in augmented.stderr
+    assert "was collected with --env.task=pick-place-v3, not --env.task=reach-v3" in augmented.stderr
 
 
 def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_file(

@@ -17,13 +17,18 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
 from ..algorithm.scoring import SCORE_MODES
-from ..algorithm.trigger_points import check_replayable, collect_record
+from ..algorithm.trigger_points import check_replayable
 from ..algorithm.triggers import InteractionConfig
 from ..branching import get_branching_backend
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
-from ..envs.compatibility import check_critic_fits_env, check_dataset_matches_env, check_policy_fits_env
+from ..envs.compatibility import (
+    check_critic_fits_env,
+    check_dataset_matches_env,
+    check_demos_task,
+    check_policy_fits_env,
+)
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.paths import PathFlags
 
@@ -120,7 +125,7 @@ class AugmentConfig(PathFlags):
         check_dataset_files(root, "--dataset.root")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
         check_dataset_matches_env(meta, self.env)
-        collect_record(root, self.env)  # demos `collect` wrote in another task are refused
+        check_demos_task(meta, self.env)
         if trigger.calibrate and self.strategy != "naive":
             check_replayable(trigger, root, self.env)
         self._validate_policy()

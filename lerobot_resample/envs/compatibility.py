@@ -11,6 +11,7 @@ from lerobot.envs.utils import env_to_policy_features
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 
 from ..datasets.frames import dataset_features_for_env
+from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 
 
 def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
@@ -28,6 +29,18 @@ def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) 
             f"--env.task={env_cfg.task} records, so recovery episodes could not be mixed with it: "
             + "; ".join(diff)
             + ". Use the env the demonstrations came from."
+        )
+
+
+def check_demos_task(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
+    """Demos that `collect` recorded in another task than `--env.task` (same features, so nothing
+    else tells them apart: reach-v3 episodes would be labelled as pick-place)."""
+    record = read_sidecar(meta.root, COLLECT_SIDECAR)
+    recorded = record["env"].get("task") if record else None
+    if recorded is not None and recorded != env_cfg.task:
+        raise ValueError(
+            f"--dataset.root={meta.root} was collected with --env.task={recorded}, not "
+            f"--env.task={env_cfg.task}: pass the task it was collected in."
         )
 
 
