@@ -1,7 +1,6 @@
 # The paired protocol on a second task, push-v3, where the base policy has headroom (24 % after
 # 3000 steps in screen.yaml): everything as in protocol.yaml (sizes, fine-tunes that continue the
-# base's schedule, RESample revised as the main condition). The `prev` variant (the CLI's defaults)
-# is not run on this task yet (it needs a critic of its own, 13 min here).
+# base's schedule, RESample revised as the main condition, the CLI's defaults as `prev`).
 name: protocol_push
 output_dir: outputs/experiments/protocol_push
 report_dir: docs/results
@@ -19,3 +18,7 @@ finetune_args: ["--policy.optimizer_lr=1e-5", "--policy.scheduler_warmup_steps=0
 eval_episodes: 200
 eval_batch_size: 16
 critic_after: false
+variants:
+  prev:
+    augment_args: ["--score=affine", "--exploratory_frames=keep"]
+    critic_args: ["--critic.bootstrap=policy"]
