@@ -5,7 +5,7 @@ name: protocol_push
 output_dir: outputs/experiments/protocol_push
 report_dir: docs/results
 tasks: [push-v3]
-seeds: [0]
+seeds: [0, 1]
 demos: 50
 base_steps: 6000
 critic_steps: 10000
