@@ -50,13 +50,13 @@ def main() -> None:
     steps = sum(e["steps"] for e in single["per_episode"])
     print(f"{args.episodes} episodes of {args.task}, {steps} env steps, policy {args.policy}")
     for name, seconds, info in (("B = 1", single_s, single), (f"B = {args.batch_size}", batched_s, batched)):
-        loop = info["aggregated"]["eval_s"]
+        loop = info["overall"]["eval_s"]
         print(
             f"  {name:<7} {seconds:6.1f} s in all, {loop:6.1f} s in the episode loop, "
-            f"{args.episodes / loop:.3f} episodes/s; successes {info['aggregated']['successes']}"
+            f"{args.episodes / loop:.3f} episodes/s; successes {info['overall']['successes']}"
         )
     print(
-        f"  speed-up of the episode loop {single['aggregated']['eval_s'] / batched['aggregated']['eval_s']:.2f}x, "
+        f"  speed-up of the episode loop {single['overall']['eval_s'] / batched['overall']['eval_s']:.2f}x, "
         f"in all {single_s / batched_s:.2f}x"
     )
     print(

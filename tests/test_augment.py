@@ -19,16 +19,19 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from huggingface_hub import DatasetCard, HfApi
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.datasets import LeRobotDataset
+from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
 from lerobot_resample.configs.augment import MixOptions, min_trainable_frames
-from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR, DatasetRef
+from lerobot_resample.datasets.provenance import PROVENANCE, episode_origins
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.scripts.augment import work_dir
+from lerobot_resample.scripts.mix import MixConfig, MixOutput, mix
 
 from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli
 
@@ -90,7 +93,9 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     assert "kept episodes" in result.stdout and "mean c, exploratory segment" in result.stdout
     source = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)
     rec = LeRobotDataset("local/recovery", root=out)
-    assert rec.meta.features == source.meta.features
+    # The demos' features, names included, and the per-frame origin column LeRobot's tools keep.
+    assert {k: v for k, v in rec.meta.features.items() if k != PROVENANCE} == source.meta.features
+    assert source.meta.features["action"]["names"] == ["delta_x", "delta_y", "delta_z", "gripper"]
     assert (rec.meta.fps, rec.meta.robot_type) == (source.meta.fps, source.meta.robot_type)
     assert list(rec.meta.tasks.index) == list(source.meta.tasks.index)
 
@@ -107,6 +112,11 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
         )
         assert length >= 8  # H steps, then the policy to the time limit
         assert len(prov["candidate_j_dev"]) == len(prov["candidate_j_rec"]) == 3
+    origins = episode_origins(rec)
+    assert list(origins["strategy"]) == ["resample"] * len(episodes)
+    assert list(origins["rollout_seed"]) == [p["seed"] for p in episodes]
+    assert list(origins["trigger_step"]) == [p["trigger_step"] for p in episodes]
+    assert list(origins["source_episode"]) == list(range(len(episodes)))
     # Every scored trigger keeps all K candidates' coverage (K=3, H=8), kept or not.
     triggers = sidecar["scored_triggers"]
     assert len(triggers) == sidecar["summary"]["triggers"] >= len(episodes)
@@ -167,21 +177,158 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     assert (tmp_path / "tuned" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
-def test_mix_dry_run_push_writes_the_card_and_lists_the_upload(recovery, demo_dataset, tmp_path):
+def test_mix_card_is_the_card_lerobot_pushes_and_the_dry_run_lists_the_push(
+    recovery, demo_dataset, tmp_path, monkeypatch
+):
+    out, _ = recovery
+    cfg, _ = demo_dataset
+    hub_id = "someone/pick_place_resample"
+    dry = tmp_path / "dry"
+    base = mix_args(cfg, out, dry)
+    base[base.index("--output.repo_id=local/mix")] = f"--output.repo_id={hub_id}"
+    refused = run_cli(
+        *mix_args(cfg, out, tmp_path / "refused"), "--output.push_to_hub=true", "--dry_run=true"
+    )
+    assert refused.returncode == 2 and "<user>/<name>, got 'local/mix'" in refused.stderr
+    assert not (tmp_path / "refused").exists()
+    result = run_cli(*base, "--output.push_to_hub=true", "--dry_run=true")
+    assert result.returncode == 0, result.stderr[-3000:]
+    listed = {line.split()[0] for line in result.stdout.splitlines() if line.startswith("  ")}
+    assert "meta/info.json" in listed and "README.md" in listed
+    assert f"create the dataset repo {hub_id} (private: the Hub's default)" in result.stdout
+    assert "tag the revision v3.0" in result.stdout
+
+    # What LeRobot's push_to_hub sends, with the Hub's side recorded instead of reached (no network).
+    sent = {}
+    monkeypatch.setattr(HfApi, "create_repo", lambda self, **kw: sent.setdefault("repo", kw))
+    monkeypatch.setattr(HfApi, "upload_folder", lambda self, **kw: sent.setdefault("upload", kw))
+    monkeypatch.setattr(HfApi, "delete_tag", lambda self, *a, **kw: None)
+    monkeypatch.setattr(HfApi, "create_tag", lambda self, repo_id, **kw: sent.setdefault("tag", kw["tag"]))
+    monkeypatch.setattr(DatasetCard, "push_to_hub", lambda card, **kw: sent.setdefault("card", str(card)))
+    pushed = tmp_path / "pushed"
+    mix_cfg = MixConfig(
+        demos=DatasetRef(cfg.dataset.repo_id, str(cfg.root)),
+        recovery=DatasetRef("local/recovery", str(out)),
+        output=MixOutput(hub_id, str(pushed), push_to_hub=True),
+    )
+    mix(mix_cfg)
+    assert sent["repo"]["repo_id"] == hub_id and sent["repo"]["private"] is None
+    assert sent["tag"] == CODEBASE_VERSION
+    # The dry run's card is the card LeRobot uploads, metadata (license, tags, configs) and all.
+    local_card = DatasetCard.load(dry / "README.md")
+    assert local_card.data.to_dict() == DatasetCard(sent["card"]).data.to_dict()
+    assert local_card.data.to_dict()["tags"] == ["LeRobot", "RESample", "recovery"]
+    assert local_card.data.to_dict()["configs"] == [
+        {"config_name": "default", "data_files": "data/*/*.parquet"}
+    ]
+    assert (dry / "README.md").read_text() == sent["card"]
+    assert "K=3, H_e=4, H=8" in sent["card"] and "strategy: resample" in sent["card"]
+    # The dry run lists what the push uploads: the folder less LeRobot's ignore patterns.
+    uploaded = {
+        p.relative_to(pushed).as_posix()
+        for p in pushed.rglob("*")
+        if p.is_file()
+        and not any(
+            p.relative_to(pushed).as_posix().startswith(i.rstrip("*"))
+            for i in sent["upload"]["ignore_patterns"]
+        )
+    }
+    assert sent["upload"]["folder_path"] == pushed and uploaded == listed
+    # No local path in any file the push uploads.
+    for rel in listed:
+        text = (dry / rel).read_bytes().decode("latin-1")
+        for local in {str(tmp_path.parents[1]), str(cfg.root), os.getcwd()}:
+            assert local not in text, (rel, local)
+
+    # The first spelling still works for a release, with a warning naming LeRobot's.
+    old = run_cli(
+        *mix_args(cfg, out, tmp_path / "old"), "--push_to_hub=true", f"--repo_id={hub_id}", "--dry_run=true"
+    )
+    assert old.returncode == 0, old.stderr[-3000:]
+    assert "--push_to_hub is deprecated" in old.stderr and "use --output.push_to_hub" in old.stderr
+    assert f"create the dataset repo {hub_id}" in old.stdout
+
+
+def test_recovery_provenance_survives_every_lerobot_edit_dataset_operation(recovery, demo_dataset, tmp_path):
     out, _ = recovery
     cfg, _ = demo_dataset
     mixed = tmp_path / "mix"
-    base = mix_args(cfg, out, mixed)
-    refused = run_cli(*base, "--push_to_hub=true")
-    assert refused.returncode == 2 and "--repo_id=<user>/<name>" in refused.stderr and not mixed.exists()
+    assert run_cli(*mix_args(cfg, out, mixed), "--ratio=0.3").returncode == 0
+    record = json.loads((mixed / "meta" / "resample_mix.json").read_text())
+    origins = episode_origins(LeRobotDataset("local/mix", root=mixed))
+    demos = origins[origins.strategy == "demo"]
+    assert list(demos.source_episode) == list(range(6)) == list(demos.episode_index)
+    assert list(demos.rollout_seed) == [
+        e["seed"] for e in json.loads((cfg.root / "meta" / "resample_collect.json").read_text())["episodes"]
+    ]
+    recovered = origins[origins.strategy == "resample"]
+    assert list(recovered.source_episode) == [e["source_episode"] for e in record["recovery_episodes"]]
+    assert list(recovered.episode_index) == [e["mix_episode"] for e in record["recovery_episodes"]]
+    n_recovered = len(recovered)
+    assert n_recovered >= 1
 
-    result = run_cli(*base, "--push_to_hub=true", "--repo_id=someone/pick_place_resample", "--dry_run=true")
-    assert result.returncode == 0, result.stderr[-3000:]
-    card = (mixed / "README.md").read_text()
-    assert "K=3, H_e=4, H=8" in card and "strategy: resample" in card and str(cfg.root) not in card
-    listed = {line.split()[0] for line in result.stdout.splitlines() if line.startswith("  ")}
-    on_disk = {p.relative_to(mixed).as_posix() for p in mixed.rglob("*") if p.is_file()}
-    assert listed == on_disk and "meta/info.json" in listed and "README.md" in listed
+    def edit(*args):
+        result = run_cli("lerobot-edit-dataset", *args)
+        assert result.returncode == 0, result.stderr[-3000:]
+
+    def origins_at(root):
+        return episode_origins(LeRobotDataset("local/edited", root=root))
+
+    edit(
+        "--repo_id=local/mix",
+        f"--root={mixed}",
+        "--new_repo_id=local/deleted",
+        f"--new_root={tmp_path / 'deleted'}",
+        "--operation.type=delete_episodes",
+        "--operation.episode_indices=[0]",
+    )
+    after = origins_at(tmp_path / "deleted")
+    assert list(after.source_episode[after.strategy == "demo"]) == list(range(1, 6))
+    assert (after.strategy == "resample").sum() == n_recovered
+
+    edit(
+        "--repo_id=local/mix",
+        f"--root={mixed}",
+        f"--new_root={tmp_path / 'split'}",
+        "--operation.type=split",
+        '--operation.splits={"train": 0.5, "val": 0.5}',
+    )
+    parts = sorted(p.parent.parent for p in (tmp_path / "split").rglob("meta/info.json"))
+    assert len(parts) == 2
+    split_origins = pd.concat([origins_at(p) for p in parts])
+    assert (split_origins.strategy == "resample").sum() == n_recovered
+
+    edit(
+        "--new_repo_id=local/merged",
+        f"--new_root={tmp_path / 'merged'}",
+        "--operation.type=merge",
+        f"--operation.repo_ids={['local/a', 'local/b']}",
+        f"--operation.roots={[str(p) for p in parts]}",
+    )
+    merged = origins_at(tmp_path / "merged")
+    assert sorted(merged.source_episode[merged.strategy == "resample"]) == sorted(recovered.source_episode)
+
+    edit(
+        "--repo_id=local/mix",
+        f"--root={mixed}",
+        "--new_repo_id=local/removed",
+        f"--new_root={tmp_path / 'removed'}",
+        "--operation.type=remove_feature",
+        "--operation.feature_names=['next.reward']",
+    )
+    removed = origins_at(tmp_path / "removed")
+    assert removed.equals(origins)
+    # Negative control: removing the column itself is the one edit that loses it.
+    edit(
+        "--repo_id=local/mix",
+        f"--root={mixed}",
+        "--new_repo_id=local/bare",
+        f"--new_root={tmp_path / 'bare'}",
+        "--operation.type=remove_feature",
+        f"--operation.feature_names=['{PROVENANCE}']",
+    )
+    with pytest.raises(ValueError, match="no resample.origin column"):
+        origins_at(tmp_path / "bare")
 
 
 def test_kill_9_then_rerun_equals_an_uninterrupted_run(demo_dataset, tiny_diffusion, critic_path, tmp_path):

@@ -1,5 +1,6 @@
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -23,6 +24,9 @@ def test_collected_dataset_reloads_with_features_seeds_and_only_successes(demo_d
     assert ds.meta.features[OBS_STATE]["shape"] == (4,)
     assert ds.meta.features[OBS_ENV_STATE]["shape"] == (35,)
     assert ds.meta.features[ACTION]["shape"] == (4,)
+    assert ds.meta.features[ACTION]["names"] == ["delta_x", "delta_y", "delta_z", "gripper"]
+    assert ds.meta.features[OBS_STATE]["names"] == ["hand_x", "hand_y", "hand_z", "gripper"]
+    assert len(ds.meta.features[OBS_ENV_STATE]["names"]) == 35
     assert list(ds.meta.tasks.index) == [MetaworldStateEnv("pick-place-v3").task_description]
 
     record = json.loads((ds.root / "meta" / SIDECAR).read_text())
@@ -120,3 +124,47 @@ def test_existing_dataset_is_refused_unless_resume_or_overwrite(demo_dataset, tm
     assert (cfg.root / "meta" / "info.json").read_text() == info
     with pytest.raises(ValueError, match="collected with noise_std=0.1"):
         collect(CollectConfig(env=cfg.env, dataset=cfg.dataset, noise_std=0.5, resume=True))
+
+
+def test_lerobot_relative_stats_keep_the_named_gripper_absolute(demo_dataset, tmp_path):
+    """`recompute_stats --operation.relative_exclude_joints=['gripper']` finds the gripper by the
+    feature names `collect` writes; without names it would silently exclude nothing."""
+    cfg, _ = demo_dataset
+    unnamed = tmp_path / "unnamed"
+    shutil.copytree(cfg.root, unnamed)
+    info = json.loads((unnamed / "meta" / "info.json").read_text())
+    info["features"][ACTION]["names"] = None
+    (unnamed / "meta" / "info.json").write_text(json.dumps(info))
+
+    def relative_action_stats(name: str, root, exclude: str) -> dict:
+        out = tmp_path / name
+        result = run_cli(
+            "lerobot-edit-dataset",
+            f"--repo_id={cfg.dataset.repo_id}",
+            f"--root={root}",
+            f"--new_repo_id=local/{name}",
+            f"--new_root={out}",
+            "--operation.type=recompute_stats",
+            "--operation.relative_action=true",
+            "--operation.chunk_size=8",
+            f"--operation.relative_exclude_joints={exclude}",
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+        return {
+            k: np.array(v) for k, v in json.loads((out / "meta" / "stats.json").read_text())[ACTION].items()
+        }
+
+    excluded = relative_action_stats("excluded", cfg.root, "['gripper']")
+    relative = relative_action_stats("relative", cfg.root, "[]")
+    absolute = {
+        k: np.array(v) for k, v in json.loads((cfg.root / "meta" / "stats.json").read_text())[ACTION].items()
+    }
+    np.testing.assert_allclose(excluded["mean"][:3], relative["mean"][:3])
+    # The gripper stays absolute: its range is the recorded one; made relative, it is not.
+    np.testing.assert_allclose(
+        [excluded["min"][3], excluded["max"][3]], [absolute["min"][3], absolute["max"][3]]
+    )
+    assert not np.isclose(relative["mean"][3], excluded["mean"][3])
+    # Negative control: the same flag on the dataset without names excludes nothing.
+    unnamed_stats = relative_action_stats("unnamed_excluded", unnamed, "['gripper']")
+    np.testing.assert_allclose(unnamed_stats["mean"], relative["mean"])

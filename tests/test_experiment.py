@@ -7,11 +7,16 @@ import pytest
 
 from lerobot_resample.experiment.config import ExperimentConfig, Variant
 from lerobot_resample.experiment.evaluation import INFO, load_rollouts
-from lerobot_resample.scripts.evaluate import EvalConfig
+from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes
 
 from .conftest import SMALL_DIFFUSION, run_cli
 
-EVAL = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=30", "--n_episodes=2"]
+EVAL = [
+    "--env.type=metaworld_state",
+    "--env.task=pick-place-v3",
+    "--env.episode_length=30",
+    "--eval.n_episodes=2",
+]
 
 
 def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actions(tiny_diffusion, tmp_path):
@@ -31,7 +36,7 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
     assert rollouts["action"].shape == (steps, 4) and rollouts["observation.state"].shape == (steps, 4)
     assert rollouts["observation.environment_state"].shape == (steps, 35)
     np.testing.assert_array_equal(rollouts["action"], rollouts_b["action"])
-    lo, hi = info["aggregated"]["wilson_95"]
+    lo, hi = info["overall"]["wilson_95"]
 
     # Both episodes in one batch: the same episodes (per-episode diffusion noise), up to the float
     # rounding of a batched forward pass.
@@ -41,7 +46,7 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
         "eval",
         f"--policy.path={tiny_diffusion}",
         *EVAL,
-        "--batch_size=2",
+        "--eval.batch_size=2",
         f"--output_dir={batched}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
@@ -57,12 +62,31 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
     np.testing.assert_allclose(batched_rollouts["action"], rollouts["action"], atol=1e-4)
     # Negative control: another episode's noise gives other actions.
     assert not np.allclose(batched_rollouts["action"][:30], rollouts["action"][30:60], atol=1e-4)
-    assert 0 <= lo <= info["aggregated"]["pc_success"] / 100 <= hi <= 1
+    assert 0 <= lo <= info["overall"]["pc_success"] / 100 <= hi <= 1
 
     again = run_cli(
         "lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={tmp_path / 'a'}"
     )
     assert again.returncode == 2 and "--overwrite=true" in again.stderr
+    # The first spelling still works for a release, with a warning that names LeRobot's.
+    old = tmp_path / "old_spelling"
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={tiny_diffusion}",
+        *EVAL[:-1],
+        "--n_episodes=1",
+        "--device=cpu",
+        f"--output_dir={old}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "--n_episodes is deprecated" in result.stderr and "use --eval.n_episodes" in result.stderr
+    assert "use --policy.device" in result.stderr
+    old_info = json.loads((old / INFO).read_text())
+    assert old_info["per_episode"] == info["per_episode"][:1]
+    # lerobot-eval's layout: per_task / per_group / overall.
+    assert old_info["per_task"][0]["metrics"]["successes"] == [info["per_episode"][0]["success"]]
+    assert old_info["per_group"]["metaworld_state"]["n_episodes"] == old_info["overall"]["n_episodes"] == 1
     missing = run_cli(
         "lerobot-resample",
         "eval",
@@ -229,8 +253,10 @@ def test_experiment_cli_refuses_bad_settings_before_any_work(tmp_path):
 
 
 def test_eval_refuses_a_batch_size_below_one(tmp_path):
-    cfg = EvalConfig(policy_path=str(tmp_path), output_dir=str(tmp_path / "out"), batch_size=0)
-    with pytest.raises(ValueError, match="--batch_size must be >= 1"):
+    cfg = EvalConfig(
+        policy_path=str(tmp_path), output_dir=str(tmp_path / "out"), eval=EvalEpisodes(batch_size=0)
+    )
+    with pytest.raises(ValueError, match="--eval.batch_size must be >= 1"):
         cfg.validate()
 
 

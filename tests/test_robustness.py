@@ -284,7 +284,7 @@ def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_
     for policy, message in [
         (weights, "model.safetensors is "),
         (config, "config.json is not valid JSON"),
-        (critic, "is a coverage critic, not a policy: give it as --critic.path"),
+        (critic, "is a coverage critic, not a policy (`augment` takes a critic as --critic.path"),
     ]:
         result = run_cli(
             "lerobot-resample", "eval", f"--policy.path={policy}", f"--output_dir={tmp_path / 'eval'}"

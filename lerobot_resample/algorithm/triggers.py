@@ -40,27 +40,34 @@ PRESETS: dict[str, dict] = {
 class InteractionConfig:
     # Observation key (LeRobot spelling) holding the cues; None = the env type's preset.
     observation_key: str | None = None
+    # Indices of the end-effector position in that observation; None: the preset.
     ee_indices: list[int] | None = None
+    # Index of the gripper reading in that observation; None: the preset.
     gripper_index: int | None = None
     # The gripper counts as engaged when its reading is below / above this value.
     gripper_engaged_below: float | None = None
+    # The gripper counts as engaged when its reading is above this value (see gripper_engaged_below).
     gripper_engaged_above: float | None = None
     # The gripper cue (the two settings above); off: the gripper reading plays no part.
     gripper_cue: bool = True
     # The contact cue: the end-effector (these bodies and their children) touches a movable body that
     # is not part of the robot. None: the env type's preset (off where it names no bodies).
     contact_cue: bool | None = None
+    # The end-effector's bodies for the contact cue; None: the env type's preset.
     contact_bodies: list[str] | None = None
     # Speed scale of exp(-|Δx| / v0), in observation units per step.
     v0: float | None = None
+    # A step triggers when its interaction score exceeds this (-1: every allowed step).
     threshold: float = 0.5
     # Lower the threshold from the demos (replayed for the contact cue) until at least `calibrate_share`
     # of them hold a trigger point; speed alone where the cues stay off (docs/method.md). None: whenever
     # the demos can be replayed (`collect` recorded their reset seeds) or the contact cue is off.
     calibrate: bool | None = None
+    # Share of demos that must hold a trigger point after calibration.
     calibrate_share: float = 0.9
     # Steps after a trigger before the next one may fire.
     cooldown: int = 16
+    # Triggers at most per source rollout.
     max_triggers_per_episode: int = 3
     # Fallback for envs without cues: trigger every N steps.
     every_n_steps: int = 20

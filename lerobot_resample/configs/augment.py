@@ -47,25 +47,33 @@ def min_trainable_frames(policy_cfg) -> int:
 class MixOptions:
     # Fraction of the mix's frames that come from recovery episodes; None: do not mix.
     ratio: float | None = None
+    # Repo id of the mix; default: --output.repo_id + `_mix`.
     repo_id: str = ""
+    # Folder of the mix; default: beside --output.root, + `_mix`.
     root: str | None = None
 
 
 @dataclass
 class AugmentConfig(PathFlags):
+    # The demonstrations: their episodes calibrate the trigger; recovery data joins them.
     dataset: DatasetRef = field(default_factory=DatasetRef)
+    # The simulator to roll out and branch in: --env.type, then its own flags.
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    # Where the recovery episodes go.
     output: DatasetRef = field(default_factory=lambda: DatasetRef("local/recovery"))
+    # resample (K candidates scored by the critic), naive (plain rollouts) or random (a random branch).
     strategy: str = "resample"
     # Source rollouts to run at most (rollout i resets with seed + i).
     n_episodes: int = 50
     # Added-frame budget: stop once the kept episodes hold this many frames. Or give it as the
     # fraction of recovery frames in demos + recovery (`target_ratio`); neither: no budget.
     max_frames: int | None = None
+    # The added-frame budget as the recovery share of demos + recovery frames.
     target_ratio: float | None = None
     num_candidates: int = 8  # K
     exploratory_steps: int = 8  # H_e
     horizon: int = 32  # H: exploratory + recovery steps scored per candidate
+    # How J_dev and J_rec rank the K candidates: affine, signed, zscore or rank (docs/method.md).
     score: str = "affine"
     # Validity needs task success within the time limit (docs/method.md, "Validity").
     require_success: bool = True
@@ -82,19 +90,27 @@ class AugmentConfig(PathFlags):
     # (`min_trainable_frames`: 8 for LeRobot's diffusion policy), so a branch triggered just before
     # success, a frame or two long and scored high, never fills the mix with frames nothing samples.
     min_episode_frames: int | None = None
+    # --strategy=random: uniform actions in the action space, or gaussian around the policy's chunk.
     random_mode: str = "uniform"
     # Std of the Gaussian random mode, in action units around the policy's chunk.
     random_noise_std: float = 0.3
+    # When to branch: the interaction cues and threshold (`--trigger.<field>`).
     trigger: InteractionConfig = field(default_factory=InteractionConfig)
     # Noise (in action stds) that makes a deterministic policy's K candidates differ.
     deterministic_noise_std: float = 0.1
+    # Source rollout i resets with seed + i.
     seed: int = 100_000
+    # Torch device for the policy and the critic (cpu, cuda, mps).
     device: str = "cpu"
+    # Continue an interrupted run into --output.root (finished rollouts are kept).
     resume: bool = False
+    # Replace the datasets --output.root (and --mix.root) already hold.
     overwrite: bool = False
+    # Also mix the result with the demos (`--mix.ratio`), as the `mix` command does.
     mix: MixOptions = field(default_factory=MixOptions)
     # Filled from --policy.path and --critic.path.
     policy_path: str | None = None
+    # Filled from --critic.path: the coverage critic that --strategy=resample scores with.
     critic_path: str | None = None
 
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path", "critic": "critic_path"}
@@ -139,7 +155,7 @@ class AugmentConfig(PathFlags):
         self._check_free_space(meta, trigger)
         if self.mix.ratio is not None:
             outputs.check_output_root(
-                self.mix_ref.path, resume=False, overwrite=self.overwrite, flag="--mix.root"
+                self.mix_ref.path, resume=None, overwrite=self.overwrite, flag="--mix.root"
             )
         return meta
 

@@ -24,7 +24,9 @@ OUTCOME_FEATURES = {
 
 
 def dataset_features_for_env(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, dict]:
-    """LeRobotDataset features for what `env_cfg` observes and acts, plus per-frame outcomes."""
+    """LeRobotDataset features for what `env_cfg` observes and acts, plus per-frame outcomes; each
+    dimension named where the env config says (`feature_names`: e.g. `metaworld_state`'s gripper)."""
+    names = getattr(env_cfg, "feature_names", {})
     features = {}
     for raw_key, feature in env_cfg.features.items():
         key = env_cfg.features_map[raw_key]
@@ -35,7 +37,7 @@ def dataset_features_for_env(env_cfg: EnvConfig, use_videos: bool = False) -> di
                 "names": ["height", "width", "channels"],
             }
         else:
-            features[key] = {"dtype": "float32", "shape": tuple(feature.shape), "names": None}
+            features[key] = {"dtype": "float32", "shape": tuple(feature.shape), "names": names.get(key)}
     return {**features, **OUTCOME_FEATURES}
 
 

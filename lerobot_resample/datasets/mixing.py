@@ -3,15 +3,19 @@
 `ratio` is the fraction of the mix's frames that come from recovery episodes
 (docs/method.md, "Mixing"). Recovery episodes are taken best-scored first while each brings the
 recovery share closer to the target; with too few, all are used and the share reached is
-reported. The mix is built with LeRobot's own `delete_episodes` and `aggregate_datasets`.
+reported. The mix is built with LeRobot's own `delete_episodes`, `add_features` (the
+`resample.origin` column, `datasets.provenance`) and `aggregate_datasets`.
 """
 
 import shutil
 from pathlib import Path
 
+import numpy as np
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata, aggregate_datasets
-from lerobot.datasets.dataset_tools import delete_episodes
+from lerobot.datasets.dataset_tools import add_features, delete_episodes
 from lerobot.utils.constants import DEFAULT_FEATURES
+
+from .provenance import PROVENANCE, PROVENANCE_FEATURE
 
 
 def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMetadata) -> None:
@@ -21,8 +25,8 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
         problems.append(f"fps {demos.fps} vs {recovery.fps}")
     if demos.robot_type != recovery.robot_type:
         problems.append(f"robot_type {demos.robot_type!r} vs {recovery.robot_type!r}")
-    a = {k: v for k, v in demos.features.items() if k not in DEFAULT_FEATURES}
-    b = {k: v for k, v in recovery.features.items() if k not in DEFAULT_FEATURES}
+    a = {k: v for k, v in demos.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
+    b = {k: v for k, v in recovery.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     if a.keys() != b.keys():
         problems.append(f"features {sorted(a.keys() ^ b.keys())} in only one of them")
     foreign = sorted(set(recovery.tasks.index) - set(demos.tasks.index))
@@ -58,27 +62,53 @@ def parts_root(root: Path) -> Path:
 
 
 def mix_datasets(
-    demos: tuple[str, Path], recovery: LeRobotDataset, chosen: list[int], repo_id: str, root: Path
+    demos: LeRobotDataset,
+    recovery: LeRobotDataset,
+    chosen: list[int],
+    repo_id: str,
+    root: Path,
+    origins: tuple[np.ndarray, np.ndarray],
 ) -> None:
-    """Write the demos followed by the `chosen` recovery episodes as one dataset at `root`.
+    """Write the demos followed by the `chosen` recovery episodes as one dataset at `root`, every
+    frame with its `resample.origin`.
 
     Args:
-        demos: (repo id, root) of the demonstrations, taken whole.
+        demos: the demonstrations, taken whole.
         recovery: the recovery dataset the episodes are chosen from.
         chosen: indices of the recovery episodes to keep, ascending.
         repo_id: the mix's repo id.
         root: an empty or absent folder for the mix (a staging folder, not the final output).
+        origins: per-frame origins of the demos and of the whole recovery dataset, added to a side
+            that has no `resample.origin` column yet (demos from elsewhere, recovery data written
+            before the column existed).
     """
     parts_dir = parts_root(root)
     shutil.rmtree(parts_dir, ignore_errors=True)
+    demos = _with_origin_column(demos, origins[0], parts_dir / "demos")
+    recovery = _with_origin_column(recovery, origins[1], parts_dir / "recovery_origin")
     sources = [demos]
     if chosen and len(chosen) < recovery.meta.total_episodes:
         dropped = [i for i in range(recovery.meta.total_episodes) if i not in chosen]
-        subset = delete_episodes(
-            recovery, dropped, output_dir=parts_dir / "recovery", repo_id=f"{recovery.repo_id}_selected"
+        sources.append(
+            delete_episodes(
+                recovery, dropped, output_dir=parts_dir / "recovery", repo_id=f"{recovery.repo_id}_selected"
+            )
         )
-        sources.append((subset.repo_id, Path(subset.root)))
     elif chosen:
-        sources.append((recovery.repo_id, Path(recovery.root)))
-    aggregate_datasets([r for r, _ in sources], repo_id, roots=[p for _, p in sources], aggr_root=root)
+        sources.append(recovery)
+    aggregate_datasets(
+        [d.repo_id for d in sources], repo_id, roots=[Path(d.root) for d in sources], aggr_root=root
+    )
     shutil.rmtree(parts_dir, ignore_errors=True)
+
+
+def _with_origin_column(dataset: LeRobotDataset, frame_origins: np.ndarray, out: Path) -> LeRobotDataset:
+    """`dataset` itself if it has the `resample.origin` column, else a copy at `out` that has it."""
+    if PROVENANCE in dataset.meta.features:
+        return dataset
+    return add_features(
+        dataset,
+        {PROVENANCE: (frame_origins, dict(PROVENANCE_FEATURE))},
+        output_dir=out,
+        repo_id=f"{dataset.repo_id}_origin",
+    )

@@ -36,6 +36,7 @@ def resolve_root(repo_id: str, root: str | Path | None) -> Path:
 class DatasetRef:
     """`--<name>.repo_id` / `--<name>.root` of a local LeRobotDataset."""
 
+    # The dataset's repo id (<user>/<name>).
     repo_id: str = ""
     # Defaults to $HF_LEROBOT_HOME/<repo_id>.
     root: str | None = None
@@ -59,8 +60,13 @@ _SIBLING_EXTRA = len("..partial")
 MAX_NAME_BYTES = 255 - _SIBLING_EXTRA
 
 
-def check_output_root(root: Path, *, resume: bool, overwrite: bool, flag: str = "--dataset.root") -> None:
-    """Refuse to touch an existing output unless the user said what to do with it."""
+def check_output_root(
+    root: Path, *, resume: bool | None, overwrite: bool, flag: str = "--dataset.root"
+) -> None:
+    """Refuse to touch an existing output unless the user said what to do with it.
+
+    `resume=None`: the output cannot be resumed (the command has no `--resume`, or not for it).
+    """
     if resume and overwrite:
         raise ValueError("--resume and --overwrite exclude each other: pick one.")
     if len(root.name.encode()) > MAX_NAME_BYTES:
@@ -73,9 +79,10 @@ def check_output_root(root: Path, *, resume: bool, overwrite: bool, flag: str = 
     if not is_dataset(root):
         raise ValueError(f"{flag}={root} exists and is not a LeRobotDataset: choose another folder.")
     if not (resume or overwrite):
+        add = "" if resume is None else "--resume=true to add to it or "
         raise ValueError(
-            f"{flag}={root} already holds a dataset. Pass --resume=true to add to it or "
-            "--overwrite=true to replace it, or choose another folder."
+            f"{flag}={root} already holds a dataset. Pass {add}--overwrite=true to replace it, or "
+            "choose another folder."
         )
 
 

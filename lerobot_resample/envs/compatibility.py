@@ -12,12 +12,13 @@ from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 
 from ..datasets.frames import dataset_features_for_env
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
+from ..datasets.provenance import PROVENANCE
 
 
 def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
     """The dataset holds exactly the features the env records (so new episodes can join it)."""
     expected = dataset_features_for_env(env_cfg)
-    have = {k: v for k, v in meta.features.items() if k not in DEFAULT_FEATURES}
+    have = {k: v for k, v in meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     diff = []
     for key in sorted(set(expected) | set(have)):
         a, b = expected.get(key), have.get(key)

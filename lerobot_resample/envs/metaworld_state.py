@@ -34,6 +34,13 @@ ACTION_DIM = 4
 ROBOT_STATE_DIM = 4
 RAW_OBS_DIM = 39
 ENV_STATE_DIM = RAW_OBS_DIM - ROBOT_STATE_DIM
+# Names of each dimension, as LeRobot's name-based options read them (`relative_exclude_joints`).
+# Meta-World's 39-d observation: hand xyz, gripper opening, object 1 (pos, quat wxyz), object 2
+# (pos, quat), the previous frame of those 18, then the goal position.
+ACTION_NAMES = ["delta_x", "delta_y", "delta_z", "gripper"]
+STATE_NAMES = ["hand_x", "hand_y", "hand_z", "gripper"]
+_OBJECTS = [f"{obj}_{a}" for obj in ("obj1", "obj2") for a in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+ENV_STATE_NAMES = [*_OBJECTS, *(f"prev_{n}" for n in STATE_NAMES + _OBJECTS), "goal_x", "goal_y", "goal_z"]
 # The seed LeRobot's `metaworld` env gives MT1, so both env types draw the same task variation.
 MT1_SEED = 42
 
@@ -197,15 +204,20 @@ class MetaworldStateEnv(gym.Env):
 class MetaworldStateEnvConfig(EnvConfig):
     """`--env.type=metaworld_state --env.task=pick-place-v3`: Meta-World v3, state observations."""
 
+    # The Meta-World v3 task (MT1), e.g. pick-place-v3, push-v3.
     task: str | None = "pick-place-v3"
+    # Frames per second recorded in datasets.
     fps: int = METAWORLD_FPS
+    # Time limit of an episode, in env steps.
     episode_length: int = METAWORLD_MAX_PATH_LENGTH
     # Cameras to render into `observation.images.<camera>` (METAWORLD_CAMERAS); none: state
     # only, no GL context at all.
     cameras: list[str] = field(default_factory=list)
+    # Side of the rendered square images, in pixels.
     image_size: int = 64
     # Shadows, reflections and multisampling off (several times faster on a CPU rasteriser).
     fast_render: bool = True
+    # The observation and action features (set from --env.cameras; not a flag to change).
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(ACTION_DIM,)),
@@ -220,6 +232,11 @@ class MetaworldStateEnvConfig(EnvConfig):
             "environment_state": OBS_ENV_STATE,
         }
     )
+
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        """Per-dimension names of the state and action features, by LeRobot key."""
+        return {ACTION: ACTION_NAMES, OBS_STATE: STATE_NAMES, OBS_ENV_STATE: ENV_STATE_NAMES}
 
     def __post_init__(self):
         self.task = validate_metaworld_task(self.task)

@@ -38,6 +38,7 @@ class Variant:
 
 @dataclass
 class ExperimentConfig:
+    # Names the results: <report_dir>/<name>.json and .md, plots/<name>/.
     name: str = "metaworld_quick"
     # Stage outputs live here, shared by experiments: one that asks for a stage another already ran
     # with the same settings reuses it. Results are <name>.json / <name>.md, plots plots/<name>/.
@@ -45,23 +46,35 @@ class ExperimentConfig:
     # Where <name>.json, <name>.md and plots/<name>/ go; defaults to output_dir. Point it into the
     # repository (docs/results) to regenerate the committed figures.
     report_dir: str | None = None
+    # The env type every stage runs in.
     env_type: str = "metaworld_state"
+    # Tasks, each a run per seed.
     tasks: list[str] = field(default_factory=lambda: ["pick-place-v3"])
+    # Training seeds (base policy, critic, augment and fine-tunes each get their own).
     seeds: list[int] = field(default_factory=lambda: [0])
+    # Among base, refine, naive, random, resample; base is required.
     conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
+    # Time limit of every episode, in env steps.
     episode_length: int = 500
+    # Scripted-expert demonstrations per task.
     demos: int = 50
+    # Std of the noise on the expert's actions (collect --noise_std).
     demo_noise_std: float = 0.1
     # Base policy: `lerobot-train` flags for its type and size, and its training length.
     base_policy: list[str] = field(default_factory=lambda: list(SMALL_DIFFUSION))
+    # Training steps of the base policy.
     base_steps: int = 3000
+    # Batch size of the base policy and the fine-tunes.
     batch_size: int = 32
+    # Training steps of the coverage critic.
     critic_steps: int = 10000
     # Demo episodes the critic report holds out (the critic trains on the rest).
     critic_holdout_episodes: int = 5
+    # Extra `train-critic` flags.
     critic_args: list[str] = field(default_factory=lambda: ["--critic.optimizer_lr=1e-3", "--batch_size=256"])
     # Source rollouts per strategy, and extra `augment` flags (K, H_e, trigger, ...) for all strategies.
     augment_episodes: int = 30
+    # Extra `augment` flags for all strategies (K, H_e, trigger, score, ...).
     augment_args: list[str] = field(default_factory=list)
     # Frames each strategy's `augment` may collect, as a recovery share (`--target_ratio`); the
     # mixes take subsets. One value for all experiments lets them share the augment stages.
@@ -73,18 +86,22 @@ class ExperimentConfig:
     # (naive and random next to resample tell "any added data hurts" from "this data hurts"), or a
     # variant with more source rollouts when the main run has too few frames for the larger shares.
     ratio_sweep: list[float] = field(default_factory=list)
+    # The recovery data each ratio_sweep point is mixed from (see above).
     ratio_sweep_from: list[str] = field(default_factory=lambda: ["resample"])
     # RESample variants by name (lower-case letters, digits, `_`), each its own condition.
     variants: dict[str, Variant] = field(default_factory=dict)
+    # Training steps of every fine-tune, refine included.
     finetune_steps: int = 1000
     # Extra `lerobot-train` flags of every fine-tune, `refine` included (`--policy.path` restarts the
     # optimizer and its warmup and schedule, which can set back a converged base policy: e.g.
     # `--policy.optimizer_lr=1e-5`). Empty keeps the stage keys of earlier runs.
     finetune_args: list[str] = field(default_factory=list)
+    # Evaluation episodes per condition, on shared seeds.
     eval_episodes: int = 50
     # Evaluation episodes run in lockstep (`eval --batch_size`); 1 keeps the stage keys of runs
     # made before batched evaluation existed.
     eval_batch_size: int = 1
+    # Seed of the first evaluation episode (>= 1000000, apart from demo and augment seeds).
     eval_seed: int = EVAL_SEED
     # A second critic trained on the RESample mix, for the before/after coverage map.
     critic_after: bool = True

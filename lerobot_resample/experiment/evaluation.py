@@ -3,8 +3,8 @@
 Episode `i` resets with `seed + i` and seeds torch with it too, so two policies are compared on
 the same starts (paired, episode by episode) and a rerun gives the same numbers. The default
 seed (1_000_000) is disjoint from `collect`'s (0, ...) and `augment`'s (100_000, ...). Writes
-`eval_info.json` (LeRobot's `per_episode` / `aggregated` layout plus a 95 % Wilson interval)
-and `rollouts.npz`, the state-action pairs the policy visited, for the MMD of the paper's eq. 1.
+`eval_info.json` (lerobot-eval's `per_task` / `per_group` / `overall` layout, plus each episode's
+seed and outcome and a 95 % Wilson interval) and `rollouts.npz`, the state-action pairs the policy visited, for the MMD of the paper's eq. 1.
 
 The policy runs through `PolicyRunner` (its own processors and the env's, like lerobot-eval),
 in one process with no video: about half lerobot-eval's time per step on a CPU.
@@ -71,24 +71,57 @@ def evaluate_policy(
             indices = list(range(first, min(first + len(envs), n_episodes)))
             per_episode += _run_lockstep(envs, runner, env_cfg, indices, seed, noise, visited)
             bar.update(len(indices))
-    successes = sum(e["success"] for e in per_episode)
-    low, high = wilson_interval(successes, n_episodes)
+    seconds = time.perf_counter() - start
     info = {
         "policy_path": str(policy_cfg.pretrained_path),
         "env": {"type": env_cfg.type, "task": env_cfg.task},
         "batch_size": len(envs),
-        "per_episode": per_episode,
-        "aggregated": {
-            "pc_success": 100.0 * successes / n_episodes,
-            "successes": successes,
-            "n_episodes": n_episodes,
-            "wilson_95": [low, high],
-            "avg_steps": float(np.mean([e["steps"] for e in per_episode])),
-            "eval_s": time.perf_counter() - start,
-        },
+        **eval_info_layout(env_cfg.type, per_episode, seconds),
     }
     _write(Path(output_dir), info, _visited_arrays(visited))
     return info
+
+
+def eval_info_layout(group: str, per_episode: list[dict], seconds: float) -> dict:
+    """lerobot-eval's `per_task` / `per_group` / `overall` for one task, our fields added: every
+    episode (seed, outcome, steps) under `per_episode`, and successes, Wilson interval and mean steps
+    in `overall`."""
+    n = len(per_episode)
+    successes = sum(e["success"] for e in per_episode)
+    low, high = wilson_interval(successes, n)
+    rewards = [float(e["sum_reward"]) for e in per_episode]
+    metrics = {
+        "sum_rewards": rewards,
+        "max_rewards": [float(e["max_reward"]) for e in per_episode],
+        "successes": [bool(e["success"]) for e in per_episode],
+        "video_paths": [],
+    }
+    aggregate = {
+        "avg_sum_reward": float(np.mean(rewards)),
+        "avg_max_reward": float(np.mean(metrics["max_rewards"])),
+        "pc_success": 100.0 * successes / n,
+        "n_episodes": n,
+        "video_paths": [],
+    }
+    overall = {
+        **aggregate,
+        "eval_s": seconds,
+        "eval_ep_s": seconds / n,
+        "successes": successes,
+        "wilson_95": [low, high],
+        "avg_steps": float(np.mean([e["steps"] for e in per_episode])),
+    }
+    return {
+        "per_task": [{"task_group": group, "task_id": 0, "metrics": metrics}],
+        "per_group": {group: aggregate},
+        "overall": overall,
+        "per_episode": per_episode,
+    }
+
+
+def overall_metrics(info: dict) -> dict:
+    """`overall` of an `eval_info.json` (`aggregated` in files written before the LeRobot layout)."""
+    return info["overall"] if "overall" in info else info["aggregated"]
 
 
 class EpisodeNoise:
@@ -139,7 +172,16 @@ def _run_lockstep(
         states.append(RunnerState(runner.pushed((), runner.encode(raw_obs)), ()))
     for i, s in zip(indices, seeds, strict=True):
         visited[i] = {}
-        outcomes.append({"episode_ix": i, "seed": s, "success": False, "sum_reward": 0.0, "steps": 0})
+        outcomes.append(
+            {
+                "episode_ix": i,
+                "seed": s,
+                "success": False,
+                "sum_reward": 0.0,
+                "max_reward": -np.inf,
+                "steps": 0,
+            }
+        )
     active = list(range(len(indices)))
     while active:
         replan = [j for j in active if not states[j].queue]
@@ -153,7 +195,8 @@ def _run_lockstep(
             _record(visited[indices[j]], env_cfg, raw[j], action)
             raw[j], reward, terminated, truncated, info = envs[j].step(action)
             outcome = outcomes[j]
-            outcome["sum_reward"] += reward
+            outcome["sum_reward"] += float(reward)
+            outcome["max_reward"] = max(outcome["max_reward"], float(reward))
             outcome["steps"] += 1
             if terminated or truncated:
                 outcome["success"] = bool(info.get("is_success", False))

@@ -28,7 +28,7 @@ from ..datasets.frames import read_frame_columns  # noqa: E402
 from ..datasets.outputs import AUGMENT_SIDECAR  # noqa: E402
 from ..utils.paths import LAST_CHECKPOINT  # noqa: E402
 from .config import condition_names, ratio_condition  # noqa: E402
-from .evaluation import INFO, load_rollouts  # noqa: E402
+from .evaluation import INFO, load_rollouts, overall_metrics  # noqa: E402
 
 MAX_POINTS = 3000
 
@@ -231,7 +231,10 @@ def plot_ratio_sweep(cfg, plan, task, seed, path: Path) -> bool:
     base_info = plan.eval_dir(task, seed, "base") / INFO
     if base_info.is_file():
         ax.axhline(
-            json.loads(base_info.read_text())["aggregated"]["pc_success"], color="gray", ls="--", label="base"
+            overall_metrics(json.loads(base_info.read_text()))["pc_success"],
+            color="gray",
+            ls="--",
+            label="base",
         )
     return _save(
         fig,
@@ -248,7 +251,7 @@ def _sweep_point(plan, task, seed, condition: str, ratio: float) -> tuple | None
     info_path = plan.eval_dir(task, seed, condition) / INFO
     if not info_path.is_file():
         return None
-    agg = json.loads(info_path.read_text())["aggregated"]
+    agg = overall_metrics(json.loads(info_path.read_text()))
     mix_sidecar = plan.mix(task, seed, condition) / "meta" / "resample_mix.json"
     if mix_sidecar.is_file():  # the share reached, which falls short when recovery frames ran out
         ratio = json.loads(mix_sidecar.read_text())["summary"]["achieved_ratio"]
@@ -260,7 +263,7 @@ def plot_success(cfg, plan, task, seed, path: Path) -> bool:
     for condition in condition_names(cfg):
         info_path = plan.eval_dir(task, seed, condition) / INFO
         if info_path.is_file():
-            agg = json.loads(info_path.read_text())["aggregated"]
+            agg = overall_metrics(json.loads(info_path.read_text()))
             rows.append((condition, agg["pc_success"], [100 * w for w in agg["wilson_95"]]))
     if len(rows) < 2:
         return False

@@ -33,7 +33,7 @@ from ..policies.coverage_critic.report import coverage_along_rollouts
 from ..utils.files import atomic_write
 from ..utils.paths import LAST_CHECKPOINT
 from .config import condition_names
-from .evaluation import INFO, load_rollouts
+from .evaluation import INFO, load_rollouts, overall_metrics
 from .stats import (
     mcnemar_exact,
     median_bandwidth,
@@ -137,7 +137,7 @@ def _stage_costs(runner, task: str, seed: int) -> dict:
 
 
 def _evaluation_entry(info: dict) -> dict:
-    agg = info["aggregated"]
+    agg = overall_metrics(info)
     return {
         # Each evaluation episode, so that conditions pair by (training seed, evaluation seed).
         "episodes": [{"seed": e["seed"], "success": bool(e["success"])} for e in info["per_episode"]],

@@ -35,12 +35,13 @@ from ..configs.augment import AugmentConfig
 from ..datasets import outputs
 from ..datasets.journal import RolloutJournal
 from ..datasets.outputs import AUGMENT_SIDECAR
+from ..datasets.provenance import PROVENANCE, recovery_origin, with_provenance
 from ..envs import make_single_env
 from ..policies.coverage_critic.sample_cache import load_base_policy
 from ..utils.locks import OutputLock
 from ..utils.timing import Timers
 from .common import refuse_or_exit, validate_or_exit
-from .mix import MixConfig, mix
+from .mix import MixConfig, MixOutput, mix
 
 
 def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None) -> AugmentContext:
@@ -314,7 +315,7 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     """Build the recovery dataset from the journal in staging; move it into place when final."""
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    features = {k: v for k, v in ctx.meta.features.items() if k not in DEFAULT_FEATURES}
+    features = with_provenance({k: v for k, v in ctx.meta.features.items() if k not in DEFAULT_FEATURES})
     dataset = LeRobotDataset.create(
         cfg.output.repo_id,
         fps=ctx.meta.fps,
@@ -326,8 +327,10 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     provenance = []
     for i, record in enumerate(records):  # record i is source rollout i
         for episode, prov in zip(journal.episodes(i), record["episodes"], strict=True):
+            frame_origin = recovery_origin(cfg.strategy, prov, len(provenance))
             for t in range(prov["length"]):
-                dataset.add_frame({**{k: v[t] for k, v in episode.items()}, "task": ctx.task})
+                frame = {k: v[t] for k, v in episode.items()}
+                dataset.add_frame({**frame, PROVENANCE: frame_origin, "task": ctx.task})
             dataset.save_episode()
             provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
     dataset.finalize()
@@ -369,7 +372,7 @@ def augment_main(cfg: AugmentConfig) -> AugmentSummary:
         mix_cfg = MixConfig(
             demos=cfg.dataset,
             recovery=cfg.output,
-            output=cfg.mix_ref,
+            output=MixOutput(cfg.mix_ref.repo_id, cfg.mix_ref.root),
             ratio=cfg.mix.ratio,
             overwrite=cfg.overwrite,
         )

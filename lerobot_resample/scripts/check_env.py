@@ -27,13 +27,17 @@ OTHER_SEED_OFFSET = 100_003
 
 @dataclass
 class CheckEnvConfig:
+    # The simulator to check: --env.type, then its own flags.
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    # States at which to snapshot, step on, restore and replay.
     n_branch_points: int = 20
     # Steps recorded after each branch point and replayed after each restore.
     replay_steps: int = 50
     # Branch points are drawn uniformly from the first `max_branch_step` steps of an episode.
     max_branch_step: int = 150
+    # Std of the random actions that drive the episode (in action units).
     noise_std: float = 0.3
+    # Seed of the episode's reset and its random actions.
     seed: int = 0
 
     def validate(self) -> None:

@@ -72,6 +72,8 @@ def main() -> None:
         print(_usage())
         sys.exit(0 if len(sys.argv) >= 2 else 2)
     command = sys.argv.pop(1)
+    # argparse names the program in the usage line after sys.argv[0].
+    sys.argv[0] = f"lerobot-resample {command}"
     if command not in COMMANDS:
         print(f"lerobot-resample: unknown command {command!r}\n\n{_usage()}", file=sys.stderr)
         sys.exit(2)

@@ -29,22 +29,29 @@ from .common import refuse_or_exit, validate_or_exit
 
 @dataclass
 class CollectDatasetConfig:
+    # The dataset's repo id (<user>/<name>).
     repo_id: str = "local/metaworld_demos"
     # Defaults to $HF_LEROBOT_HOME/<repo_id>.
     root: str | None = None
+    # Successful episodes to keep (failed attempts are dropped).
     num_episodes: int = 50
 
 
 @dataclass
 class CollectConfig:
+    # The simulator whose scripted expert demonstrates: --env.type, then its own flags.
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    # Where the demonstrations go.
     dataset: CollectDatasetConfig = field(default_factory=CollectDatasetConfig)
     # Std of the Gaussian noise added to each expert action (before clipping to the action space).
     noise_std: float = 0.1
+    # Episode i resets with the next unused seed from this one.
     seed: int = 0
     # Give up after this many attempts; default 5 x num_episodes.
     max_attempts: int | None = None
+    # Add episodes to a dataset an earlier `collect` wrote at --dataset.root.
     resume: bool = False
+    # Replace a dataset that --dataset.root already holds.
     overwrite: bool = False
 
     @property

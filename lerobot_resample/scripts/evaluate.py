@@ -1,12 +1,15 @@
 """`lerobot-resample eval`: success rate of any LeRobot policy on fixed seeds, with its rollouts.
 
     lerobot-resample eval --policy.path=<checkpoint> --env.type=metaworld_state \
-        --env.task=pick-place-v3 --n_episodes=50 --output_dir=outputs/eval/base
+        --env.task=pick-place-v3 --eval.n_episodes=50 --output_dir=outputs/eval/base
 
-The episodes, their seeds and the files written are `experiment.evaluation`'s.
+The flags are lerobot-eval's (`--eval.n_episodes`, `--eval.batch_size`, `--policy.device`, any other
+`--policy.<field>` over the checkpoint's config); the first spellings `--n_episodes`, `--batch_size`
+and `--device` still work in this release, with a warning. The episodes, their seeds and the files written are `experiment.evaluation`'s.
 """
 
 import logging
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -25,25 +28,68 @@ from .common import refuse_or_exit, validate_or_exit
 
 
 @dataclass
-class EvalConfig(PathFlags):
-    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+class EvalEpisodes:
+    """`--eval.*`, spelled as `lerobot-eval` spells them."""
+
+    # Episodes to run; episode i resets with --seed + i.
     n_episodes: int = 50
     # Episodes run in lockstep, one batched policy call per step; outcomes do not depend on it.
     batch_size: int = 1
+
+
+# Our first spelling -> LeRobot's; the old one still works for this release, with a warning.
+DEPRECATED_FLAGS = {
+    "n_episodes": "eval.n_episodes",
+    "batch_size": "eval.batch_size",
+    "device": "policy.device",
+}
+
+
+@dataclass
+class EvalConfig(PathFlags):
+    # The simulator to evaluate in: --env.type, then that type's own flags (--env.task, ...).
+    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    # How many episodes, and how many run side by side (--eval.n_episodes, --eval.batch_size).
+    eval: EvalEpisodes = field(default_factory=EvalEpisodes)
+    # Episode i resets the env (and torch) with seed + i; disjoint from collect's and augment's seeds.
     seed: int = EVAL_SEED
+    # Where eval_info.json and rollouts.npz are written.
     output_dir: str = "outputs/eval"
-    device: str = "cpu"
+    # Replace an evaluation that --output_dir already holds.
     overwrite: bool = False
+    # Deprecated: use --eval.n_episodes.
+    n_episodes: int | None = None
+    # Deprecated: use --eval.batch_size.
+    batch_size: int | None = None
+    # Deprecated: use --policy.device (any --policy.<field> overrides the checkpoint's config).
+    device: str | None = None
     # Filled from --policy.path.
     policy_path: str | None = None
 
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path"}
 
+    def __post_init__(self):
+        super().__post_init__()
+        for old, new in DEPRECATED_FLAGS.items():
+            value = getattr(self, old)
+            if value is None:
+                continue
+            warnings.warn(
+                f"--{old} is deprecated and will be removed in the next release: use --{new}.",
+                FutureWarning,
+                stacklevel=2,
+            )
+            if old == "device":
+                self.path_overrides["policy"] = [f"--device={value}", *self.path_overrides["policy"]]
+            else:
+                setattr(self.eval, old, value)
+            setattr(self, old, None)
+
     def validate(self) -> PreTrainedConfig:
-        if self.n_episodes < 1:
-            raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
-        if self.batch_size < 1:
-            raise ValueError(f"--batch_size must be >= 1, got {self.batch_size}.")
+        if self.eval.n_episodes < 1:
+            raise ValueError(f"--eval.n_episodes must be >= 1, got {self.eval.n_episodes}.")
+        if self.eval.batch_size < 1:
+            raise ValueError(f"--eval.batch_size must be >= 1, got {self.eval.batch_size}.")
         if Path(self.output_dir).exists() and not Path(self.output_dir).is_dir():
             raise ValueError(f"--output_dir={self.output_dir} is a file: choose a folder.")
         if Path(self.output_dir, INFO).exists() and not self.overwrite:
@@ -51,9 +97,10 @@ class EvalConfig(PathFlags):
                 f"--output_dir={self.output_dir} already holds an evaluation: pass --overwrite=true "
                 "or choose another folder."
             )
-        policy_cfg = check_checkpoint(self.policy_path, "--policy.path")
+        policy_cfg = check_checkpoint(
+            self.policy_path, "--policy.path", overrides=self.path_overrides["policy"]
+        )
         check_policy_fits_env(policy_cfg, self.env, self.policy_path)
-        policy_cfg.device = self.device
         policy_cfg.pretrained_path = Path(self.policy_path)  # make_policy loads weights only when this is set
         return policy_cfg
 
@@ -67,7 +114,7 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
     policy_cfg = policy_cfg or cfg.validate()
     with OutputLock(cfg.output_dir, "--output_dir"):
         return evaluate_policy(
-            policy_cfg, cfg.env, cfg.n_episodes, cfg.seed, Path(cfg.output_dir), cfg.batch_size
+            policy_cfg, cfg.env, cfg.eval.n_episodes, cfg.seed, Path(cfg.output_dir), cfg.eval.batch_size
         )
 
 
@@ -75,7 +122,7 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
 def eval_main(cfg: EvalConfig) -> dict:
     policy_cfg = validate_or_exit(cfg)
     info = refuse_or_exit(evaluate, cfg, policy_cfg)
-    agg = info["aggregated"]
+    agg = info["overall"]
     low, high = agg["wilson_95"]
     logging.info("eval: %d/%d successes", agg["successes"], agg["n_episodes"])
     print(

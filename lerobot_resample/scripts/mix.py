@@ -5,22 +5,29 @@
         --output.repo_id=local/pick_place_mix --output.root=MIX --ratio=0.2
 
 `ratio` is the fraction of the mix's frames that come from recovery episodes; they are taken
-best-scored first (min(J_dev, J_rec) from augment's provenance) by `datasets.mixing`, in staging,
-and the mix is moved into place when final. With `--push_to_hub=true
---repo_id=user/name` it is uploaded by LeRobot's `push_to_hub` with a dataset card recording
-its provenance; `--dry_run=true` writes the card and lists exactly what would be uploaded.
+best-scored first (the score from augment's provenance) by `datasets.mixing`, in staging, and the
+mix is moved into place when final. Its card is the one LeRobot's `push_to_hub` uploads (LeRobot's
+card function, our provenance as its description, no local paths). With
+`--output.repo_id=user/name --output.push_to_hub=true` it is uploaded by LeRobot's `push_to_hub`;
+`--dry_run=true` writes the card and lists every file and tag a push creates.
 """
 
 import logging
+import os
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
+from huggingface_hub import DatasetCard
 from lerobot.configs import parser
-from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.datasets.utils import create_lerobot_dataset_card
 
 from ..datasets import outputs
 from ..datasets.mixing import check_compatible, mix_datasets, parts_root, select_recovery_episodes
-from ..datasets.outputs import AUGMENT_SIDECAR, MIX_SIDECAR, DatasetRef
+from ..datasets.outputs import AUGMENT_SIDECAR, COLLECT_SIDECAR, MIX_SIDECAR, DatasetRef
+from ..datasets.provenance import PROVENANCE, demo_origins, recovery_origin
 from ..utils.inputs import check_dataset_files
 from ..utils.locks import OutputLock
 from .common import refuse_or_exit, validate_or_exit
@@ -28,29 +35,73 @@ from .common import refuse_or_exit, validate_or_exit
 CARD = "README.md"
 # Mirrors LeRobotDataset.push_to_hub, which skips the image cache folder.
 UPLOAD_IGNORED = ("images/",)
+CARD_TAGS = ["RESample", "recovery"]
+CARD_LICENSE = "apache-2.0"  # LeRobotDataset.push_to_hub's default
+# Our first spelling -> LeRobot's; the old one still works for this release, with a warning.
+DEPRECATED_FLAGS = {
+    "push_to_hub": "output.push_to_hub",
+    "private": "output.private",
+    "repo_id": "output.repo_id",
+}
+
+
+@dataclass
+class MixOutput(DatasetRef):
+    """`--output.*`: where the mix goes and, as LeRobot's record config spells it, its upload."""
+
+    # Upload the mix with LeRobot's push_to_hub, as the Hub dataset --output.repo_id (<user>/<name>).
+    push_to_hub: bool = False
+    # The Hub repo's visibility; unset: the Hub's default (an organisation's own setting).
+    private: bool | None = None
 
 
 @dataclass
 class MixConfig:
+    # The demonstrations, taken whole.
     demos: DatasetRef = field(default_factory=DatasetRef)
+    # The recovery episodes `augment` wrote; the best-scored are taken first.
     recovery: DatasetRef = field(default_factory=DatasetRef)
-    output: DatasetRef = field(default_factory=lambda: DatasetRef("local/mix"))
+    # The mix: --output.repo_id / --output.root, and its upload (--output.push_to_hub, --output.private).
+    output: MixOutput = field(default_factory=lambda: MixOutput("local/mix"))
+    # Fraction of the mix's frames that come from recovery episodes, in [0, 1).
     ratio: float = 0.2
+    # Replace a dataset that --output.root already holds.
     overwrite: bool = False
-    push_to_hub: bool = False
-    # Hub dataset id for --push_to_hub, e.g. user/pick_place_resample.
-    repo_id: str | None = None
-    private: bool = False
-    # With --push_to_hub: write the card and list the upload, send nothing.
+    # With --output.push_to_hub: write the card, list every file and tag a push creates, send nothing.
     dry_run: bool = False
+    # Deprecated: use --output.push_to_hub.
+    push_to_hub: bool | None = None
+    # Deprecated: use --output.repo_id (the mix's repo id is its Hub id).
+    repo_id: str | None = None
+    # Deprecated: use --output.private.
+    private: bool | None = None
+
+    def __post_init__(self):
+        # The Hub id, which only the deprecated --repo_id sets apart from --output.repo_id.
+        self.hub_repo_id = self.output.repo_id
+        for old, new in DEPRECATED_FLAGS.items():
+            value = getattr(self, old)
+            if value is None:
+                continue
+            warnings.warn(
+                f"--{old} is deprecated and will be removed in the next release: use --{new}.",
+                FutureWarning,
+                stacklevel=2,
+            )
+            if old == "repo_id":
+                self.hub_repo_id = value
+            else:
+                setattr(self.output, old, value)
+            setattr(self, old, None)
 
     def validate(self) -> None:
         if not 0 <= self.ratio < 1:
             raise ValueError(f"--ratio is a fraction of frames in [0, 1), got {self.ratio}.")
-        if self.push_to_hub and not self.repo_id:
-            raise ValueError("--push_to_hub=true needs --repo_id=<user>/<name> (the Hub dataset to create).")
-        if self.push_to_hub and "/" not in self.repo_id:
-            raise ValueError(f"--repo_id must look like <user>/<name>, got {self.repo_id!r}.")
+        if self.output.push_to_hub and self.hub_repo_id.count("/") != 1:
+            raise ValueError(
+                f"--output.push_to_hub=true uploads the mix as --output.repo_id, which must be the Hub "
+                f"dataset <user>/<name>, got {self.hub_repo_id!r}."
+            )
         metas = {}
         for flag, ref in (("--demos", self.demos), ("--recovery", self.recovery)):
             if not ref.repo_id or not outputs.is_dataset(ref.path):
@@ -70,7 +121,7 @@ class MixConfig:
     def check_output(self) -> None:
         """What the output folder holds (again under the output's lock), and room for the mix."""
         outputs.check_output_root(
-            self.output.path, resume=False, overwrite=self.overwrite, flag="--output.root"
+            self.output.path, resume=None, overwrite=self.overwrite, flag="--output.root"
         )
         inputs = sum(
             f.stat().st_size
@@ -139,8 +190,10 @@ def _mix(cfg: MixConfig) -> MixSummary:
 
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
+    origins = (_demo_origins(cfg.demos.path, demos), _recovery_origins(augment_record, lengths))
     with outputs.removed_if_disk_fills(root, "--output.root", stage, parts_root(stage)):
-        mix_datasets((cfg.demos.repo_id, cfg.demos.path), recovery, chosen, cfg.output.repo_id, stage)
+        demos_dataset = LeRobotDataset(cfg.demos.repo_id, root=cfg.demos.path)
+        mix_datasets(demos_dataset, recovery, chosen, cfg.output.repo_id, stage, origins)
 
     recovery_frames = sum(lengths[i] for i in chosen)
     summary = MixSummary(
@@ -166,12 +219,35 @@ def _mix(cfg: MixConfig) -> MixSummary:
         ],
         "augment": augment_record.get("config"),
     }
+    record = portable(record)
     outputs.write_sidecar(stage, MIX_SIDECAR, record)
-    (stage / CARD).write_text(dataset_card_text(record))
+    description = dataset_card_text(record)
+    card = dataset_card(LeRobotDatasetMetadata(cfg.output.repo_id, root=stage), cfg.hub_repo_id, description)
+    card.save(stage / CARD)
     outputs.commit_staged(stage, root)
-    if cfg.push_to_hub:
-        push(cfg, root, record)
+    if cfg.output.push_to_hub:
+        push(cfg, root, description)
     return summary
+
+
+def _demo_origins(root: Path, demos: LeRobotDatasetMetadata) -> np.ndarray:
+    """Per-frame origins of the demos: their `collect` seeds where `collect` wrote them."""
+    lengths = [int(n) for n in demos.episodes["length"]]
+    record = outputs.read_sidecar(root, COLLECT_SIDECAR)
+    seeds = [e["seed"] for e in record["episodes"]] if record else []
+    return demo_origins(lengths, seeds if len(seeds) == len(lengths) else [None] * len(lengths))
+
+
+def _recovery_origins(augment_record: dict, lengths: list[int]) -> np.ndarray:
+    """Per-frame origins of recovery data from `augment`'s sidecar (for data written before
+    `augment` stored the `resample.origin` column itself)."""
+    strategy = (augment_record.get("config") or {}).get("strategy", "resample")
+    episodes = augment_record.get("episodes") or [{} for _ in lengths]
+    rows = [
+        np.tile(recovery_origin(strategy, e, i), (n, 1))
+        for i, (e, n) in enumerate(zip(episodes, lengths, strict=True))
+    ]
+    return np.concatenate(rows)
 
 
 def dataset_card_text(record: dict) -> str:
@@ -196,8 +272,41 @@ def dataset_card_text(record: dict) -> str:
             f"- env: {aug.get('env', {}).get('type')} / {aug.get('env', {}).get('task')}, source rollout seeds "
             f"from {aug.get('seed')}",
         ]
-    lines += ["", f"Per-episode provenance is in `meta/{MIX_SIDECAR}`."]
+    lines += [
+        "",
+        f"Per-episode provenance is in `meta/{MIX_SIDECAR}`; every frame also carries it in the "
+        f"`{PROVENANCE}` column (strategy, source rollout seed, trigger step, source episode), which "
+        "LeRobot's dataset tools keep.",
+    ]
     return "\n".join(lines) + "\n"
+
+
+def dataset_card(meta: LeRobotDatasetMetadata, hub_repo_id: str, description: str) -> DatasetCard:
+    """The card `LeRobotDataset.push_to_hub` uploads for this mix, made by LeRobot's own function
+    with the arguments `push` passes it."""
+    return create_lerobot_dataset_card(
+        tags=CARD_TAGS,
+        dataset_info=meta.info,
+        license=CARD_LICENSE,
+        repo_id=hub_repo_id,
+        dataset_description=description,
+    )
+
+
+def portable(value):
+    """`value` with every absolute local path replaced by a name that means something elsewhere:
+    relative to the working directory when under it, else the last two parts of the path."""
+    if isinstance(value, dict):
+        return {k: portable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [portable(v) for v in value]
+    if isinstance(value, str) and os.path.isabs(value):
+        path = Path(value)
+        try:
+            return path.relative_to(Path.cwd()).as_posix()
+        except ValueError:
+            return Path(*path.parts[-2:]).as_posix()
+    return value
 
 
 def upload_listing(root: Path) -> list[tuple[str, int]]:
@@ -210,20 +319,22 @@ def upload_listing(root: Path) -> list[tuple[str, int]]:
     return files
 
 
-def push(cfg: MixConfig, root: Path, record: dict) -> None:
+def push(cfg: MixConfig, root: Path, description: str) -> None:
     listing = upload_listing(root)
+    private = "the Hub's default" if cfg.output.private is None else cfg.output.private
     if cfg.dry_run:
         print(
-            f"dry run: would create dataset repo {cfg.repo_id} (private={cfg.private}) and upload "
-            f"{len(listing)} files, {sum(n for _, n in listing)} bytes, with the card {root / CARD}:"
+            f"dry run: would create the dataset repo {cfg.hub_repo_id} (private: {private}), upload "
+            f"{len(listing)} files, {sum(n for _, n in listing)} bytes, replace {CARD} by the card "
+            f"LeRobot makes (the same as {root / CARD}) and tag the revision {CODEBASE_VERSION}:"
         )
         for rel, size in listing:
             print(f"  {rel}  {size}")
         return
-    dataset = LeRobotDataset(cfg.repo_id, root=root)
-    logging.info("Uploading %d files to https://huggingface.co/datasets/%s", len(listing), cfg.repo_id)
+    dataset = LeRobotDataset(cfg.hub_repo_id, root=root)
+    logging.info("Uploading %d files to https://huggingface.co/datasets/%s", len(listing), cfg.hub_repo_id)
     dataset.push_to_hub(
-        private=cfg.private, tags=["RESample", "recovery"], dataset_description=dataset_card_text(record)
+        private=cfg.output.private, tags=CARD_TAGS, license=CARD_LICENSE, dataset_description=description
     )
 
 

@@ -40,20 +40,31 @@ from .common import refuse_or_exit, validate_or_exit
 
 @dataclass
 class TrainCriticConfig(PathFlags):
+    # The demonstrations the critic learns the support of.
     dataset: DatasetRef = field(default_factory=DatasetRef)
+    # The critic's settings (`--critic.<field>`: gamma, alpha, bootstrap, ...).
     critic: CoverageCriticConfig = field(default_factory=CoverageCriticConfig)
+    # Where the checkpoint (checkpoints/last/pretrained_model) and the report go.
     output_dir: str = "outputs/critic"
+    # Optimiser steps.
     steps: int = 3000
+    # Demo transitions per optimiser step.
     batch_size: int = 256
+    # Seed of the hold-out split, the initial weights and the batches.
     seed: int = 1000
+    # Log the losses every this many steps.
     log_freq: int = 200
+    # Demo episodes held out of training, for the report's AUROC.
     holdout_episodes: int = 5
     # Gaussian noise added to demo actions for the report's "noisy" set.
     report_noise_std: float = 0.3
+    # Where the base-policy samples are cached, keyed by policy, dataset and settings.
     cache_dir: str = str(HF_LEROBOT_HOME / "resample_cache")
+    # Frames per base-policy call while the sample cache is built.
     sample_batch_size: int = 256
     # Noise (in action stds) that makes a deterministic base policy's samples differ.
     deterministic_noise_std: float = 0.1
+    # Torch device for the critic and the base policy (cpu, cuda, mps).
     device: str = "cpu"
     # Filled from --policy.path (the base policy).
     base_policy_path: str | None = None

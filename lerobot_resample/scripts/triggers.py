@@ -33,8 +33,11 @@ from .common import refuse_or_exit, validate_or_exit
 
 @dataclass
 class TriggersConfig:
+    # The episodes to replay (recorded by `collect`, or any with the env's features).
     dataset: DatasetRef = field(default_factory=DatasetRef)
+    # The simulator to replay them in: --env.type, then its own flags.
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
+    # The trigger's cues and threshold (`--trigger.<field>`), as `augment` takes them.
     trigger: InteractionConfig = field(default_factory=InteractionConfig)
 
     def validate(self) -> InteractionConfig:

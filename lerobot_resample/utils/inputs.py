@@ -18,8 +18,12 @@ from lerobot.configs.policies import PreTrainedConfig
 CRITIC_TYPE = "coverage_critic"
 
 
-def check_checkpoint(path: str | Path | None, flag: str, *, critic: bool = False) -> PreTrainedConfig:
+def check_checkpoint(
+    path: str | Path | None, flag: str, *, critic: bool = False, overrides: list[str] | None = None
+) -> PreTrainedConfig:
     """A saved policy (or, with `critic`, a coverage critic) whose files are whole.
+
+    `overrides` (`["--device=cuda"]`, from `--policy.device=cuda`) change the config as read.
 
     Returns:
         Its config, as `PreTrainedConfig.from_pretrained` reads it.
@@ -34,13 +38,13 @@ def check_checkpoint(path: str | Path | None, flag: str, *, critic: bool = False
     _read_json(root / "config.json", flag, path, "save or copy the checkpoint again")
     for weights in sorted(root.glob("*.safetensors")) or [root / "model.safetensors"]:
         check_safetensors(weights, flag, path)
-    cfg = PreTrainedConfig.from_pretrained(root)
+    cfg = PreTrainedConfig.from_pretrained(root, cli_overrides=list(overrides or []))
     if critic and cfg.type != CRITIC_TYPE:
         raise ValueError(f"{flag}={path} is a {cfg.type!r} policy, not a {CRITIC_TYPE}.")
     if not critic and cfg.type == CRITIC_TYPE:
         raise ValueError(
-            f"{flag}={path} is a coverage critic, not a policy: give it as --critic.path, and the base "
-            "policy it was trained against as --policy.path."
+            f"{flag}={path} is a coverage critic, not a policy (`augment` takes a critic as --critic.path "
+            "and the base policy it was trained against as --policy.path)."
         )
     return cfg
 

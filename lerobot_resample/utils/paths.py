@@ -4,7 +4,9 @@ LeRobot's parser reads `--<name>.path=<checkpoint>` before draccus sees it (drac
 parse `--policy.path` as a field of a nested config); a config lists such names in
 `__get_path_fields__` and picks the value up in `__post_init__`. `PathFlags` does both from one
 table, for every command that loads a checkpoint. A repeated path flag counts its last value, like
-every other draccus flag (LeRobot's own lookup keeps the first).
+every other draccus flag (LeRobot's own lookup keeps the first). LeRobot's parser also drops the other
+`--policy.<field>` flags before draccus; they are kept in `path_overrides`, to apply to the
+checkpoint's config as `lerobot-eval` does (`--policy.device=cuda`).
 """
 
 import sys
@@ -26,8 +28,10 @@ class PathFlags:
     PATH_FLAGS: ClassVar[dict[str, str]] = {}
 
     def __post_init__(self):
+        self.path_overrides: dict[str, list[str]] = {}
         for flag, field_name in self.PATH_FLAGS.items():
             setattr(self, field_name, last_path_arg(flag) or getattr(self, field_name))
+            self.path_overrides[flag] = parser.get_cli_overrides(flag) or []
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:

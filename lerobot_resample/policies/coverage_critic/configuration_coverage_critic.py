@@ -27,7 +27,9 @@ class CoverageCriticConfig(PreTrainedConfig):
 
     # Steps per scored action: `a` is a chunk a_{t:t+chunk_length}, s' the state chunk_length later.
     chunk_length: int = 1
+    # Discount of the temporal target; C is bounded to [0, 1/(1-gamma)].
     gamma: float = 0.99
+    # Weight of the conservative term that pushes base-policy actions down.
     alpha: float = 1.0
     # Polyak rate of the target network, updated after every optimiser step.
     tau: float = 0.005
@@ -46,12 +48,16 @@ class CoverageCriticConfig(PreTrainedConfig):
     # conservative term pushes down exactly what the target bootstraps from, so value barely
     # propagates along the demos (docs/method.md, "The coverage critic").
     bootstrap: str = "policy"
+    # Widths of the MLP's hidden layers.
     hidden_dims: tuple[int, ...] = (256, 256)
     # Safetensors file of base-policy samples (frames, M, chunk_length, action_dim) for training.
     sample_cache: str | None = None
 
+    # Adam learning rate.
     optimizer_lr: float = 1e-4
+    # Adam weight decay.
     optimizer_weight_decay: float = 0.0
+    # Gradient norm clip.
     optimizer_grad_clip_norm: float = 10.0
 
     # The model normalises its inputs itself (buffers from the dataset stats): the cached samples
