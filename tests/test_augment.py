@@ -93,8 +93,7 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     assert "kept episodes" in result.stdout and "mean c, exploratory segment" in result.stdout
     source = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)
     rec = LeRobotDataset("local/recovery", root=out)
-    # The demos' features, names included, and the per-frame origin column LeRobot's tools keep.
-    assert {k: v for k, v in rec.meta.features.items() if k != PROVENANCE} == source.meta.features
+    assert rec.meta.features == source.meta.features  # names included
     assert source.meta.features["action"]["names"] == ["delta_x", "delta_y", "delta_z", "gripper"]
     assert (rec.meta.fps, rec.meta.robot_type) == (source.meta.fps, source.meta.robot_type)
     assert list(rec.meta.tasks.index) == list(source.meta.tasks.index)
@@ -112,11 +111,6 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
         )
         assert length >= 8  # H steps, then the policy to the time limit
         assert len(prov["candidate_j_dev"]) == len(prov["candidate_j_rec"]) == 3
-    origins = episode_origins(rec)
-    assert list(origins["strategy"]) == ["resample"] * len(episodes)
-    assert list(origins["rollout_seed"]) == [p["seed"] for p in episodes]
-    assert list(origins["trigger_step"]) == [p["trigger_step"] for p in episodes]
-    assert list(origins["source_episode"]) == list(range(len(episodes)))
     # Every scored trigger keeps all K candidates' coverage (K=3, H=8), kept or not.
     triggers = sidecar["scored_triggers"]
     assert len(triggers) == sidecar["summary"]["triggers"] >= len(episodes)
@@ -189,7 +183,10 @@ def test_mix_card_is_the_card_lerobot_pushes_and_the_dry_run_lists_the_push(
     refused = run_cli(
         *mix_args(cfg, out, tmp_path / "refused"), "--output.push_to_hub=true", "--dry_run=true"
     )
-    assert refused.returncode == 2 and "<user>/<name>, got 'local/mix'" in refused.stderr
+    assert (
+        refused.returncode == 2
+        and "<user>/<name> (not the offline local/...), got 'local/mix'" in refused.stderr
+    )
     assert not (tmp_path / "refused").exists()
     result = run_cli(*base, "--output.push_to_hub=true", "--dry_run=true")
     assert result.returncode == 0, result.stderr[-3000:]
@@ -263,6 +260,8 @@ def test_recovery_provenance_survives_every_lerobot_edit_dataset_operation(recov
     ]
     recovered = origins[origins.strategy == "resample"]
     assert list(recovered.source_episode) == [e["source_episode"] for e in record["recovery_episodes"]]
+    assert list(recovered.rollout_seed) == [e["seed"] for e in record["recovery_episodes"]]
+    assert list(recovered.trigger_step) == [e["trigger_step"] for e in record["recovery_episodes"]]
     assert list(recovered.episode_index) == [e["mix_episode"] for e in record["recovery_episodes"]]
     n_recovered = len(recovered)
     assert n_recovered >= 1

@@ -53,7 +53,20 @@ def test_time_limit_truncates_and_env_contract_for_lerobot_eval():
     for _ in range(5):
         _, _, terminated, truncated, _ = vec.step(np.zeros((2, 4), dtype=np.float32))
     assert truncated.all() and not terminated.any()
-    assert vec.envs[0].render().shape == (64, 64, 3)
+    # lerobot-eval's videos show the scene (corner2, as LeRobot's metaworld env), not black frames.
+    frame = vec.envs[0].render()
+    assert frame.shape == (64, 64, 3) and frame.std() > 10
+    bigger = MetaworldStateEnvConfig(task="door-open-v3", image_size=96).create_envs(n_envs=1)[
+        "door-open-v3"
+    ][0]
+    bigger.reset(seed=0)
+    assert bigger.envs[0].render().shape == (96, 96, 3)
+    # Negative control: no video camera, black frames and no GL context.
+    blind = MetaworldStateEnvConfig(task="door-open-v3", video_camera="").create_envs(n_envs=1)[
+        "door-open-v3"
+    ][0]
+    blind.reset(seed=0)
+    assert not blind.envs[0].render().any()
 
 
 @pytest.mark.parametrize(
@@ -62,6 +75,7 @@ def test_time_limit_truncates_and_env_contract_for_lerobot_eval():
         ({"task": "pick-place-v2"}, r"--env.task='pick-place-v2'.*Did you mean pick-place-v3"),
         ({"task": "nope"}, "not a Meta-World v3 task"),
         ({"episode_length": 0}, "--env.episode_length"),
+        ({"video_camera": "ceiling"}, "--env.video_camera: \\['ceiling'\\] are not Meta-World cameras"),
     ],
 )
 def test_bad_config_is_refused(kwargs, match):

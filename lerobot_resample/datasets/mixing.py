@@ -78,24 +78,20 @@ def mix_datasets(
         chosen: indices of the recovery episodes to keep, ascending.
         repo_id: the mix's repo id.
         root: an empty or absent folder for the mix (a staging folder, not the final output).
-        origins: per-frame origins of the demos and of the whole recovery dataset, added to a side
-            that has no `resample.origin` column yet (demos from elsewhere, recovery data written
-            before the column existed).
+        origins: the demos' per-frame origins, and one origin per recovery episode.
     """
     parts_dir = parts_root(root)
     shutil.rmtree(parts_dir, ignore_errors=True)
-    demos = _with_origin_column(demos, origins[0], parts_dir / "demos")
-    recovery = _with_origin_column(recovery, origins[1], parts_dir / "recovery_origin")
-    sources = [demos]
-    if chosen and len(chosen) < recovery.meta.total_episodes:
-        dropped = [i for i in range(recovery.meta.total_episodes) if i not in chosen]
-        sources.append(
-            delete_episodes(
+    sources = [_with_origin_column(demos, origins[0], parts_dir / "demos")]
+    if chosen:
+        lengths = [int(n) for n in recovery.meta.episodes["length"]]
+        rows = np.concatenate([np.tile(origins[1][i], (lengths[i], 1)) for i in chosen])
+        if len(chosen) < recovery.meta.total_episodes:
+            dropped = [i for i in range(recovery.meta.total_episodes) if i not in chosen]
+            recovery = delete_episodes(
                 recovery, dropped, output_dir=parts_dir / "recovery", repo_id=f"{recovery.repo_id}_selected"
             )
-        )
-    elif chosen:
-        sources.append(recovery)
+        sources.append(_with_origin_column(recovery, rows, parts_dir / "recovery_origin"))
     aggregate_datasets(
         [d.repo_id for d in sources], repo_id, roots=[Path(d.root) for d in sources], aggr_root=root
     )
@@ -103,7 +99,12 @@ def mix_datasets(
 
 
 def _with_origin_column(dataset: LeRobotDataset, frame_origins: np.ndarray, out: Path) -> LeRobotDataset:
-    """`dataset` itself if it has the `resample.origin` column, else a copy at `out` that has it."""
+    """`dataset` with the `resample.origin` column, added by LeRobot's `add_features` at `out`.
+
+    `add_features` writes no statistics for the column, and the mix's aggregation keeps it so for
+    every episode: LeRobot's episode edits aggregate per-episode stats and refuse a feature that
+    has them in some episodes only. (A dataset that already has the column is a mix: kept as is.)
+    """
     if PROVENANCE in dataset.meta.features:
         return dataset
     return add_features(

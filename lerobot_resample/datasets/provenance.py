@@ -1,14 +1,14 @@
-"""Which frames of a dataset are recovery data, stored where LeRobot's dataset tools keep it.
+"""Which frames of a mix are recovery data, stored where LeRobot's dataset tools keep it.
 
 `lerobot-edit-dataset` delete/split/merge rebuild `meta/episodes` from a fixed set of columns and
 copy neither the card nor our `meta/` sidecars; the per-frame columns of the dataset's features
-survive all of them (and remove_feature of another feature: tests/test_provenance.py). So every
-frame `augment` writes, and every demo frame `mix` takes, carries the int64 column
-`resample.origin` = [strategy, rollout seed, trigger step, source episode]: strategy 0 for a
-demonstration, else the `augment` strategy that made it; the seed of the rollout (a demo's
-`collect` seed, -1 if unknown); the step of that rollout where the branch began (-1 for demos and
-naive rollouts); the episode's index in the dataset it came from. LeRobot's policies never read it:
-their inputs are the `observation.*` and `action` features.
+survive all of them, and remove_feature of any other feature (tests/test_augment.py). So every
+frame of a `mix` carries the int64 column `resample.origin` = [strategy, rollout seed, trigger
+step, source episode]: strategy 0 for a demonstration, else the `augment` strategy that made it;
+the seed of the rollout (a demo's `collect` seed, -1 if unknown); the step of that rollout where
+the branch began (-1 for demos and naive rollouts); the episode's index in the dataset it came
+from (`augment`'s sidecar holds the rest of its record under that index). LeRobot's policies never
+read it: their inputs are the `observation.*` and `action` features.
 """
 
 from __future__ import annotations
@@ -28,10 +28,6 @@ def origin(
     """One frame's `resample.origin` value (-1 where a field does not apply)."""
     fields = (STRATEGY_CODES[strategy], rollout_seed, trigger_step, source_episode)
     return np.array([-1 if v is None else int(v) for v in fields], dtype=np.int64)
-
-
-def with_provenance(features: dict[str, dict]) -> dict[str, dict]:
-    return {**features, PROVENANCE: dict(PROVENANCE_FEATURE)}
 
 
 def recovery_origin(strategy: str, episode: dict, episode_index: int) -> np.ndarray:

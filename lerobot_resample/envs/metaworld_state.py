@@ -104,6 +104,7 @@ class MetaworldStateEnv(gym.Env):
         cameras: list[str] = (),
         image_size: int = 64,
         fast_render: bool = True,
+        video_camera: str = "corner2",
     ):
         import metaworld
 
@@ -124,11 +125,12 @@ class MetaworldStateEnv(gym.Env):
         self._env = env
 
         self.cameras = list(cameras)
+        self.video_camera = video_camera
         self.image_size = image_size
         self.fast_render = fast_render
         self._renderer = None  # built at the first render: a GL context costs time and memory
         known = camera_names(env.model)
-        unknown = [c for c in self.cameras if c not in known]
+        unknown = [c for c in [*self.cameras, *([video_camera] if video_camera else [])] if c not in known]
         if unknown:
             raise ValueError(f"--env.cameras: {unknown} are not cameras of {self.task}; it has {known}.")
         spaces_ = {
@@ -186,9 +188,10 @@ class MetaworldStateEnv(gym.Env):
         return np.flip(image, (0, 1)).copy() if camera in FLIPPED_CAMERAS else image
 
     def render(self) -> np.ndarray:
-        if self.cameras:
-            return self.render_camera(self.cameras[0])
-        # lerobot-eval records videos by default; a black frame keeps state-only eval cheap.
+        """What lerobot-eval's videos show: the first observed camera, else `video_camera` (black
+        frames only when that is set empty, for evaluation that needs no GL context at all)."""
+        if self.cameras or self.video_camera:
+            return self.render_camera(self.cameras[0] if self.cameras else self.video_camera)
         size = self.placeholder_frame_size
         return np.zeros((size, size, 3), dtype=np.uint8)
 
@@ -217,6 +220,9 @@ class MetaworldStateEnvConfig(EnvConfig):
     image_size: int = 64
     # Shadows, reflections and multisampling off (several times faster on a CPU rasteriser).
     fast_render: bool = True
+    # The camera lerobot-eval's videos show when --env.cameras is empty, at --env.image_size;
+    # "" renders black frames and needs no GL context.
+    video_camera: str = "corner2"
     # The observation and action features (set from --env.cameras; not a flag to change).
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
@@ -244,10 +250,15 @@ class MetaworldStateEnvConfig(EnvConfig):
             raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
         if self.image_size <= 0:
             raise ValueError(f"--env.image_size must be positive, got {self.image_size}.")
-        unknown = [c for c in self.cameras if c not in METAWORLD_CAMERAS]
+        unknown = [
+            c
+            for c in [*self.cameras, *([self.video_camera] if self.video_camera else [])]
+            if c not in METAWORLD_CAMERAS
+        ]
         if unknown:
             raise ValueError(
-                f"--env.cameras: {unknown} are not Meta-World cameras; choose from {list(METAWORLD_CAMERAS)}."
+                f"--env.cameras / --env.video_camera: {unknown} are not Meta-World cameras; choose from "
+                f"{list(METAWORLD_CAMERAS)}."
             )
         for camera in self.cameras:
             raw = f"pixels/{camera}"
@@ -267,6 +278,10 @@ class MetaworldStateEnvConfig(EnvConfig):
             kwargs.update(
                 cameras=list(self.cameras), image_size=self.image_size, fast_render=self.fast_render
             )
+        if self.video_camera != "corner2":  # likewise: only a changed video setting enters the record
+            kwargs.update(video_camera=self.video_camera)
+        if not self.cameras and self.image_size != 64:
+            kwargs.update(image_size=self.image_size)
         return kwargs
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False):

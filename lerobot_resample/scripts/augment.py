@@ -35,7 +35,7 @@ from ..configs.augment import AugmentConfig
 from ..datasets import outputs
 from ..datasets.journal import RolloutJournal
 from ..datasets.outputs import AUGMENT_SIDECAR
-from ..datasets.provenance import PROVENANCE, recovery_origin, with_provenance
+from ..datasets.provenance import PROVENANCE
 from ..envs import make_single_env
 from ..policies.coverage_critic.sample_cache import load_base_policy
 from ..utils.locks import OutputLock
@@ -315,7 +315,8 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     """Build the recovery dataset from the journal in staging; move it into place when final."""
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    features = with_provenance({k: v for k, v in ctx.meta.features.items() if k not in DEFAULT_FEATURES})
+    # A mix given as demos carries the origin column; the recovery data's origin is its sidecar.
+    features = {k: v for k, v in ctx.meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     dataset = LeRobotDataset.create(
         cfg.output.repo_id,
         fps=ctx.meta.fps,
@@ -327,10 +328,8 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     provenance = []
     for i, record in enumerate(records):  # record i is source rollout i
         for episode, prov in zip(journal.episodes(i), record["episodes"], strict=True):
-            frame_origin = recovery_origin(cfg.strategy, prov, len(provenance))
             for t in range(prov["length"]):
-                frame = {k: v[t] for k, v in episode.items()}
-                dataset.add_frame({**frame, PROVENANCE: frame_origin, "task": ctx.task})
+                dataset.add_frame({**{k: v[t] for k, v in episode.items()}, "task": ctx.task})
             dataset.save_episode()
             provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
     dataset.finalize()

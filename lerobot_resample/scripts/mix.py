@@ -36,6 +36,8 @@ CARD = "README.md"
 # Mirrors LeRobotDataset.push_to_hub, which skips the image cache folder.
 UPLOAD_IGNORED = ("images/",)
 CARD_TAGS = ["RESample", "recovery"]
+# The namespace of repo ids that never leave the disk (LeRobot's own examples use it too).
+LOCAL_NAMESPACE = "local/"
 CARD_LICENSE = "apache-2.0"  # LeRobotDataset.push_to_hub's default
 # Our first spelling -> LeRobot's; the old one still works for this release, with a warning.
 DEPRECATED_FLAGS = {
@@ -97,10 +99,12 @@ class MixConfig:
     def validate(self) -> None:
         if not 0 <= self.ratio < 1:
             raise ValueError(f"--ratio is a fraction of frames in [0, 1), got {self.ratio}.")
-        if self.output.push_to_hub and self.hub_repo_id.count("/") != 1:
+        if self.output.push_to_hub and (
+            self.hub_repo_id.count("/") != 1 or self.hub_repo_id.startswith(LOCAL_NAMESPACE)
+        ):
             raise ValueError(
                 f"--output.push_to_hub=true uploads the mix as --output.repo_id, which must be the Hub "
-                f"dataset <user>/<name>, got {self.hub_repo_id!r}."
+                f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.hub_repo_id!r}."
             )
         metas = {}
         for flag, ref in (("--demos", self.demos), ("--recovery", self.recovery)):
@@ -190,7 +194,7 @@ def _mix(cfg: MixConfig) -> MixSummary:
 
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    origins = (_demo_origins(cfg.demos.path, demos), _recovery_origins(augment_record, lengths))
+    origins = (_demo_origins(cfg.demos.path, demos), _recovery_origins(augment_record, len(lengths)))
     with outputs.removed_if_disk_fills(root, "--output.root", stage, parts_root(stage)):
         demos_dataset = LeRobotDataset(cfg.demos.repo_id, root=cfg.demos.path)
         mix_datasets(demos_dataset, recovery, chosen, cfg.output.repo_id, stage, origins)
@@ -238,16 +242,11 @@ def _demo_origins(root: Path, demos: LeRobotDatasetMetadata) -> np.ndarray:
     return demo_origins(lengths, seeds if len(seeds) == len(lengths) else [None] * len(lengths))
 
 
-def _recovery_origins(augment_record: dict, lengths: list[int]) -> np.ndarray:
-    """Per-frame origins of recovery data from `augment`'s sidecar (for data written before
-    `augment` stored the `resample.origin` column itself)."""
+def _recovery_origins(augment_record: dict, n_episodes: int) -> np.ndarray:
+    """One origin per recovery episode, from `augment`'s sidecar: (n_episodes, 4)."""
     strategy = (augment_record.get("config") or {}).get("strategy", "resample")
-    episodes = augment_record.get("episodes") or [{} for _ in lengths]
-    rows = [
-        np.tile(recovery_origin(strategy, e, i), (n, 1))
-        for i, (e, n) in enumerate(zip(episodes, lengths, strict=True))
-    ]
-    return np.concatenate(rows)
+    episodes = augment_record.get("episodes") or [{}] * n_episodes
+    return np.stack([recovery_origin(strategy, e, i) for i, e in enumerate(episodes)])
 
 
 def dataset_card_text(record: dict) -> str:
