@@ -30,6 +30,7 @@ from lerobot_resample.configs.augment import MixOptions, min_trainable_frames
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR, DatasetRef
 from lerobot_resample.datasets.provenance import PROVENANCE, episode_origins
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
+from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
 from lerobot_resample.scripts.augment import work_dir
 from lerobot_resample.scripts.mix import MixConfig, MixOutput, mix
 
@@ -399,6 +400,8 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
             {"exploratory_frames": "drop", "prefix_steps": 2},
             "--prefix_steps > 0 with --exploratory_frames=drop would join",
         ),
+        ({"relabel": "teleop"}, "--relabel must be one of ('policy', 'expert')"),
+        ({"recovery_driver": "expert", "strategy": "naive"}, "--strategy=naive has none"),
     ],
 )
 def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tmp_path, overrides, message):
@@ -677,3 +680,88 @@ def test_augment_that_keeps_nothing_says_so_without_a_traceback(
     assert result.returncode == 1
     assert "No recovery episode was kept" in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def _expert_actions(task: str, data: pd.DataFrame) -> np.ndarray:
+    """Meta-World's scripted expert at each stored frame's observation, clipped as `collect` clips."""
+    expert = scripted_expert(task)
+    state = np.stack(data["observation.state"].to_numpy())
+    env_state = np.stack(data["observation.environment_state"].to_numpy())
+    return np.clip([expert.get_action(join_obs(s, e)) for s, e in zip(state, env_state, strict=True)], -1, 1)
+
+
+def test_expert_relabelling_labels_every_frame_with_the_expert_at_that_state(
+    recovery, demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
+    """DAgger's labels: the states the policy reached, the actions the scripted expert takes there."""
+    plain_root, _ = recovery
+    cfg, _ = demo_dataset
+    out = tmp_path / "relabelled"
+    result = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3", "--relabel=expert"),
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    data, plain = _data(out), _data(plain_root)
+    labels = np.stack(data["action"].to_numpy())
+    np.testing.assert_allclose(labels, _expert_actions("pick-place-v3", data), atol=1e-6)
+    # Same seeds and selection as without relabelling: the same states, other labels.
+    np.testing.assert_array_equal(
+        np.stack(data["observation.state"].to_numpy()), np.stack(plain["observation.state"].to_numpy())
+    )
+    executed = np.stack(plain["action"].to_numpy())
+    assert not np.allclose(labels, executed, atol=1e-3)  # negative control: the policy's actions differ
+    episodes = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
+    for e, prov in enumerate(episodes):
+        assert prov["labellers"] == [["expert", prov["length"]]]
+        rows = (data.episode_index == e).to_numpy()
+        want = np.linalg.norm(labels[rows] - executed[rows], axis=1).mean()
+        assert prov["label_disagreement"] == pytest.approx(want, rel=1e-5) and want > 0
+    assert all(
+        p["labellers"] == [["exploration", 4], ["policy", p["length"] - 4]]
+        for p in json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
+    )
+
+
+def test_expert_driver_continues_each_branch_from_the_deviated_state(
+    recovery, demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
+    plain_root, _ = recovery
+    cfg, _ = demo_dataset
+    out = tmp_path / "driven"
+    result = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3", "--recovery_driver=expert"),
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    data, plain = _data(out), _data(plain_root)
+    driven_prov = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
+    plain_prov = json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
+    h_e = 4
+    # The same triggers and candidates (selection is the policy's recovery, as without the driver).
+    assert [(p["seed"], p["trigger_step"], p["candidate"]) for p in driven_prov] == [
+        (p["seed"], p["trigger_step"], p["candidate"]) for p in plain_prov
+    ]
+    for e, prov in enumerate(driven_prov):
+        assert prov["labellers"] == [["exploration", h_e], ["expert", prov["length"] - h_e]]
+        episode, before = data[data.episode_index == e], plain[plain.episode_index == e]
+        # The exploratory segment is the same replayed deviation; from its end the expert acts.
+        for key in ("observation.state", "action"):
+            np.testing.assert_allclose(
+                np.stack(episode[key].to_numpy())[:h_e], np.stack(before[key].to_numpy())[:h_e], atol=1e-6
+            )
+        np.testing.assert_allclose(
+            np.stack(episode["action"].to_numpy())[h_e:],
+            _expert_actions("pick-place-v3", episode)[h_e:],
+            atol=1e-6,
+        )
+
+
+def test_a_labeller_the_env_cannot_serve_is_refused_before_any_rollout(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    out = tmp_path / "out"
+    args = [a for a in augment_args(cfg, tmp_path / "p", tmp_path / "c", out) if not a.startswith("--env.")]
+    result = run_cli("lerobot-resample", *args, "--env.type=pusht", "--relabel=expert")
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert "--relabel=expert: --env.type=pusht has no expert" in result.stderr
+    assert not out.exists() and not work_dir(out).exists()

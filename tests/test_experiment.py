@@ -7,6 +7,8 @@ import pytest
 
 from lerobot_resample.experiment.config import ExperimentConfig, Variant
 from lerobot_resample.experiment.evaluation import INFO, load_rollouts
+from lerobot_resample.experiment.plan import Plan
+from lerobot_resample.experiment.report import variant_claims
 from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes
 
 from .conftest import SMALL_DIFFUSION, run_cli
@@ -267,6 +269,10 @@ def test_eval_refuses_a_batch_size_below_one(tmp_path):
         ({"eval_batch_size": 0}, "--eval_batch_size must be >= 1"),
         ({"variants": {"K-16": Variant()}}, "--variants.*K-16"),
         ({"ratio_sweep": [0.1], "ratio_sweep_from": ["resample_long"]}, "--ratio_sweep_from.*resample_long"),
+        (
+            {"conditions": ["base", "refine", "resample"], "variants": {"naive_expert": Variant()}},
+            "--variants.naive_expert varies naive: add it to --conditions",
+        ),
     ],
 )
 def test_experiment_refuses_bad_settings(tmp_path, settings, message):
@@ -274,3 +280,27 @@ def test_experiment_refuses_bad_settings(tmp_path, settings, message):
     with pytest.raises(ValueError, match=message):
         cfg.validate()
     assert not (tmp_path / "out").exists()
+
+
+def test_variants_of_each_strategy_name_their_condition_and_run_that_strategy(tmp_path):
+    expert = Variant(augment_args=["--relabel=expert"])
+    cfg = ExperimentConfig(
+        name="labels",
+        output_dir=str(tmp_path / "out"),
+        variants={"expert": expert, "naive_expert": expert, "random_expert": expert},
+    )
+    cfg.validate()
+    assert cfg.variant_conditions == ["resample_expert", "naive_expert", "random_expert"]
+    plan = Plan(cfg)
+    for condition, strategy in [
+        ("resample_expert", "resample"),
+        ("naive_expert", "naive"),
+        ("random_expert", "random"),
+    ]:
+        argv = plan.augment_stage("pick-place-v3", 0, condition).argv
+        assert f"--strategy={strategy}" in argv and argv[-1] == "--relabel=expert"
+        assert any(a.startswith("--critic.path=") for a in argv) == (strategy != "naive")
+    # Each variant against its own strategy and refine; resample_expert against the DAgger-style ones.
+    pairs = variant_claims(cfg.variant_conditions)
+    assert ("naive_expert", "naive") in pairs and ("resample_expert", "naive_expert") in pairs
+    assert ("resample_expert", "random_expert") in pairs and ("random_expert", "refine") in pairs

@@ -25,6 +25,9 @@ class Step:
     reward: float
     done: bool
     success: bool
+    # Who chose the action: the policy, the exploration (a candidate chunk or random actions), or a
+    # labeller driving the branch (`labellers.py`).
+    actor: str = "policy"
 
 
 @dataclass
@@ -100,9 +103,9 @@ class Brancher:
                 with self.timers("env"):
                     next_raw_obs, reward, terminated, truncated, info = self.env.step(action)
                 success = bool(info.get("is_success", False))
-                step = Step(
-                    *current[k], action, float(reward), bool(terminated or truncated or success), success
-                )
+                done = bool(terminated or truncated or success)
+                actor = "exploration" if len(segments[k].steps) < len(first_actions[k]) else "policy"
+                step = Step(*current[k], action, float(reward), done, success, actor)
                 segments[k].steps.append(step)
                 if step.done:
                     segments[k].success, segments[k].done = step.success, True
@@ -139,6 +142,26 @@ class Brancher:
             if not step.done:
                 obs = self.observe(raw_obs)
         return rest
+
+    def drive(self, trigger: tuple, raw_obs: dict, first_actions: np.ndarray, driver) -> Segment:
+        """From the trigger snapshot taken at `raw_obs`: `first_actions` (the exploratory segment,
+        replayed exactly), then `driver.act(raw_obs)` at every step to the episode's end; the policy
+        takes no part. The env is left at the end: restore the trigger after."""
+        self.restore(*trigger)
+        segment = Segment()
+        while not segment.done:
+            t = len(segment.steps)
+            exploring = t < len(first_actions)
+            action = np.asarray(first_actions[t] if exploring else driver.act(raw_obs), dtype=np.float32)
+            with self.timers("env"):
+                next_raw_obs, reward, terminated, truncated, info = self.env.step(action)
+            success = bool(info.get("is_success", False))
+            done = bool(terminated or truncated or success)
+            actor = "exploration" if exploring else driver.name
+            segment.steps.append(Step(raw_obs, None, action, float(reward), done, success, actor))
+            segment.success, segment.done = success, done
+            raw_obs = next_raw_obs
+        return segment
 
 
 def branch_coverage(critic, segments: list[Segment], horizon: int, timers: Timers) -> np.ndarray:

@@ -13,7 +13,10 @@ rollout then goes on from the snapshot along the policy's own path, so later tri
 the policy itself goes.
 
 Baselines (paper Table III): `naive` keeps successful plain rollouts; `random` replaces the
-candidate chunks by random actions and picks among the valid branches at random.
+candidate chunks by random actions and picks among the valid branches at random. Beyond the paper
+(`labellers.py`): `--relabel=expert` gives every kept frame the scripted expert's action at that
+state (DAgger's labels), `--recovery_driver=expert` lets the expert, not the policy, drive the
+selected branch on from the end of its exploratory segment.
 See docs/method.md for every choice made here.
 """
 
@@ -26,10 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.utils.constants import ACTION
 
 from ..datasets.frames import make_frame
 from ..utils.timing import Timers
 from .candidates import Brancher, Step, branch_coverage
+from .labellers import make_labeller, relabelled
 from .policy_runner import PolicyRunner
 from .scoring import actions_valid, candidate_scores, selection_order
 from .triggers import InteractionConfig, TriggerSchedule
@@ -64,6 +69,8 @@ class Explorer:
         self.low, self.high = space.low, space.high
         self.trigger_cfg = ctx.trigger
         self.min_frames = cfg.episode_min_frames(ctx.runner.cfg)
+        self.relabeller = make_labeller(cfg.relabel, cfg.env, self.low, self.high)
+        self.driver = make_labeller(cfg.recovery_driver, cfg.env, self.low, self.high)
 
     @property
     def timers(self) -> Timers:
@@ -115,12 +122,16 @@ class Explorer:
             kept.append((main, {"seed": seed, "trigger_step": None, "strategy": "naive"}))
         with self.timers("writing"):
             episodes = [self._episode_arrays(steps) for steps, _ in kept]
+        labels = [self._labels(steps, arrays) for (steps, _), arrays in zip(kept, episodes, strict=True)]
         record = {
             "seed": seed,
             "rollout_success": main[-1].success,
             "rollout_steps": len(main),
             **counts,
-            "episodes": [{**prov, "length": len(steps)} for steps, prov in kept],
+            "episodes": [
+                {**prov, **label, "length": len(steps)}
+                for (steps, prov), label in zip(kept, labels, strict=True)
+            ],
             "scored_triggers": scored,
             "seconds": dict(self.timers.seconds),
         }
@@ -143,7 +154,10 @@ class Explorer:
         order = (
             selection_order(j_dev, j_rec) if cfg.strategy == "resample" else rng.permutation(len(segments))
         )
-        chosen = self._first_valid(segments, order[: cfg.validity_checks], counts)
+        first_actions = [[s.action for s in seg.steps[: cfg.exploratory_steps]] for seg in segments]
+        chosen = self._first_valid(
+            segments, order[: cfg.validity_checks], counts, (trigger, raw_obs, first_actions)
+        )
         self.brancher.restore(*trigger)
         if chosen is None:
             return None, coverage
@@ -159,13 +173,23 @@ class Explorer:
         coverage = branch_coverage(self.ctx.critic, segments, cfg.horizon, self.timers)
         return coverage, *candidate_scores(coverage, cfg.exploratory_steps, cfg.score)
 
-    def _first_valid(self, segments: list, order: np.ndarray, counts: dict) -> tuple[int, list[Step]] | None:
-        """Candidates in `order`, each run on to the episode's end: the first valid one whose stored
-        steps (from the trigger, or from the end of the exploratory segment when its frames are
-        dropped) are at least `min_frames` long, as (its index, those steps)."""
+    def _first_valid(
+        self, segments: list, order: np.ndarray, counts: dict, start: tuple
+    ) -> tuple[int, list[Step]] | None:
+        """Candidates in `order`, each run on to the episode's end (by the policy, or from the trigger
+        `start` = (snapshot, raw obs, each candidate's exploratory actions) by the recovery driver):
+        the first valid one whose stored steps (from the trigger, or from the end of the exploratory
+        segment when its frames are dropped) are at least `min_frames` long, as (its index, those
+        steps)."""
         for k in order:
             counts["checked"] += 1
-            steps, success = self._continued(segments[k], counts)
+            if self.driver is None:
+                steps, success = self._continued(segments[k], counts)
+            else:
+                trigger, raw_obs, first_actions = start
+                driven = self.brancher.drive(trigger, raw_obs, np.asarray(first_actions[k]), self.driver)
+                counts["env_steps"] += len(driven.steps)
+                steps, success = driven.steps, driven.success
             if not (self._valid(steps) and (success or not self.cfg.require_success)):
                 counts["rejected_invalid"] += 1
             elif len(steps) - self.cfg.first_kept_step < self.min_frames:
@@ -205,6 +229,26 @@ class Explorer:
             "candidate_j_dev": [_float(x) for x in j_dev],
             "candidate_j_rec": [_float(x) for x in j_rec],
         }
+
+    def _labels(self, steps: list[Step], arrays: dict[str, np.ndarray]) -> dict:
+        """Relabel a kept episode's actions in place (`--relabel`) and say who labelled each frame:
+        `labellers` as runs [[who, frames], ...], and with relabelling how far the labels are from the
+        executed actions (mean L2: how much correction the episode carries)."""
+        actors = [s.actor for s in steps]
+        record = {}
+        if self.relabeller is not None:
+            labels = relabelled(self.relabeller, [s.raw_obs for s in steps])
+            executed = arrays[ACTION]
+            record["label_disagreement"] = float(np.linalg.norm(labels - executed, axis=1).mean())
+            arrays[ACTION] = labels
+            actors = [self.relabeller.name] * len(steps)
+        runs = []
+        for actor in actors:
+            if runs and runs[-1][0] == actor:
+                runs[-1][1] += 1
+            else:
+                runs.append([actor, 1])
+        return {**record, "labellers": runs}
 
     def _first_actions(self, rng: np.random.Generator) -> np.ndarray:
         """(K, H_e, A) actions of the exploratory segments."""

@@ -16,6 +16,7 @@ from typing import ClassVar
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
+from ..algorithm.labellers import check_labeller
 from ..algorithm.scoring import SCORE_MODES
 from ..algorithm.trigger_points import check_replayable
 from ..algorithm.triggers import InteractionConfig
@@ -90,6 +91,12 @@ class AugmentConfig(PathFlags):
     # (`min_trainable_frames`: 8 for LeRobot's diffusion policy), so a branch triggered just before
     # success, a frame or two long and scored high, never fills the mix with frames nothing samples.
     min_episode_frames: int | None = None
+    # Who labels the kept episodes' frames: `policy` (the executed actions) or `expert` (the env's
+    # scripted expert's action at each stored state: DAgger's corrective labels).
+    relabel: str = "policy"
+    # Who drives a kept branch after its exploratory segment: `policy` or `expert` (the episode is
+    # then the expert's correction from the deviated state).
+    recovery_driver: str = "policy"
     # --strategy=random: uniform actions in the action space, or gaussian around the policy's chunk.
     random_mode: str = "uniform"
     # Std of the Gaussian random mode, in action units around the policy's chunk.
@@ -212,6 +219,13 @@ class AugmentConfig(PathFlags):
         if self.exploratory_frames not in EXPLORATORY_FRAMES:
             raise ValueError(
                 f"--exploratory_frames must be one of {EXPLORATORY_FRAMES}, got {self.exploratory_frames!r}."
+            )
+        for flag, name in (("--relabel", self.relabel), ("--recovery_driver", self.recovery_driver)):
+            check_labeller(name, self.env.type, flag)
+        if self.recovery_driver != "policy" and self.strategy == "naive":
+            raise ValueError(
+                f"--recovery_driver={self.recovery_driver} drives a branch after its exploratory segment; "
+                "--strategy=naive has none: use --strategy=resample or random, or --relabel instead."
             )
         if self.exploratory_frames == "drop" and self.prefix_steps:
             raise ValueError(

@@ -2,7 +2,8 @@
 
 The conditions are the paper's ablation (Table III): the base policy, a demos-only `refine`
 control with the same fine-tuning steps, and the three strategies at one added-frame budget;
-plus RESample variants (`resample_<name>`) and points of a ratio sweep (`resample@<share>`).
+plus variants of a strategy (`<strategy>_<name>`: `resample_prev`, `naive_expert`, ...) and points of
+a ratio sweep (`resample@<share>`).
 """
 
 import re
@@ -26,9 +27,10 @@ SMALL_DIFFUSION = [
 
 @dataclass
 class Variant:
-    """A RESample setting tried beside the main one: condition `resample_<name>`, fine-tuned at the
-    main conditions' frame budget, to see which of the method's knobs (K, H_e, alpha, trigger, ...)
-    moves success."""
+    """A setting of a strategy tried beside its main run, fine-tuned at the main conditions' frame
+    budget, to see which knob (K, H_e, alpha, trigger, the labeller, ...) moves success. A variant
+    named `naive_<x>` or `random_<x>` varies that strategy and is its own condition name; any other
+    name varies RESample, as condition `resample_<name>`."""
 
     # Extra `augment` flags, after `augment_args` (a repeated flag: the last one counts).
     augment_args: list[str] = field(default_factory=list)
@@ -126,8 +128,12 @@ class ExperimentConfig:
                 f"--variants names must be lower-case letters, digits and '_' (they name "
                 f"directories and repo ids), got {bad}."
             )
-        if self.variants and "resample" not in self.conditions:
-            raise ValueError("--variants are RESample variants: add 'resample' to --conditions.")
+        for name in self.variants:
+            if variant_strategy(name) not in self.strategies:
+                raise ValueError(
+                    f"--variants.{name} varies {variant_strategy(name)}: add it to --conditions "
+                    f"({self.strategies})."
+                )
         sources = [*self.strategies, *self.variant_conditions]
         unknown = [source for source in self.ratio_sweep_from if source not in sources]
         if self.ratio_sweep and unknown:
@@ -171,9 +177,8 @@ class ExperimentConfig:
 
     def variant(self, condition: str) -> Variant | None:
         """The variant a condition name stands for (None for the main strategies)."""
-        if condition.startswith("resample_"):
-            return self.variants[condition.removeprefix("resample_")]
-        return None
+        by_condition = {variant_condition(name): v for name, v in self.variants.items()}
+        return by_condition.get(condition)
 
     @property
     def variant_conditions(self) -> list[str]:
@@ -184,13 +189,17 @@ def ratio_condition(source: str, ratio: float) -> str:
     return f"{source}@{ratio:g}"
 
 
+def variant_strategy(name: str) -> str:
+    """The strategy a variant (or its condition) varies: the name's `naive_` / `random_` prefix."""
+    prefix = name.split("_", 1)[0]
+    return prefix if prefix in ("naive", "random") else "resample"
+
+
 def variant_condition(name: str) -> str:
-    return f"resample_{name}"
+    return name if variant_strategy(name) != "resample" else f"resample_{name}"
 
 
 def condition_names(cfg) -> list[str]:
-    names = list(cfg.conditions)
-    if "resample" in cfg.conditions:
-        names += cfg.variant_conditions
+    names = list(cfg.conditions) + cfg.variant_conditions
     names += [ratio_condition(source, r) for source in cfg.ratio_sweep_from for r in cfg.ratio_sweep]
     return names

@@ -7,7 +7,7 @@ Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `aug
 from pathlib import Path
 
 from ..utils.paths import LAST_CHECKPOINT
-from .config import ExperimentConfig
+from .config import ExperimentConfig, variant_strategy
 from .stages import Stage
 
 
@@ -174,10 +174,10 @@ class Plan:
         )
 
     def augment_stage(self, task: str, seed: int, condition: str) -> Stage:
-        """`condition` is a strategy or a RESample variant (`resample_<name>`)."""
+        """`condition` is a strategy or a variant of one (`<strategy>_<name>`)."""
         cfg = self.cfg
         variant = cfg.variant(condition)
-        strategy = "resample" if variant is not None else condition
+        strategy = variant_strategy(condition) if variant is not None else condition
         out = self.recovery(task, seed, condition)
         critic = self.critic(task, seed, condition=condition)
         inputs = [f"{task}/demos", f"{task}/seed{seed}/base"]

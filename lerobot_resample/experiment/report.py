@@ -32,7 +32,7 @@ from ..policies.coverage_critic import CoverageCriticPolicy
 from ..policies.coverage_critic.report import coverage_along_rollouts
 from ..utils.files import atomic_write
 from ..utils.paths import LAST_CHECKPOINT
-from .config import condition_names
+from .config import condition_names, variant_strategy
 from .evaluation import INFO, load_rollouts, overall_metrics
 from .stats import (
     mcnemar_exact,
@@ -242,7 +242,7 @@ def episode_outcomes(runs: list[dict], condition: str) -> dict:
 
 
 def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict:
-    """The ablation's claims, and each variant against the main RESample setting, on pooled point
+    """The ablation's claims, and each variant against its strategy's main setting, on pooled point
     estimates; `separated`: the 95 % intervals do not overlap. With the runs' per-episode outcomes,
     each claim also gets McNemar's exact test on the episodes paired by (training seed, evaluation
     seed): `wins` / `losses` are the discordant pairs, `p_mcnemar` the two-sided p-value."""
@@ -275,9 +275,24 @@ def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict
             ("naive", "refine"),
             ("random", "refine"),
             ("refine", "base"),
-            *((v, "resample") for v in variants),
+            *variant_claims(variants),
         ]
     }
+
+
+def variant_claims(variants: list[str]) -> list[tuple[str, str]]:
+    """Each variant `<strategy>_<name>` against its strategy's main setting and against refine, and
+    `resample_<name>` against the other strategies' `<name>` variants (e.g. resample_expert against
+    naive_expert: does the coverage guidance add to DAgger?)."""
+    split = [(variant_strategy(v), v.split("_", 1)[1]) for v in variants]
+    pairs = [(v, strategy) for v, (strategy, _) in zip(variants, split, strict=True)]
+    pairs += [(v, "refine") for v in variants]
+    pairs += [
+        (f"resample_{name}", v)
+        for v, (strategy, name) in zip(variants, split, strict=True)
+        if strategy != "resample" and f"resample_{name}" in variants
+    ]
+    return pairs
 
 
 def _claim_text(verdict: dict) -> str:

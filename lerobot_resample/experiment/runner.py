@@ -22,7 +22,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..utils.paths import LAST_CHECKPOINT
-from .config import ExperimentConfig, ratio_condition
+from .config import ExperimentConfig, ratio_condition, variant_strategy
 from .plan import Plan
 from .report import write_results
 from .stages import Stage, StageFailed, StageRunner
@@ -99,7 +99,9 @@ class Experiment:
         if cfg.critic_after and "resample" in augmented and self.runner.marker(f"{prefix}/mix_resample"):
             self.attempt(plan.critic_stage(task, seed, after=True))
         recovered = set(augmented)
-        for condition in cfg.variant_conditions if "resample" in augmented else []:
+        for condition in cfg.variant_conditions:
+            if variant_strategy(condition) not in augmented:
+                continue
             own_critic = plan.critic(task, seed, condition=condition).name != "critic"
             if own_critic and not self.attempt(plan.critic_stage(task, seed, condition=condition)):
                 continue
