@@ -613,13 +613,13 @@ def test_branches_shorter_than_min_episode_frames_are_not_kept(
 def test_dropped_exploratory_frames_leave_each_branch_from_where_the_deviation_led(
     recovery, demo_dataset, tiny_diffusion, critic_path, tmp_path
 ):
-    keep_root, _ = recovery
+    drop_root, _ = recovery  # the default, --exploratory_frames=drop
     cfg, _ = demo_dataset
-    drop_root = tmp_path / "drop"
+    keep_root = tmp_path / "keep"
     result = run_cli(
         "lerobot-resample",
         *augment_args(
-            cfg, tiny_diffusion, critic_path, drop_root, "--n_episodes=3", "--exploratory_frames=drop"
+            cfg, tiny_diffusion, critic_path, keep_root, "--n_episodes=3", "--exploratory_frames=keep"
         ),
     )
     assert result.returncode == 0, result.stderr[-3000:]
@@ -717,10 +717,8 @@ def test_expert_relabelling_labels_every_frame_with_the_expert_at_that_state(
         rows = (data.episode_index == e).to_numpy()
         want = np.linalg.norm(labels[rows] - executed[rows], axis=1).mean()
         assert prov["label_disagreement"] == pytest.approx(want, rel=1e-5) and want > 0
-    assert all(
-        p["labellers"] == [["exploration", 4], ["policy", p["length"] - 4]]
-        for p in json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
-    )
+    plain_prov = json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
+    assert all(p["labellers"] == [["policy", p["length"]]] for p in plain_prov)  # exploratory frames dropped
 
 
 def test_expert_driver_continues_each_branch_from_the_deviated_state(
@@ -728,33 +726,48 @@ def test_expert_driver_continues_each_branch_from_the_deviated_state(
 ):
     plain_root, _ = recovery
     cfg, _ = demo_dataset
-    out = tmp_path / "driven"
-    result = run_cli(
-        "lerobot-resample",
-        *augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=3", "--recovery_driver=expert"),
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    data, plain = _data(out), _data(plain_root)
-    driven_prov = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
-    plain_prov = json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
-    h_e = 4
-    # The same triggers and candidates (selection is the policy's recovery, as without the driver).
-    assert [(p["seed"], p["trigger_step"], p["candidate"]) for p in driven_prov] == [
+    h_e = 4  # FAST_AUGMENT's --exploratory_steps
+    runs = {}
+    for frames in ("drop", "keep"):
+        out = tmp_path / frames
+        result = run_cli(
+            "lerobot-resample",
+            *augment_args(
+                cfg,
+                tiny_diffusion,
+                critic_path,
+                out,
+                "--n_episodes=3",
+                "--recovery_driver=expert",
+                f"--exploratory_frames={frames}",
+            ),
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs[frames] = (_data(out), json.loads((out / "meta" / SIDECAR).read_text())["episodes"])
+    plain, plain_prov = _data(plain_root), json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
+    (dropped, drop_prov), (kept, keep_prov) = runs["drop"], runs["keep"]
+    # The same triggers and candidates: selection scores the policy's recovery, as without the driver.
+    assert [(p["seed"], p["trigger_step"], p["candidate"]) for p in drop_prov] == [
         (p["seed"], p["trigger_step"], p["candidate"]) for p in plain_prov
     ]
-    for e, prov in enumerate(driven_prov):
-        assert prov["labellers"] == [["exploration", h_e], ["expert", prov["length"] - h_e]]
-        episode, before = data[data.episode_index == e], plain[plain.episode_index == e]
-        # The exploratory segment is the same replayed deviation; from its end the expert acts.
-        for key in ("observation.state", "action"):
-            np.testing.assert_allclose(
-                np.stack(episode[key].to_numpy())[:h_e], np.stack(before[key].to_numpy())[:h_e], atol=1e-6
-            )
+    for e, (prov, keep_record) in enumerate(zip(drop_prov, keep_prov, strict=True)):
+        assert prov["labellers"] == [["expert", prov["length"]]]
+        assert keep_record["labellers"] == [["exploration", h_e], ["expert", keep_record["length"] - h_e]]
+        episode, before, whole = (d[d.episode_index == e] for d in (dropped, plain, kept))
+        # It starts where the deviation led (the policy's own recovery starts there too) ...
+        first = [np.asarray(x.iloc[0]) for x in (episode["observation.state"], before["observation.state"])]
+        np.testing.assert_allclose(first[0], first[1], atol=1e-6)
+        # ... the end of the exploratory segment replayed from the trigger; from there the expert acts.
         np.testing.assert_allclose(
-            np.stack(episode["action"].to_numpy())[h_e:],
-            _expert_actions("pick-place-v3", episode)[h_e:],
+            np.stack(whole["observation.state"].to_numpy())[h_e:],
+            np.stack(episode["observation.state"].to_numpy()),
             atol=1e-6,
         )
+        actions = np.stack(episode["action"].to_numpy())
+        np.testing.assert_allclose(actions, _expert_actions("pick-place-v3", episode), atol=1e-6)
+        policy_actions = np.stack(before["action"].to_numpy())
+        n = min(len(actions), len(policy_actions))
+        assert not np.allclose(actions[:n], policy_actions[:n], atol=1e-3)  # not the policy's recovery
 
 
 def test_a_labeller_the_env_cannot_serve_is_refused_before_any_rollout(demo_dataset, tmp_path):

@@ -54,7 +54,7 @@ def test_discovered_by_lerobot_in_a_fresh_process():
 
 def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
     gamma, alpha = 0.5, 2.0
-    cfg = _config(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,))
+    cfg = _config(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), bootstrap="policy")
     stats = {
         "observation.state": {"mean": torch.tensor([1.0, -1.0]), "std": torch.tensor([2.0, 0.5])},
         "observation.environment_state": {"mean": torch.tensor([0.5]), "std": torch.tensor([1.0])},
@@ -107,7 +107,14 @@ def test_loss_on_a_hand_built_batch_equals_the_formula(tmp_path):
         expected.append((c_sa - y) ** 2 + alpha * (c_pi - c_sa))
     assert loss.item() == pytest.approx(sum(expected) / 3, rel=1e-5)
 
-    zero_cfg = _config(gamma=gamma, alpha=alpha, n_policy_samples=2, hidden_dims=(4,), terminal_value="zero")
+    zero_cfg = _config(
+        gamma=gamma,
+        alpha=alpha,
+        n_policy_samples=2,
+        hidden_dims=(4,),
+        terminal_value="zero",
+        bootstrap="policy",
+    )
     zero = CoverageCriticPolicy(zero_cfg, dataset_stats=stats)
     zero.load_state_dict(policy.state_dict())
     zero.config.sample_cache = policy.config.sample_cache

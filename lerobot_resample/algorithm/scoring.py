@@ -35,14 +35,14 @@ def segment_means(
 
 
 def candidate_scores(
-    coverage: np.ndarray, exploratory_steps: int, mode: str = "affine"
+    coverage: np.ndarray, exploratory_steps: int, mode: str = "rank"
 ) -> tuple[np.ndarray, np.ndarray]:
     """(J_dev, J_rec) per candidate.
 
-    - "affine" (default): J_dev = 1 - mean_{h<H_e} c, J_rec = mean_{H_e<=h<H} c; both in [0, 1].
+    - "affine": J_dev = 1 - mean_{h<H_e} c, J_rec = mean_{H_e<=h<H} c; both in [0, 1].
       With c small almost everywhere, J_dev > J_rec at every trigger and min() is J_rec alone.
     - "zscore": -mean_exploratory and mean_recovery, each standardised over the K candidates.
-    - "rank": the ranks of -mean_exploratory and of mean_recovery among the K candidates, in
+    - "rank" (`augment`'s default): the ranks of -mean_exploratory and of mean_recovery among the K candidates, in
       [0, 1] (ties share their mean rank): scale-free, so neither objective dominates min().
     - "log": the paper's signed form on a log scale around a pivot p, the geometric mean coverage
       of all K candidates over the horizon (the base policy's typical coverage at this state):

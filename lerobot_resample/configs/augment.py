@@ -74,8 +74,9 @@ class AugmentConfig(PathFlags):
     num_candidates: int = 8  # K
     exploratory_steps: int = 8  # H_e
     horizon: int = 32  # H: exploratory + recovery steps scored per candidate
-    # How J_dev and J_rec rank the K candidates: affine, signed, zscore or rank (docs/method.md).
-    score: str = "affine"
+    # How J_dev and J_rec rank the K candidates: rank (default, best measured), affine, zscore, log or
+    # raw (docs/method.md).
+    score: str = "rank"
     # Validity needs task success within the time limit (docs/method.md, "Validity").
     require_success: bool = True
     # Candidates continued to the time limit per trigger, best first, until one is valid. The
@@ -86,7 +87,7 @@ class AugmentConfig(PathFlags):
     # The exploratory segment's frames in a kept episode: `keep` them (their labels are the inserted
     # actions, so the fine-tune also imitates the deviation) or `drop` them (the episode starts in the
     # state the deviation led to, and every label is the policy's own recovery).
-    exploratory_frames: str = "keep"
+    exploratory_frames: str = "drop"
     # Shortest kept episode, in stored frames. Unset: the fewest the fine-tuned policy can train on
     # (`min_trainable_frames`: 8 for LeRobot's diffusion policy), so a branch triggered just before
     # success, a frame or two long and scored high, never fills the mix with frames nothing samples.

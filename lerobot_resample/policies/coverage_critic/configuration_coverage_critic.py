@@ -43,11 +43,11 @@ class CoverageCriticConfig(PreTrainedConfig):
     # Bootstrap at the end of a demo (success): "absorbing" uses the maximal value 1/(1-gamma),
     # "zero" gives y = 1.
     terminal_value: str = "absorbing"
-    # The action at s' in the target: "policy" (base-policy samples, eq. 3 as written) or
-    # "dataset" (the demo's own next chunk, SARSA/IQL-style in-sample learning). With "policy" the
-    # conservative term pushes down exactly what the target bootstraps from, so value barely
-    # propagates along the demos (docs/method.md, "The coverage critic").
-    bootstrap: str = "policy"
+    # The action at s' in the target: "dataset" (the demo's own next chunk, SARSA/IQL-style
+    # in-sample learning; the default, best measured) or "policy" (base-policy samples, eq. 3 as
+    # written). With "policy" the conservative term pushes down exactly what the target bootstraps
+    # from, so value barely propagates along the demos (docs/method.md, "The coverage critic").
+    bootstrap: str = "dataset"
     # Widths of the MLP's hidden layers.
     hidden_dims: tuple[int, ...] = (256, 256)
     # Safetensors file of base-policy samples (frames, M, chunk_length, action_dim) for training.
