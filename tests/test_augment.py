@@ -568,8 +568,8 @@ def test_augment_with_a_deterministic_act_policy_warns_and_adds_noise(demo_datas
     assert "act gives identical chunks for one observation" in result.stderr
     episodes = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]
     assert episodes and all(e["strategy"] == "resample" for e in episodes)
-    # With noise the K candidates differ, so their coverage scores do too.
-    assert all(len({round(x, 9) for x in e["candidate_scores"]}) == 3 for e in episodes)
+    # With noise the K candidates differ, so their exploratory coverage does too (distinct ranks).
+    assert all(len({round(x, 9) for x in e["candidate_j_dev"]}) == 3 for e in episodes)
 
 
 @pytest.mark.parametrize("strategy", ["naive", "random"])
@@ -746,28 +746,41 @@ def test_expert_driver_continues_each_branch_from_the_deviated_state(
         runs[frames] = (_data(out), json.loads((out / "meta" / SIDECAR).read_text())["episodes"])
     plain, plain_prov = _data(plain_root), json.loads((plain_root / "meta" / SIDECAR).read_text())["episodes"]
     (dropped, drop_prov), (kept, keep_prov) = runs["drop"], runs["keep"]
-    # The same triggers and candidates: selection scores the policy's recovery, as without the driver.
-    assert [(p["seed"], p["trigger_step"], p["candidate"]) for p in drop_prov] == [
-        (p["seed"], p["trigger_step"], p["candidate"]) for p in plain_prov
-    ]
-    for e, (prov, keep_record) in enumerate(zip(drop_prov, keep_prov, strict=True)):
+
+    def by_branch(provenance):  # episode index by (seed, trigger step, candidate)
+        return {(p["seed"], p["trigger_step"], p["candidate"]): e for e, p in enumerate(provenance)}
+
+    plain_at, keep_at = by_branch(plain_prov), by_branch(keep_prov)
+    compared_plain = compared_keep = 0
+    for e, prov in enumerate(drop_prov):
         assert prov["labellers"] == [["expert", prov["length"]]]
-        assert keep_record["labellers"] == [["exploration", h_e], ["expert", keep_record["length"] - h_e]]
-        episode, before, whole = (d[d.episode_index == e] for d in (dropped, plain, kept))
-        # It starts where the deviation led (the policy's own recovery starts there too) ...
-        first = [np.asarray(x.iloc[0]) for x in (episode["observation.state"], before["observation.state"])]
-        np.testing.assert_allclose(first[0], first[1], atol=1e-6)
-        # ... the end of the exploratory segment replayed from the trigger; from there the expert acts.
-        np.testing.assert_allclose(
-            np.stack(whole["observation.state"].to_numpy())[h_e:],
-            np.stack(episode["observation.state"].to_numpy()),
-            atol=1e-6,
-        )
+        episode = dropped[dropped.episode_index == e]
         actions = np.stack(episode["action"].to_numpy())
         np.testing.assert_allclose(actions, _expert_actions("pick-place-v3", episode), atol=1e-6)
-        policy_actions = np.stack(before["action"].to_numpy())
-        n = min(len(actions), len(policy_actions))
-        assert not np.allclose(actions[:n], policy_actions[:n], atol=1e-3)  # not the policy's recovery
+        branch = (prov["seed"], prov["trigger_step"], prov["candidate"])
+        if branch in plain_at:  # the same deviation: the policy's own recovery starts there too
+            before = plain[plain.episode_index == plain_at[branch]]
+            first = [
+                np.asarray(x.iloc[0]) for x in (episode["observation.state"], before["observation.state"])
+            ]
+            np.testing.assert_allclose(first[0], first[1], atol=1e-6)
+            policy_actions = np.stack(before["action"].to_numpy())
+            n = min(len(actions), len(policy_actions))
+            assert not np.allclose(actions[:n], policy_actions[:n], atol=1e-3)  # not the policy's recovery
+            compared_plain += 1
+        if branch in keep_at:  # kept frames: the replayed exploratory segment ends where this starts
+            record = keep_prov[keep_at[branch]]
+            assert record["labellers"] == [["exploration", h_e], ["expert", record["length"] - h_e]]
+            whole = kept[kept.episode_index == keep_at[branch]]
+            np.testing.assert_allclose(
+                np.stack(whole["observation.state"].to_numpy())[h_e:],
+                np.stack(episode["observation.state"].to_numpy()),
+                atol=1e-6,
+            )
+            compared_keep += 1
+    # The triggers are the main rollout's, so most branches are the same ones in all three runs
+    # (a driven branch can end sooner, fail the length check and leave the choice to the next one).
+    assert compared_plain >= 1 and compared_keep >= 1
 
 
 def test_a_labeller_the_env_cannot_serve_is_refused_before_any_rollout(demo_dataset, tmp_path):

@@ -115,7 +115,7 @@ critic_holdout_episodes: 1
 augment_episodes: 2
 augment_args: ["--num_candidates=3", "--validity_checks=3", "--exploratory_steps=4", "--horizon=8",
                "--require_success=false", "--trigger.threshold=-1", "--trigger.cooldown=20",
-               "--trigger.max_triggers_per_episode=2"]
+               "--trigger.max_triggers_per_episode=2", "--exploratory_frames=keep"]
 augment_budget: 0.4
 ratio: 0.2
 ratio_sweep: [0.3]
