@@ -2,6 +2,7 @@
 
 import logging
 import sys
+import warnings
 
 
 def validate_or_exit(cfg):
@@ -23,3 +24,21 @@ def refuse_or_exit(step, *args):
     except ValueError as err:
         logging.error(str(err))
         sys.exit(2)
+
+
+def take_deprecated(cfg, renamed: dict[str, str]) -> dict:
+    """The deprecated flags `cfg` was given (`renamed`: old field -> new flag), each warned about
+    once and reset to None, for the config to move to its new place."""
+    given = {}
+    for old, new in renamed.items():
+        value = getattr(cfg, old)
+        if value is None:
+            continue
+        warnings.warn(
+            f"--{old} is deprecated and will be removed in the next release: use --{new}.",
+            FutureWarning,
+            stacklevel=3,
+        )
+        given[old] = value
+        setattr(cfg, old, None)
+    return given

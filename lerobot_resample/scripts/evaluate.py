@@ -9,7 +9,6 @@ and `--device` still work in this release, with a warning. The episodes, their s
 """
 
 import logging
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -24,7 +23,7 @@ from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
 from ..utils.inputs import check_checkpoint
 from ..utils.locks import OutputLock
 from ..utils.paths import PathFlags
-from .common import refuse_or_exit, validate_or_exit
+from .common import refuse_or_exit, take_deprecated, validate_or_exit
 
 
 @dataclass
@@ -70,20 +69,11 @@ class EvalConfig(PathFlags):
 
     def __post_init__(self):
         super().__post_init__()
-        for old, new in DEPRECATED_FLAGS.items():
-            value = getattr(self, old)
-            if value is None:
-                continue
-            warnings.warn(
-                f"--{old} is deprecated and will be removed in the next release: use --{new}.",
-                FutureWarning,
-                stacklevel=2,
-            )
+        for old, value in take_deprecated(self, DEPRECATED_FLAGS).items():
             if old == "device":
                 self.path_overrides["policy"] = [f"--device={value}", *self.path_overrides["policy"]]
             else:
                 setattr(self.eval, old, value)
-            setattr(self, old, None)
 
     def validate(self) -> PreTrainedConfig:
         if self.eval.n_episodes < 1:

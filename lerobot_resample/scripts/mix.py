@@ -14,7 +14,6 @@ card function, our provenance as its description, no local paths). With
 
 import logging
 import os
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -30,7 +29,7 @@ from ..datasets.outputs import AUGMENT_SIDECAR, COLLECT_SIDECAR, MIX_SIDECAR, Da
 from ..datasets.provenance import PROVENANCE, demo_origins, recovery_origin
 from ..utils.inputs import check_dataset_files
 from ..utils.locks import OutputLock
-from .common import refuse_or_exit, validate_or_exit
+from .common import refuse_or_exit, take_deprecated, validate_or_exit
 
 CARD = "README.md"
 # Mirrors LeRobotDataset.push_to_hub, which skips the image cache folder.
@@ -81,20 +80,11 @@ class MixConfig:
     def __post_init__(self):
         # The Hub id, which only the deprecated --repo_id sets apart from --output.repo_id.
         self.hub_repo_id = self.output.repo_id
-        for old, new in DEPRECATED_FLAGS.items():
-            value = getattr(self, old)
-            if value is None:
-                continue
-            warnings.warn(
-                f"--{old} is deprecated and will be removed in the next release: use --{new}.",
-                FutureWarning,
-                stacklevel=2,
-            )
+        for old, value in take_deprecated(self, DEPRECATED_FLAGS).items():
             if old == "repo_id":
                 self.hub_repo_id = value
             else:
                 setattr(self.output, old, value)
-            setattr(self, old, None)
 
     def validate(self) -> None:
         if not 0 <= self.ratio < 1:
