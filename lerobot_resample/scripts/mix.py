@@ -174,7 +174,8 @@ def mix(cfg: MixConfig) -> MixSummary:
 
 
 def _mix(cfg: MixConfig) -> MixSummary:
-    demos = LeRobotDatasetMetadata(cfg.demos.repo_id, root=cfg.demos.path)
+    demos_dataset = LeRobotDataset(cfg.demos.repo_id, root=cfg.demos.path)
+    demos = demos_dataset.meta
     recovery = LeRobotDataset(cfg.recovery.repo_id, root=cfg.recovery.path)
     augment_record = outputs.read_sidecar(cfg.recovery.path, AUGMENT_SIDECAR) or {}
     provenance = augment_record.get("episodes")
@@ -186,7 +187,6 @@ def _mix(cfg: MixConfig) -> MixSummary:
     stage = outputs.prepare_staging(root)
     origins = (_demo_origins(cfg.demos.path, demos), _recovery_origins(augment_record, len(lengths)))
     with outputs.removed_if_disk_fills(root, "--output.root", stage, parts_root(stage)):
-        demos_dataset = LeRobotDataset(cfg.demos.repo_id, root=cfg.demos.path)
         mix_datasets(demos_dataset, recovery, chosen, cfg.output.repo_id, stage, origins)
 
     recovery_frames = sum(lengths[i] for i in chosen)
