@@ -32,6 +32,7 @@ from ..envs.compatibility import (
 )
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.paths import PathFlags
+from .distributed import RayConfig
 
 STRATEGIES = ("resample", "naive", "random")
 RANDOM_MODES = ("uniform", "gaussian")
@@ -116,6 +117,8 @@ class AugmentConfig(PathFlags):
     overwrite: bool = False
     # Also mix the result with the demos (`--mix.ratio`), as the `mix` command does.
     mix: MixOptions = field(default_factory=MixOptions)
+    # Where the source rollouts run: here (`--ray.num_workers=0`) or on N Ray actors, same result.
+    ray: RayConfig = field(default_factory=RayConfig)
     # Filled from --policy.path and --critic.path.
     policy_path: str | None = None
     # Filled from --critic.path: the coverage critic that --strategy=resample scores with.
@@ -124,7 +127,7 @@ class AugmentConfig(PathFlags):
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path", "critic": "critic_path"}
     # Fields that say where the result goes or how the run is driven, not what it contains: a
     # resumed run may change them. Every other field is part of `record()`.
-    RUN_ONLY_FIELDS: ClassVar[tuple[str, ...]] = ("output", "device", "resume", "overwrite", "mix")
+    RUN_ONLY_FIELDS: ClassVar[tuple[str, ...]] = ("output", "device", "resume", "overwrite", "mix", "ray")
 
     def validate(self) -> LeRobotDatasetMetadata:
         """Every check that needs no rollout and loads no model; returns the demos' metadata.
@@ -184,6 +187,7 @@ class AugmentConfig(PathFlags):
     def _validate_flags(self) -> InteractionConfig:
         """The checks of the flags alone; returns the trigger settings resolved for the env type."""
         require_simulator(self.env)
+        self.ray.validate()
         if not self.dataset.repo_id:
             raise ValueError("--dataset.repo_id is required (the demonstrations the recovery data extends).")
         if self.strategy not in STRATEGIES:

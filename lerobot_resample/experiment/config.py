@@ -10,6 +10,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..configs.distributed import RayConfig
 from .evaluation import EVAL_SEED
 
 STRATEGIES = ("naive", "random", "resample")
@@ -107,6 +108,9 @@ class ExperimentConfig:
     eval_seed: int = EVAL_SEED
     # A second critic trained on the RESample mix, for the before/after coverage map.
     critic_after: bool = True
+    # Where the augment and eval stages run their rollouts (`--ray.*` of those commands); not part
+    # of the stage keys, since the results do not depend on it.
+    ray: RayConfig = field(default_factory=RayConfig)
 
     @property
     def root(self) -> Path:
@@ -117,6 +121,7 @@ class ExperimentConfig:
         return Path(self.report_dir or self.output_dir)
 
     def validate(self) -> None:
+        self.ray.validate()
         unknown = [c for c in self.conditions if c not in CONDITIONS]
         if unknown or "base" not in self.conditions:
             raise ValueError(

@@ -7,12 +7,14 @@ seed (1_000_000) is disjoint from `collect`'s (0, ...) and `augment`'s (100_000,
 seed and outcome and a 95 % Wilson interval) and `rollouts.npz`, the state-action pairs the policy visited, for the MMD of the paper's eq. 1.
 
 The policy runs through `PolicyRunner` (its own processors and the env's, like lerobot-eval),
-in one process with no video: about half lerobot-eval's time per step on a CPU.
+with no video: about half lerobot-eval's time per step on a CPU. The batches run in this process,
+or on Ray workers (`--ray.num_workers`), which run the same batches with the same outcomes.
 """
 
 import json
 import logging
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +26,9 @@ from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
 from ..algorithm.policy_runner import PolicyRunner, RunnerState
+from ..configs.distributed import RayConfig
 from ..datasets.frames import flatten_observation
+from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..utils.files import atomic_path, atomic_write
 from .stats import wilson_interval
@@ -40,6 +44,7 @@ def evaluate_policy(
     seed: int,
     output_dir: Path,
     batch_size: int = 1,
+    ray: RayConfig | None = None,
 ) -> dict:
     """Run `n_episodes` episodes, write `eval_info.json` and `rollouts.npz` to `output_dir`.
 
@@ -51,35 +56,68 @@ def evaluate_policy(
         output_dir: where the two files go (created if needed).
         batch_size: episodes run in lockstep, one batched policy call per step for those that
             need a new chunk. An episode's outcome does not depend on it (`EpisodeNoise`).
+        ray: run the batches on Ray workers (`--ray.num_workers >= 1`): the same batches, the same
+            outcomes.
 
     Returns:
         The content of `eval_info.json`.
     """
-    policy = make_policy(policy_cfg, env_cfg=env_cfg)
-    policy.eval()
-    pre, post = make_pre_post_processors(policy_cfg, pretrained_path=str(policy_cfg.pretrained_path))
-    envs = [make_single_env(env_cfg) for _ in range(min(batch_size, n_episodes))]
-    task = getattr(envs[0].unwrapped, "task_description", None) or env_cfg.task or ""
-    runner = PolicyRunner(
-        policy_cfg, policy, pre, post, env_cfg, task, np.ones(envs[0].action_space.shape[0])
-    )
-    noise = EpisodeNoise.for_policy(policy_cfg, batch_size)
+    batch_size = min(batch_size, n_episodes)
+    firsts = range(0, n_episodes, batch_size)
+    args = (policy_cfg, env_cfg, n_episodes, seed, batch_size)
     per_episode, visited = [], {}
     start = time.perf_counter()
     with tqdm(total=n_episodes, desc="eval", unit="episode") as bar:
-        for first in range(0, n_episodes, len(envs)):
-            indices = list(range(first, min(first + len(envs), n_episodes)))
-            per_episode += _run_lockstep(envs, runner, env_cfg, indices, seed, noise, visited)
-            bar.update(len(indices))
+        for outcomes, batch_visited in _batch_results(args, firsts, ray):
+            per_episode += outcomes
+            visited.update(batch_visited)
+            bar.update(len(outcomes))
     seconds = time.perf_counter() - start
     info = {
         "policy_path": str(policy_cfg.pretrained_path),
         "env": {"type": env_cfg.type, "task": env_cfg.task},
-        "batch_size": len(envs),
+        "batch_size": batch_size,
         **eval_info_layout(env_cfg.type, per_episode, seconds),
     }
     _write(Path(output_dir), info, _visited_arrays(visited))
     return info
+
+
+def _batch_results(args: tuple, firsts: range, ray: RayConfig | None) -> Iterator[tuple[list, dict]]:
+    """Each batch's outcomes and visited state-actions, in batch order, run here or on Ray."""
+    if ray is None or not ray.enabled:
+        batches = EvalBatches(*args)
+        yield from (batches.run(first) for first in firsts)
+        return
+    with RayPool(ray, EvalBatches, args, "run", "evaluation batch starting at episode") as pool:
+        yield from (result for _, result in pool.imap(firsts))
+
+
+class EvalBatches:
+    """The policy, its runner and `batch_size` envs; `run(first)` runs the batch of episodes that
+    starts at episode `first` (in this process, or on a Ray worker that builds its own)."""
+
+    def __init__(
+        self, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig, n_episodes: int, seed: int, batch_size: int
+    ):
+        policy = make_policy(policy_cfg, env_cfg=env_cfg)
+        policy.eval()
+        pre, post = make_pre_post_processors(policy_cfg, pretrained_path=str(policy_cfg.pretrained_path))
+        self.envs = [make_single_env(env_cfg) for _ in range(batch_size)]
+        task = getattr(self.envs[0].unwrapped, "task_description", None) or env_cfg.task or ""
+        self.runner = PolicyRunner(
+            policy_cfg, policy, pre, post, env_cfg, task, np.ones(self.envs[0].action_space.shape[0])
+        )
+        self.noise = EpisodeNoise.for_policy(policy_cfg, batch_size)
+        self.env_cfg, self.n_episodes, self.seed = env_cfg, n_episodes, seed
+
+    def run(self, first: int) -> tuple[list[dict], dict]:
+        indices = list(range(first, min(first + len(self.envs), self.n_episodes)))
+        visited = {}
+        outcomes = _run_lockstep(
+            self.envs, self.runner, self.env_cfg, indices, self.seed, self.noise, visited
+        )
+        return outcomes, visited
 
 
 def eval_info_layout(group: str, per_episode: list[dict], seconds: float) -> dict:

@@ -140,6 +140,7 @@ class Plan:
             ],
             [out],
             [training_stage],
+            run_flags=self.cfg.ray.flags(),
         )
 
     def critic_stage(self, task: str, seed: int, after: bool = False, condition: str = "resample") -> Stage:
@@ -208,6 +209,7 @@ class Plan:
             [out],
             inputs,
             resumable=True,
+            run_flags=self.cfg.ray.flags(),
         )
 
     def mix_stage(self, task: str, seed: int, condition: str, strategy: str, ratio: float) -> Stage:

@@ -33,6 +33,8 @@ class Stage:
     outputs: list[Path]  # what the command writes; removed before a fresh (non-resumable) run
     inputs: list[str] = field(default_factory=list)  # stages whose results this one reads
     resumable: bool = False
+    # Flags that say how the command runs, not what it makes (`--ray.*`): not part of the key.
+    run_flags: list[str] = field(default_factory=list)
 
 
 def bin_dir() -> Path:
@@ -87,7 +89,9 @@ class StageRunner:
         started.write_text(key)
         log = self.logs / f"{stage.name.replace('/', '__')}.log"
         logging.info("stage %s: running (log: %s)", stage.name, log)
-        seconds, max_rss_mb, code = _run_measured([str(bin_dir() / stage.argv[0]), *stage.argv[1:]], log)
+        seconds, max_rss_mb, code = _run_measured(
+            [str(bin_dir() / stage.argv[0]), *stage.argv[1:], *stage.run_flags], log
+        )
         if code != 0:
             tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
             raise StageFailed(f"stage {stage.name} failed (exit {code}); last lines of {log}:\n{tail}")

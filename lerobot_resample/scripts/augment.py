@@ -8,13 +8,16 @@
 The settings are `configs.augment.AugmentConfig`, the exploration loop is
 `algorithm.exploration.Explorer`; this module loads what a run needs, runs the source rollouts
 into the crash-safe journal (`datasets.journal`) until the frame budget is reached, and builds
-the recovery dataset from the journal in staging. With `--mix.ratio` it also mixes the result
-with the demos (`mix`).
+the recovery dataset from the journal in staging. The rollouts run in this process or, with
+`--ray.num_workers=N`, on N Ray actors (`distributed.pool`), with the same result. With
+`--mix.ratio` it also mixes the result with the demos (`mix`).
 """
 
 import logging
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import closing
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -29,13 +32,14 @@ from ..algorithm.exploration import AugmentContext, Explorer
 from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
 from ..algorithm.trigger_points import dataset_triggers, trigger_contact, wants_calibration
-from ..algorithm.triggers import log_trigger_mode
+from ..algorithm.triggers import InteractionConfig, log_trigger_mode
 from ..branching import get_branching_backend
 from ..configs.augment import AugmentConfig
 from ..datasets import outputs
 from ..datasets.journal import RolloutJournal
 from ..datasets.outputs import AUGMENT_SIDECAR
 from ..datasets.provenance import PROVENANCE
+from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..policies.coverage_critic.sample_cache import load_base_policy
 from ..utils.locks import OutputLock
@@ -44,12 +48,16 @@ from .common import refuse_or_exit, validate_or_exit
 from .mix import MixConfig, MixOutput, mix
 
 
-def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None) -> AugmentContext:
+def load_context(
+    cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None, trigger: InteractionConfig | None = None
+) -> AugmentContext:
     """Build the env and load the policy and critic of a validated config.
 
     Args:
         cfg: the settings; `cfg.validate()` has passed.
         meta: the demos' metadata, as `validate()` returned it (read again when None).
+        trigger: the trigger settings another `load_context` resolved for `cfg` (a Ray worker gets
+            the driver's); resolved, and calibrated on the demos if asked, when None.
 
     Returns:
         The loaded context.
@@ -67,9 +75,10 @@ def load_context(cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None)
             "success: pass --require_success=false (keep branches that stay valid to the time limit)."
         )
     backend = get_branching_backend(cfg.env.type) if cfg.strategy != "naive" else None
-    trigger = cfg.trigger.resolved(cfg.env.type)
+    calibrated = trigger is not None
+    trigger = trigger or cfg.trigger.resolved(cfg.env.type)
     contact = trigger_contact(trigger, env, cfg.env.type) if backend is not None else None
-    if backend is not None and wants_calibration(trigger, cfg.dataset.path, cfg.env):
+    if backend is not None and not calibrated and wants_calibration(trigger, cfg.dataset.path, cfg.env):
         trigger, _, _ = dataset_triggers(
             trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path, calibrate=True
         )
@@ -235,21 +244,16 @@ def _open_journal(cfg: AugmentConfig, root: Path) -> RolloutJournal:
 def _run_rollouts(
     cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal, budget: int | None
 ) -> list:
-    """Source rollouts 0, 1, ... (those on record read back from the journal, the others run and
-    recorded) until `--n_episodes` or the frame budget; returns their records in order."""
-    explorer = Explorer(cfg, ctx)
-    log_trigger_mode(explorer.trigger_cfg, cfg.env.type)
-    finished = set(journal.finished())
+    """Source rollouts 0, 1, ... until `--n_episodes` or the frame budget; returns their records
+    in order."""
+    log_trigger_mode(ctx.trigger, cfg.env.type)
     records, frames = [], 0
-    with tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
+    rollouts = _rollout_records(cfg, ctx, journal)
+    with closing(rollouts), tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
         for i in range(cfg.n_episodes):
             if budget is not None and frames >= budget:
                 break
-            if i in finished:
-                record = journal.record(i)
-            else:
-                record, episodes = explorer.rollout(i)
-                journal.write(i, record, episodes)
+            record = next(rollouts)
             records.append(record)
             new = sum(e["length"] for e in record["episodes"])
             frames += new
@@ -261,6 +265,33 @@ def _run_rollouts(
                 kept=sum(len(r["episodes"]) for r in records),
             )
     return records
+
+
+def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal) -> Iterator[dict]:
+    """The record of source rollout 0, 1, ...: read back from the journal if it is on record, else
+    run (here, or on the Ray workers, which run ahead of what is asked for) and journaled."""
+    finished = set(journal.finished())
+    if not cfg.ray.enabled:
+        explorer = Explorer(cfg, ctx)
+        for i in range(cfg.n_episodes):
+            if i in finished:
+                yield journal.record(i)
+            else:
+                record, episodes = explorer.rollout(i)
+                journal.write(i, record, episodes)
+                yield record
+        return
+    todo = [i for i in range(cfg.n_episodes) if i not in finished]
+    with RayPool(cfg.ray, rollout_worker, (cfg, ctx.trigger), "rollout", "source rollout") as pool:
+        results = pool.imap(todo, on_result=lambda i, result: journal.write(i, *result))
+        for i in range(cfg.n_episodes):
+            yield journal.record(i) if i in finished else next(results)[1][0]
+
+
+def rollout_worker(cfg: AugmentConfig, trigger: InteractionConfig) -> Explorer:
+    """What a Ray worker runs source rollouts with: the env, policy and critic loaded on it, and
+    the driver's trigger settings (calibrated once, on the driver)."""
+    return Explorer(cfg, load_context(cfg, trigger=trigger))
 
 
 def _selection_text(selection: dict | None) -> str:

@@ -17,6 +17,7 @@ from lerobot.configs import parser
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 
+from ..configs.distributed import RayConfig
 from ..envs import MetaworldStateEnvConfig
 from ..envs.compatibility import check_policy_fits_env
 from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
@@ -56,6 +57,8 @@ class EvalConfig(PathFlags):
     output_dir: str = "outputs/eval"
     # Replace an evaluation that --output_dir already holds.
     overwrite: bool = False
+    # Where the episodes run: here (`--ray.num_workers=0`) or in batches on N Ray actors, same outcomes.
+    ray: RayConfig = field(default_factory=RayConfig)
     # Deprecated: use --eval.n_episodes.
     n_episodes: int | None = None
     # Deprecated: use --eval.batch_size.
@@ -76,6 +79,7 @@ class EvalConfig(PathFlags):
                 setattr(self.eval, old, value)
 
     def validate(self) -> PreTrainedConfig:
+        self.ray.validate()
         if self.eval.n_episodes < 1:
             raise ValueError(f"--eval.n_episodes must be >= 1, got {self.eval.n_episodes}.")
         if self.eval.batch_size < 1:
@@ -104,7 +108,13 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
     policy_cfg = policy_cfg or cfg.validate()
     with OutputLock(cfg.output_dir, "--output_dir"):
         return evaluate_policy(
-            policy_cfg, cfg.env, cfg.eval.n_episodes, cfg.seed, Path(cfg.output_dir), cfg.eval.batch_size
+            policy_cfg,
+            cfg.env,
+            cfg.eval.n_episodes,
+            cfg.seed,
+            Path(cfg.output_dir),
+            cfg.eval.batch_size,
+            cfg.ray,
         )
 
 
