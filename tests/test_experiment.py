@@ -8,7 +8,7 @@ import pytest
 from lerobot_resample.experiment.config import ExperimentConfig, Variant
 from lerobot_resample.experiment.evaluation import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
-from lerobot_resample.experiment.report import variant_claims
+from lerobot_resample.experiment.report import label_disagreement, variant_claims
 from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes
 
 from .conftest import SMALL_DIFFUSION, run_cli
@@ -304,3 +304,13 @@ def test_variants_of_each_strategy_name_their_condition_and_run_that_strategy(tm
     pairs = variant_claims(cfg.variant_conditions)
     assert ("naive_expert", "naive") in pairs and ("resample_expert", "naive_expert") in pairs
     assert ("resample_expert", "random_expert") in pairs and ("random_expert", "refine") in pairs
+
+
+def test_label_disagreement_weights_each_relabelled_episode_by_its_frames():
+    episodes = [
+        {"length": 30, "label_disagreement": 0.5},
+        {"length": 10, "label_disagreement": 0.1},
+        {"length": 99},  # policy-labelled: no disagreement to count
+    ]
+    assert label_disagreement(episodes) == pytest.approx((30 * 0.5 + 10 * 0.1) / 40)
+    assert label_disagreement([{"length": 5}]) is None  # nothing relabelled: no value, not 0

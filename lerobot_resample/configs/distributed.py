@@ -24,6 +24,9 @@ class RayConfig:
     address: str | None = None
     # Torch threads of each worker (intra-op); the CPUs each worker asks Ray for.
     torch_threads: int = 1
+    # GPUs each worker asks Ray for (fractions share one: 0.25 puts four workers on a GPU); Ray
+    # sets the worker's CUDA_VISIBLE_DEVICES. Use with --policy.device / --device=cuda.
+    gpus_per_worker: float = 0.0
 
     def validate(self) -> None:
         """Refuse bad settings before any work: negative counts, Ray missing, an address no one
@@ -34,6 +37,8 @@ class RayConfig:
             )
         if self.torch_threads < 1:
             raise ValueError(f"--ray.torch_threads must be >= 1, got {self.torch_threads}.")
+        if self.gpus_per_worker < 0:
+            raise ValueError(f"--ray.gpus_per_worker must be >= 0, got {self.gpus_per_worker}.")
         if self.num_workers == 0:
             if self.address is not None:
                 raise ValueError("--ray.address needs --ray.num_workers >= 1 (workers to run there).")
@@ -54,6 +59,7 @@ class RayConfig:
         if not self.enabled:
             return []
         flags = [f"--ray.num_workers={self.num_workers}", f"--ray.torch_threads={self.torch_threads}"]
+        flags += [f"--ray.gpus_per_worker={self.gpus_per_worker:g}"] if self.gpus_per_worker else []
         return flags + ([f"--ray.address={self.address}"] if self.address else [])
 
 

@@ -70,7 +70,9 @@ class RayPool:
         import ray
 
         self._started_ray = connect(self.cfg)
-        self._remote = ray.remote(num_cpus=self.cfg.torch_threads, max_restarts=0)(PoolWorker)
+        self._remote = ray.remote(
+            num_cpus=self.cfg.torch_threads, num_gpus=self.cfg.gpus_per_worker, max_restarts=0
+        )(PoolWorker)
         try:
             self.actors = self._start_actors(self.cfg.num_workers)
         except BaseException:
@@ -177,7 +179,7 @@ def connect(cfg: RayConfig) -> bool:
         started = False
     elif cfg.address is None:
         ray.init(
-            num_cpus=max(os.cpu_count() or 1, cfg.num_workers * cfg.torch_threads),
+            num_cpus=max(os.cpu_count() or 1, cfg.num_workers * cfg.torch_threads),  # GPUs: detected
             include_dashboard=False,
             logging_level=logging.WARNING,
         )
@@ -192,15 +194,19 @@ def connect(cfg: RayConfig) -> bool:
                 "`ray start --head`, or leave --ray.address unset for a local Ray instance."
             ) from None
         started = True
-    needed = cfg.num_workers * cfg.torch_threads
-    cpus = ray.cluster_resources().get("CPU", 0)
-    if cpus < needed:
-        if started:
-            ray.shutdown()
-        raise ValueError(
-            f"--ray.num_workers={cfg.num_workers} with --ray.torch_threads={cfg.torch_threads} needs {needed} "
-            f"CPUs; the Ray cluster has {cpus:g}: ask for fewer workers or threads, or add nodes."
-        )
+    resources = ray.cluster_resources()
+    for resource, each, flag in (
+        ("CPU", cfg.torch_threads, "--ray.torch_threads"),
+        ("GPU", cfg.gpus_per_worker, "--ray.gpus_per_worker"),
+    ):
+        needed, there = cfg.num_workers * each, resources.get(resource, 0)
+        if needed > there:
+            if started:
+                ray.shutdown()
+            raise ValueError(
+                f"--ray.num_workers={cfg.num_workers} with {flag}={each:g} needs {needed:g} {resource}s; "
+                f"the Ray cluster has {there:g}: ask for fewer workers, or add nodes."
+            )
     return started
 
 

@@ -115,6 +115,17 @@ def _mix_recovery_frames(
     return frames[np.isin(episodes, [e["mix_episode"] for e in sidecar["recovery_episodes"]])]
 
 
+def label_disagreement(episodes: list[dict]) -> float | None:
+    """How far relabelled actions are from the executed ones, per frame, over a mix's recovery
+    episodes (each episode's `label_disagreement` weighted by its frames); None when none was
+    relabelled."""
+    relabelled = [e for e in episodes if e.get("label_disagreement") is not None]
+    if not relabelled:
+        return None
+    frames = np.array([e["length"] for e in relabelled], dtype=float)
+    return float(np.average([e["label_disagreement"] for e in relabelled], weights=frames))
+
+
 def _critic_along_rollouts(critic_path: Path, eval_dir: Path) -> dict:
     """c of the base policy's own chunks along its evaluation rollouts (5 bins, start to end),
     succeeded and failed apart, by the critic RESample branched with."""
@@ -184,6 +195,9 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
             mix_info = json.loads(mix_sidecar.read_text())
             entry["recovery_frames"] = mix_info["summary"]["recovery_frames"]
             entry["recovery_share"] = mix_info["summary"]["achieved_ratio"]
+            disagreement = label_disagreement(mix_info["recovery_episodes"])
+            if disagreement is not None:
+                entry["label_disagreement"] = disagreement
             if probe is not None:
                 entry["recovery_demo_distance"] = distance.of(
                     _mix_recovery_frames(plan, task, seed, condition, obs_keys, mix_info)
@@ -331,17 +345,18 @@ def markdown(cfg, results: dict) -> str:
         "",
         "Per run: recovery frames in the mix, their median distance to the nearest demo frame "
         "(`to demos`, observation only), MMD² demos vs the policy's rollouts (`mmd_policy`), "
-        "training data vs base rollouts (`mmd_data`).",
+        "training data vs base rollouts (`mmd_data`); for relabelled recovery data, the labels' mean "
+        "distance from the executed actions (`label Δ`, action units: the correction it carries).",
         "",
-        "| task | seed | condition | success | recovery frames | to demos | mmd_policy | mmd_data |",
-        "|---|---|---|---|---|---|---|---|",
+        "| task | seed | condition | success | recovery frames | to demos | label Δ | mmd_policy | mmd_data |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for run in results["runs"]:
         for name, e in run["conditions"].items():
             lines.append(
                 f"| {run['task']} | {run['seed']} | {name} | {e['successes']}/{e['n_episodes']} | "
                 f"{e['recovery_frames']} | {_fmt(e.get('recovery_demo_distance'), 2)} | "
-                f"{_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |"
+                f"{_fmt(e.get('label_disagreement'), 3)} | {_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |"
             )
     for run in results["runs"]:
         if "demo_distance" in run:
