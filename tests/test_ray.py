@@ -223,3 +223,14 @@ def test_the_experiment_passes_ray_to_augment_and_eval_without_changing_their_st
     for local, ray in zip(stages[0], stages[2], strict=True):
         assert local.argv == ray.argv and local.run_flags == []  # the same stage keys
         assert ray.run_flags == ["--ray.num_workers=2", "--ray.torch_threads=1"]
+
+
+def test_the_in_process_path_never_imports_ray():
+    code = (
+        "import sys\n"
+        "import lerobot_resample.scripts.cli, lerobot_resample.scripts.augment, lerobot_resample.scripts.evaluate\n"
+        "import lerobot_resample.experiment.runner\n"
+        "assert 'ray' not in sys.modules, 'ray was imported'\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]

@@ -9,6 +9,7 @@ and `--device` still work in this release, with a warning. The episodes, their s
 """
 
 import logging
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -18,6 +19,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 
 from ..configs.distributed import RayConfig
+from ..distributed.pool import WorkerFailed
 from ..envs import MetaworldStateEnvConfig
 from ..envs.compatibility import check_policy_fits_env
 from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
@@ -121,7 +123,11 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
 @parser.wrap()
 def eval_main(cfg: EvalConfig) -> dict:
     policy_cfg = validate_or_exit(cfg)
-    info = refuse_or_exit(evaluate, cfg, policy_cfg)
+    try:
+        info = refuse_or_exit(evaluate, cfg, policy_cfg)
+    except WorkerFailed as err:  # a Ray worker raised: its error, not a traceback of the pool
+        logging.error(str(err))
+        sys.exit(1)
     agg = info["overall"]
     low, high = agg["wilson_95"]
     logging.info("eval: %d/%d successes", agg["successes"], agg["n_episodes"])
