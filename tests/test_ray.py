@@ -11,6 +11,7 @@ import time
 import numpy as np
 import psutil
 import pytest
+import torch
 
 from lerobot_resample.configs.distributed import RAY_PIP, RayConfig
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR
@@ -234,3 +235,20 @@ def test_the_in_process_path_never_imports_ray():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the refusal needs a machine without a GPU")
+def test_more_gpus_than_the_cluster_has_are_refused_before_any_episode(tiny_diffusion, tmp_path):
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={tiny_diffusion}",
+        "--env.type=metaworld_state",
+        "--env.task=pick-place-v3",
+        "--ray.num_workers=1",
+        "--ray.gpus_per_worker=1",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert "--ray.gpus_per_worker=1 needs 1 GPUs; the Ray cluster has 0" in result.stderr
+    assert not (tmp_path / "eval").exists()
