@@ -24,15 +24,18 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.slow)
 
 
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
-    """Run an installed console script (`lerobot-resample`, `lerobot-train`, ...) for real."""
+def run_cli(
+    *args: str, cwd: Path | None = None, timeout: float = 600, env: dict | None = None
+) -> subprocess.CompletedProcess:
+    """Run an installed console script (`lerobot-resample`, `lerobot-train`, ...) for real, with
+    `env` added to the environment."""
     return subprocess.run(
         [str(VENV_BIN / args[0]), *args[1:]],
         capture_output=True,
         text=True,
         cwd=cwd,
         timeout=timeout,
-        env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"},
+        env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", **(env or {})},
     )
 
 

@@ -1,5 +1,9 @@
 """`augment` and `eval` on a real local Ray instance with 2 workers: the in-process result, byte for
-byte, whatever the workers do (one killed mid-rollout, the driver killed, a worker that raises)."""
+byte, whatever the workers do (one killed mid-rollout, the driver killed, a worker that raises).
+
+Float results depend on torch's thread count (a reduction split over 2 threads rounds otherwise
+than over 1), so the in-process references run with one thread, as each worker does
+(`--ray.torch_threads=1`)."""
 
 import json
 import os
@@ -25,9 +29,10 @@ from lerobot_resample.scripts.augment import augment, load_context, work_dir
 from .conftest import VENV_BIN, run_cli
 from .test_augment import _config, augment_args
 
-# Four source rollouts, of which the frame budget keeps a prefix (the budget is hit part-way).
-ROLLOUTS = ["--n_episodes=5", "--max_frames=60"]
+# Five source rollouts at most, of which the frame budget keeps a prefix (it is hit part-way).
+ROLLOUTS = ["--n_episodes=5", "--max_frames=250"]
 RAY2 = ["--ray.num_workers=2"]
+ONE_THREAD = {"OMP_NUM_THREADS": "1"}  # the in-process references' torch threads: the workers' one
 
 
 def data_files(root):
@@ -50,7 +55,7 @@ def in_process(demo_dataset, tiny_diffusion, tiny_critic, tmp_path_factory):
     critic = tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
     out = tmp_path_factory.mktemp("ray") / "in_process"
     args = augment_args(cfg, tiny_diffusion, critic, out, *ROLLOUTS)
-    result = run_cli("lerobot-resample", *args)
+    result = run_cli("lerobot-resample", *args, env=ONE_THREAD)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((out / "meta" / AUGMENT_SIDECAR).read_text())["summary"]
     assert 2 <= summary["rollouts"] < 5  # the budget, not --n_episodes, ended the run
@@ -163,8 +168,10 @@ def test_ray_eval_gives_the_in_process_outcomes_and_rollouts(tiny_diffusion, tmp
         "--eval.batch_size=2",
     ]
     runs = {}
-    for name, extra in [("here", []), ("ray", RAY2)]:
-        result = run_cli("lerobot-resample", "eval", *flags, *extra, f"--output_dir={tmp_path / name}")
+    for name, extra, env in [("here", [], ONE_THREAD), ("ray", RAY2, None)]:
+        result = run_cli(
+            "lerobot-resample", "eval", *flags, *extra, f"--output_dir={tmp_path / name}", env=env
+        )
         assert result.returncode == 0, result.stderr[-3000:]
         runs[name] = (json.loads((tmp_path / name / INFO).read_text()), load_rollouts(tmp_path / name))
     (info, rollouts), (ray_info, ray_rollouts) = runs["here"], runs["ray"]
