@@ -6,9 +6,10 @@
         --critic outputs/experiments/protocol/pick-place-v3/seed0/critic/checkpoints/last/pretrained_model
 
 Each command runs as the user runs it (the CLI, in a fresh process), at `--ray.num_workers` 0 (in
-process, no Ray), 1 and 2, on the same source rollouts / evaluation episodes; every Ray run must
-write the in-process result (data files and provenance, or per-episode outcomes), or the benchmark
-fails. Goal on 2 cores: N = 2 at <= 0.6x the in-process wall time. Also printed: Ray's start-up
+process, no Ray, torch's default thread count), 1 and 2, on the same source rollouts / evaluation
+episodes; every Ray run must write the same data files and provenance (or per-episode outcomes),
+or the benchmark fails. (The in-process run at one torch thread writes them too: tests/test_ray.py.
+At the default thread count its floats round otherwise.) Goal on 2 cores: N = 2 at <= 0.6x the in-process wall time. Also printed: Ray's start-up
 overhead (starting a local instance and N actors, each loading the env, policy and critic once),
 and the in-process seconds per source rollout and per evaluation episode that the cost estimate
 of a larger run (docs/scale-out.md) is computed from.
@@ -124,12 +125,17 @@ def main():
         rows.append(("eval", n, seconds))
 
     reference = args.workers[0]
-    for n in args.workers[1:]:
-        if augments[n][:2] != augments[reference][:2]:
-            sys.exit(f"augment with --ray.num_workers={n} wrote other data than with {reference}")
-        if evals[n] != evals[reference]:
-            sys.exit(f"eval with --ray.num_workers={n} gave other outcomes than with {reference}")
-    print(f"\nevery run wrote the --ray.num_workers={reference} result (data files, provenance, outcomes)\n")
+    on_ray = [n for n in args.workers if n > 0]
+    for n in on_ray[1:]:
+        if augments[n][:2] != augments[on_ray[0]][:2]:
+            sys.exit(f"augment with --ray.num_workers={n} wrote other data than with {on_ray[0]}")
+        if evals[n] != evals[on_ray[0]]:
+            sys.exit(f"eval with --ray.num_workers={n} gave other outcomes than with {on_ray[0]}")
+    same = sum(a == b for a, b in zip(evals[reference], evals[on_ray[0]], strict=True))
+    print(
+        f"\nevery Ray run wrote the same data files, provenance and outcomes; in process at torch's "
+        f"default threads: {same}/{args.episodes} evaluation episodes the same outcome and length\n"
+    )
 
     base = {cmd: s for cmd, n, s in rows if n == reference}
     print(f"{'command':<8} {'workers':>7} {'wall s':>8} {'x in-process':>13}")
