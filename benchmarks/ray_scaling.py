@@ -131,7 +131,10 @@ def main():
             sys.exit(f"augment with --ray.num_workers={n} wrote other data than with {on_ray[0]}")
         if evals[n] != evals[on_ray[0]]:
             sys.exit(f"eval with --ray.num_workers={n} gave other outcomes than with {on_ray[0]}")
-    same = sum(a == b for a, b in zip(evals[reference], evals[on_ray[0]], strict=True))
+    same = sum(
+        (a["success"], a["steps"]) == (b["success"], b["steps"])
+        for a, b in zip(evals[reference], evals[on_ray[0]], strict=True)
+    )
     print(
         f"\nevery Ray run wrote the same data files, provenance and outcomes; in process at torch's "
         f"default threads: {same}/{args.episodes} evaluation episodes the same outcome and length\n"
