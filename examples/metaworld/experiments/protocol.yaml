@@ -24,8 +24,17 @@ eval_episodes: 200
 eval_batch_size: 16
 critic_after: false
 # The previous defaults (eq. 3's critic, affine scoring, exploratory frames kept: the CLI's
-# defaults today) on the same source rollouts and budget.
+# defaults before the revised setting became the default) on the same source rollouts and budget.
 variants:
   prev:
     augment_args: ["--score=affine", "--exploratory_frames=keep"]
     critic_args: ["--critic.bootstrap=policy"]
+  # Expert-labelled recovery (docs/method.md): the same branches with every kept frame labelled by
+  # the scripted expert: coverage-guided (resample_expert), DAgger (naive_expert), DART-like
+  # (random_expert), at the same added-frame budget.
+  expert:
+    augment_args: ["--relabel=expert"]
+  naive_expert:
+    augment_args: ["--relabel=expert"]
+  random_expert:
+    augment_args: ["--relabel=expert"]

@@ -1,6 +1,6 @@
 # The paired protocol on a second task, push-v3, where the base policy has headroom (24 % after
 # 3000 steps in screen.yaml): everything as in protocol.yaml (sizes, fine-tunes that continue the
-# base's schedule, RESample revised as the main condition, the CLI's defaults as `prev`).
+# base's schedule, RESample revised as the main condition, the CLI's earlier defaults as `prev`).
 name: protocol_push
 output_dir: outputs/experiments/protocol_push
 report_dir: docs/results
@@ -22,3 +22,16 @@ variants:
   prev:
     augment_args: ["--score=affine", "--exploratory_frames=keep"]
     critic_args: ["--critic.bootstrap=policy"]
+  # Expert-labelled recovery (docs/method.md): the same branches with every kept frame labelled by
+  # the scripted expert: coverage-guided (resample_expert), DAgger (naive_expert), DART-like
+  # (random_expert), at the same added-frame budget.
+  expert:
+    augment_args: ["--relabel=expert"]
+  naive_expert:
+    augment_args: ["--relabel=expert"]
+  random_expert:
+    augment_args: ["--relabel=expert"]
+  # The expert drives each kept branch on from the end of its exploratory segment (the episode is
+  # the expert's own correction, consistent across a chunk), instead of relabelling the policy's path.
+  driven:
+    augment_args: ["--recovery_driver=expert"]
