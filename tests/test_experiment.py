@@ -12,6 +12,7 @@ from lerobot_resample.experiment.report import label_disagreement, variant_claim
 from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes
 
 from .conftest import SMALL_DIFFUSION, run_cli
+from .test_robustness import lock_held_elsewhere
 
 EVAL = [
     "--env.type=metaworld_state",
@@ -245,6 +246,20 @@ def test_experiment_rerun_skips_every_finished_stage(micro_experiment):
     after = {p.name: json.loads(p.read_text())["finished_at"] for p in (out / "stages").glob("*.json")}
     assert after == before and len(before) >= 20
     assert result.stderr.count("up to date, skipped") == len(before)
+
+
+def test_another_seed_runs_beside_a_running_one_sharing_its_demos(micro_experiment):
+    """`--seeds=[1]` beside a run of seed 0 (its lock held by another process): not refused, the
+    shared demos stage is skipped, seed 1 gets its own stages. Seed 0 itself is refused."""
+    out, config, _ = micro_experiment
+    flags = [f"--config_path={config}", "--conditions=[base]", f"--report_dir={out.parent / 'seed1'}"]
+    with lock_held_elsewhere(out / "pick-place-v3" / "seed0"):
+        beside = run_cli("lerobot-resample", "experiment", *flags, "--seeds=[1]")
+        same = run_cli("lerobot-resample", "experiment", *flags, "--seeds=[0]")
+    assert beside.returncode == 0, beside.stderr[-3000:]
+    assert "stage pick-place-v3/demos: up to date, skipped" in beside.stderr
+    assert (out / "stages" / "pick-place-v3__seed1__eval_base.json").is_file()
+    assert same.returncode == 2 and "is being written by another run" in same.stderr
 
 
 def test_experiment_cli_refuses_bad_settings_before_any_work(tmp_path):

@@ -382,17 +382,20 @@ def test_a_missing_or_broken_config_file_is_refused_without_a_traceback(tmp_path
         assert f"--config_path={path}" in result.stderr and message in result.stderr
 
 
-def test_a_second_experiment_on_one_output_dir_is_refused_before_any_stage(tmp_path):
+def test_a_second_experiment_on_one_seed_is_refused_before_any_stage(tmp_path):
     out = tmp_path / "experiments"
     config = tmp_path / "exp.yaml"
     config.write_text(
         f"name: locked\noutput_dir: {out}\nreport_dir: {tmp_path / 'report'}\nconditions: [base]\n"
+        "seeds: [0, 1]\n"
     )
-    with lock_held_elsewhere(out) as holder:
+    run = out / "pick-place-v3" / "seed1"
+    with lock_held_elsewhere(run) as holder:
         result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
-    assert f"--output_dir={out} is being written by another run (pid {holder.pid})" in result.stderr
-    assert not out.exists() and not (tmp_path / "report").exists()
+    assert f"--output_dir={run} is being written by another run (pid {holder.pid})" in result.stderr
+    assert not (out / "stages").exists() and not (tmp_path / "report").exists()
+    assert not lock_path(out / "pick-place-v3" / "seed0").exists()  # the one it had taken, released
 
 
 @pytest.fixture

@@ -1,6 +1,7 @@
 """The experiment's stage cache, on real subprocesses."""
 
 import json
+import threading
 
 import pytest
 
@@ -57,3 +58,26 @@ def test_a_resumable_stage_keeps_its_partial_output_only_for_the_same_command(tm
     runner.run(other)  # another command: its stale output is removed first
     assert not out.exists()
     assert json.loads((tmp_path / "exp" / "stages" / "t__r.json").read_text())["argv"] == other.argv
+
+
+def test_two_runners_reaching_one_stage_run_it_once(tmp_path):
+    """Experiments on different seeds share the demos stage: the second waits, then skips it."""
+    log = tmp_path / "runs.txt"
+    append_slowly = [
+        "python",
+        "-c",
+        f"import pathlib, time; time.sleep(1.5); f = pathlib.Path({str(log)!r}); "
+        "f.write_text(f.read_text() + 'ran\\n' if f.exists() else 'ran\\n')",
+    ]
+    stage = Stage("t/shared", append_slowly, [log])
+    markers = []
+    runs = [
+        threading.Thread(target=lambda: markers.append(StageRunner(tmp_path / "exp").run(stage)))
+        for _ in range(2)
+    ]
+    for run in runs:
+        run.start()
+    for run in runs:
+        run.join()
+    assert log.read_text() == "ran\n"
+    assert markers[0] == markers[1] and markers[0]["key"] == StageRunner(tmp_path / "exp").key(stage)

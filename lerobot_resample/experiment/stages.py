@@ -6,8 +6,13 @@ setting upstream reruns everything downstream and nothing else. A finished stage
 exits 0: a stage interrupted mid-way has no marker and is run again, from scratch or, for a
 command that continues its own partial output (`collect`, `augment` with `--resume`), from
 where it stopped.
+
+Experiments on different seeds of one config may run side by side (one process per core), and
+they share the per-task stages (the demos). A stage is run under an exclusive lock on its own name,
+so the second run to reach it waits for the first and then finds it current.
 """
 
+import fcntl
 import hashlib
 import json
 import logging
@@ -16,6 +21,8 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,8 +82,23 @@ class StageRunner:
             and all(Path(p).exists() for p in stage.outputs)
         )
 
+    @contextmanager
+    def _only_runner(self, stage: Stage) -> Iterator[None]:
+        """Hold `stage` against every other runner on this folder, waiting while one runs it."""
+        with open(self.markers / f".{stage.name.replace('/', '__')}.lock", "a") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                logging.info("stage %s: another run of this experiment is running it, waiting", stage.name)
+                fcntl.flock(lock, fcntl.LOCK_EX)
+            yield  # the lock goes with the file, however this process ends
+
     def run(self, stage: Stage) -> dict:
         """Run `stage` unless its outputs are current; returns its marker."""
+        with self._only_runner(stage):
+            return self._run(stage)
+
+    def _run(self, stage: Stage) -> dict:
         key = self.key(stage)
         if self.is_current(stage):
             logging.info("stage %s: up to date, skipped", stage.name)

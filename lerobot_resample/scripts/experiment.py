@@ -5,6 +5,7 @@ See `experiment/runner.py` for the stages and docs/experiments.md for the config
 """
 
 import sys
+from contextlib import ExitStack
 
 from lerobot.configs import parser
 
@@ -19,15 +20,20 @@ from .common import refuse_or_exit, validate_or_exit
 @parser.wrap()
 def experiment_main(cfg: ExperimentConfig) -> dict:
     validate_or_exit(cfg)
-    # Two experiments on one output_dir would run the same stages into the same folders at once.
-    with refuse_or_exit(OutputLock, cfg.root, "--output_dir"):
+    # Two experiments on one (task, seed) would run its stages into the same folders at once; other
+    # seeds (`--seeds=[1]` beside `--seeds=[0]`) may run beside it, the shared stages run once.
+    plan = Plan(cfg)
+    with ExitStack() as held:
+        for task in cfg.tasks:
+            for seed in cfg.seeds:
+                held.enter_context(refuse_or_exit(OutputLock, plan.run_dir(task, seed), "--output_dir"))
         results = Experiment(cfg).run()
-    plots = make_plots(cfg, Plan(cfg))
+    plots = make_plots(cfg, plan)
     root = cfg.report_root
     print((root / f"{cfg.name}.md").read_text())
     print(f"results: {root / (cfg.name + '.json')}, {root / (cfg.name + '.md')}")
     print(f"plots:   {', '.join(str(p) for p in plots) or 'none'}")
-    print(where_things_are(cfg, Plan(cfg)))
+    print(where_things_are(cfg, plan))
     if results["failures"]:
         print(f"{len(results['failures'])} stage(s) failed; see {root / 'logs'}", file=sys.stderr)
         sys.exit(1)
