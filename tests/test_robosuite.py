@@ -1,7 +1,6 @@
-"""The robosuite backend (what `--env.type=libero` branches with), on robosuite's own Lift task:
-LIBERO's scenes come from the Hub at run time, robosuite runs offline."""
+"""The robosuite backend (what `--env.type=libero` branches with), on robosuite's own Lift task;
+LIBERO's own scenes are in test_libero.py."""
 
-import importlib.util
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -9,12 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 from lerobot.configs import FeatureType, PolicyFeature
-from lerobot.envs.configs import EnvConfig, LiberoEnv
+from lerobot.envs.configs import EnvConfig
 
 from lerobot_resample.branching import register_branching_backend
 from lerobot_resample.branching.contact import contact_cue
 from lerobot_resample.branching.robosuite import PHYSICS_STATE, RobosuiteBackend
-from lerobot_resample.envs import LIBERO_ASSETS_REPO, libero_assets_dir, libero_assets_problem
 from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 suite = pytest.importorskip("robosuite")
@@ -123,28 +121,6 @@ def test_the_integration_state_is_what_robosuite_get_state_leaves_out():
     sim = env._env.sim
     full = mujoco.mj_stateSize(sim.model._model, PHYSICS_STATE)
     assert full > len(sim.get_state().flatten())  # warm start, actuator state and controls on top
-
-
-def test_missing_libero_assets_name_the_hub_dataset_and_the_folder(tmp_path):
-    problem = libero_assets_problem(tmp_path / "assets")
-    assert LIBERO_ASSETS_REPO in problem and f"--local-dir {tmp_path / 'assets'}" in problem
-    (tmp_path / "assets" / "scenes").mkdir(parents=True)
-    assert (
-        libero_assets_problem(tmp_path / "assets") is not None
-    )  # an empty scenes folder, as LIBERO's wheel ships
-    (tmp_path / "assets" / "scenes" / "libero_tabletop_base_style.xml").write_text("<mujoco/>")
-    assert libero_assets_problem(tmp_path / "assets") is None
-
-
-def test_check_env_branches_libero_exactly():
-    if importlib.util.find_spec("libero") is None:
-        pytest.skip("LIBERO is not installed: pip install 'lerobot_policy_resample[libero]'")
-    if problem := libero_assets_problem(libero_assets_dir()):
-        pytest.skip(problem)
-    report = check_env(
-        CheckEnvConfig(env=LiberoEnv(), n_branch_points=5, replay_steps=10, max_branch_step=30)
-    )
-    assert report.exact, report.mismatches[:3]
 
 
 def _teleport(model, data, body: str, to: str) -> None:

@@ -1,20 +1,24 @@
 """Env types registered with LeRobot and helpers to build single (branchable) envs from them."""
 
 import importlib.util
-import os
-from pathlib import Path
 
 import gymnasium as gym
-import yaml
 from lerobot.envs.configs import EnvConfig
 
+from .libero import (
+    LIBERO_ASSETS_REPO,
+    apply_offline_fixes,
+    libero_assets_dir,
+    libero_assets_problem,
+    libero_task_problem,
+)
 from .metaworld_state import MetaworldStateEnv, MetaworldStateEnvConfig
 
 # The simulator package each LeRobot env type imports, and this package's extra that installs it.
 SIMULATOR_PACKAGES = {
     "pusht": ("gym_pusht", "pusht"),
     "aloha": ("gym_aloha", "aloha"),
-    "libero": ("libero", "libero"),
+    "libero": ("libero", "libero-offline"),
     "metaworld": ("metaworld", None),
     "metaworld_state": ("metaworld", None),
 }
@@ -33,40 +37,10 @@ def require_simulator(env_cfg: EnvConfig, flag: str = "--env.type") -> None:
             f"{flag}={env_cfg.type} needs the `{module}` package, which is not installed: {how}."
         )
     if env_cfg.type == "libero":
-        problem = libero_assets_problem(libero_assets_dir())
-        if problem:
+        if problem := libero_assets_problem(libero_assets_dir()):
             raise ValueError(f"{flag}=libero: {problem}")
-
-
-LIBERO_ASSETS_REPO = "lerobot/libero-assets"
-
-
-def libero_assets_dir() -> Path:
-    """Where LIBERO reads its scene assets: its config.yaml's `assets`, else inside the package.
-
-    Found without importing `libero`, whose first import asks a question on stdin when its config
-    is missing.
-    """
-    config = Path(os.environ.get("LIBERO_CONFIG_PATH", Path.home() / ".libero")) / "config.yaml"
-    if config.is_file():
-        assets = (yaml.safe_load(config.read_text()) or {}).get("assets")
-        if assets:
-            return Path(assets)
-    package = Path(importlib.util.find_spec("libero").submodule_search_locations[0])
-    return package / "libero" / "assets"
-
-
-def libero_assets_problem(assets: Path) -> str | None:
-    """Why LIBERO cannot build a scene from `assets`, or None. LIBERO's wheels ship no scenes and
-    fetch them from the Hub at run time, which fails offline with a bare FileNotFoundError."""
-    scenes = assets / "scenes"
-    if scenes.is_dir() and any(scenes.glob("*.xml")):
-        return None
-    return (
-        f"LIBERO's scene assets are missing (no scene XML in {scenes}). LIBERO downloads them from the "
-        f"Hub dataset {LIBERO_ASSETS_REPO} at run time, which fails offline. On a machine with network: "
-        f"`hf download {LIBERO_ASSETS_REPO} --repo-type dataset --local-dir {assets}`."
-    )
+        if problem := libero_task_problem(env_cfg.task, env_cfg.task_ids):
+            raise ValueError(problem)
 
 
 def env_record(env_cfg: EnvConfig) -> dict:
@@ -80,12 +54,15 @@ def make_single_env(env_cfg: EnvConfig) -> gym.Env:
     Branching needs the env object itself: a sub-env of a `SyncVectorEnv`, never a worker process.
     """
     require_simulator(env_cfg)
+    if env_cfg.type == "libero":
+        apply_offline_fixes()
     envs = env_cfg.create_envs(n_envs=1, use_async_envs=False)
     vec = next(iter(next(iter(envs.values())).values()))
     return vec.envs[0]
 
 
 __all__ = [
+    "LIBERO_ASSETS_REPO",
     "MetaworldStateEnv",
     "MetaworldStateEnvConfig",
     "env_record",
