@@ -108,6 +108,22 @@ def test_robosuite_branching_is_bitwise_across_hard_resets_too():
     assert report.restores == 40 and report.replayed_steps == 800
 
 
+def test_a_snapshot_holds_its_model_without_copying_it_and_a_restore_after_a_reset_writes_it_back():
+    env = LiftEnv()
+    env.reset(seed=0)
+    backend = RobosuiteBackend()
+    state = backend.snapshot(env)
+    first = env._env.sim.model._model
+    assert state.model is first  # no copy of the model's arrays (LIBERO: 269 MB)
+    env.reset(seed=1)  # a hard reset: a new model, with another cube size
+    second = env._env.sim.model._model
+    assert second is not first and not np.array_equal(second.geom_size, first.geom_size)
+    backend.restore(env, state)
+    assert env._env.sim.model._model is second
+    np.testing.assert_array_equal(second.geom_size, first.geom_size)
+    np.testing.assert_array_equal(second.body_mass, first.body_mass)
+
+
 def test_libero_style_sim_state_restore_alone_is_not_exact():
     report = check_env(
         CheckEnvConfig(env=SimStateOnlyConfig(), n_branch_points=5, replay_steps=30, max_branch_step=60)

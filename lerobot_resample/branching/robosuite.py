@@ -14,9 +14,12 @@ rebuilt. Attributes that are live views into MuJoCo memory are left alone (`plai
 robosuite draws placement and noise from NumPy's global RNG, whose state is kept too.
 
 A hard reset (robosuite's default) compiles a new model, and some tasks draw its parameters anew
-(Lift's cube size, hence its mass and inertia). A restore across such a reset writes the
-snapshot's model arrays into the new model: they are copied once per model, when its first
-snapshot is taken, and shared by every snapshot of it.
+(Lift's cube size, hence its mass and inertia; LIBERO's object placements, `body_pos` and
+`body_quat`). A restore across such a reset writes the snapshot's model arrays into the new model.
+A snapshot copies none of them: it holds the model it was taken in, which nothing changes within
+an episode (a restore within one never touches it). So a snapshot costs the physics state and the
+Python attributes only, not a copy of the model (269 MB for a LIBERO scene, nearly all textures
+and meshes), and a snapshot kept past its episode's end keeps that episode's model alive.
 """
 
 from __future__ import annotations
@@ -44,8 +47,7 @@ STATELESS_MODULES = ("robosuite.utils.binding_utils", "robosuite.renderers")
 @dataclass(frozen=True)
 class RobosuiteState:
     physics: np.ndarray
-    sim: weakref.ref  # the simulator the snapshot was taken in
-    model_arrays: dict[str, np.ndarray]  # that simulator's model, for a restore into another one
+    model: mujoco.MjModel  # that simulator's model, for a restore into another one
     wrappers: tuple[dict[str, Any], ...]
     objects: dict[tuple, dict[str, Any]]  # attribute path from the gym env -> plain attributes
     global_rng: tuple
@@ -81,12 +83,13 @@ def _walk(root) -> list[tuple[tuple, Any]]:
     return found
 
 
-def _model_arrays(model: mujoco.MjModel, copy: bool = True) -> dict[str, np.ndarray]:
+def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """The model's writable arrays, as live views."""
     arrays = {}
     for name in dir(model):
         value = getattr(model, name, None) if not name.startswith("_") else None
         if isinstance(value, np.ndarray) and value.size and value.flags.writeable:
-            arrays[name] = value.copy() if copy else value
+            arrays[name] = value
     return arrays
 
 
@@ -103,10 +106,8 @@ def _simulator(objects: list[tuple[tuple, Any]]):
 @register_branching_backend("libero")
 class RobosuiteBackend:
     def __init__(self):
-        # Per simulator (a hard reset builds a new one): the alias scan is slow and its result
-        # stable, and the model does not change between resets.
+        # Per simulator (a hard reset builds a new one): the alias scan is slow and its result stable.
         self._selectors: weakref.WeakKeyDictionary[Any, AttributeSelector] = weakref.WeakKeyDictionary()
-        self._models: weakref.WeakKeyDictionary[Any, dict[str, np.ndarray]] = weakref.WeakKeyDictionary()
 
     def mujoco_handles(self, env: gym.Env) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """The live model and data of the robosuite simulator (for cues such as contact)."""
@@ -122,12 +123,10 @@ class RobosuiteBackend:
         mujoco.mj_getState(model, data, physics, PHYSICS_STATE)
         if sim not in self._selectors:
             self._selectors[sim] = AttributeSelector(SimpleNamespace(model=model, data=data))
-            self._models[sim] = _model_arrays(model)
         selector = self._selectors[sim]
         return RobosuiteState(
             physics=physics,
-            sim=weakref.ref(sim),
-            model_arrays=self._models[sim],
+            model=model,
             wrappers=tuple(plain_attributes(w) for w in wrappers),
             objects={path: selector.capture(obj) for path, obj in objects},
             global_rng=np.random.get_state(),
@@ -139,17 +138,15 @@ class RobosuiteBackend:
         objects = _walk(inner)
         sim = _simulator(objects)
         model, data = sim.model._model, sim.data._data
-        if state.sim() is not sim:
-            live = _model_arrays(model, copy=False)
-            if live.keys() != state.model_arrays.keys() or any(
-                live[k].shape != v.shape for k, v in state.model_arrays.items()
-            ):
+        if state.model is not model:
+            live, saved = _model_arrays(model), _model_arrays(state.model)
+            if live.keys() != saved.keys() or any(live[k].shape != v.shape for k, v in saved.items()):
                 raise ValueError(
                     "The env's model changed structure since the snapshot (another task or "
                     "robot?): it cannot be restored into this env."
                 )
-            for name, saved in state.model_arrays.items():
-                np.copyto(live[name], saved)
+            for name, array in saved.items():
+                np.copyto(live[name], array)
         mujoco.mj_setState(model, data, state.physics, PHYSICS_STATE)
         mujoco.mj_forward(model, data)
         restore_plain(wrappers, state.wrappers)
