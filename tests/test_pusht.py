@@ -1,6 +1,5 @@
 """PushT (gym_pusht, pymunk) branching: exact through a rebuilt space, pixels included."""
 
-import importlib.util
 import re
 from dataclasses import dataclass
 
@@ -9,6 +8,7 @@ from lerobot.envs.configs import EnvConfig, LiberoEnv, PushtEnv
 
 from lerobot_resample.branching import register_branching_backend
 from lerobot_resample.branching.pusht import BODY_FIELDS, PushTBackend, _layers
+from lerobot_resample.envs import SIMULATOR_PACKAGES
 from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 from .conftest import run_cli
@@ -59,11 +59,11 @@ def test_check_env_catches_a_restore_into_the_live_pymunk_space():
     assert not report.exact and report.max_abs_obs_diff > 1.0
 
 
-def test_missing_simulator_package_names_the_extra_to_install():
-    if importlib.util.find_spec("libero") is not None:
-        pytest.skip("LIBERO is installed here; the message is for machines without it")
+def test_missing_simulator_package_names_the_extra_to_install(monkeypatch):
+    # Every simulator is installed with the test extra: point LIBERO's entry at a module that is not.
+    monkeypatch.setitem(SIMULATOR_PACKAGES, "libero", ("libero_not_installed", "libero-offline"))
     with pytest.raises(
-        ValueError, match=re.escape("--env.type=libero needs the `libero` package")
+        ValueError, match=re.escape("--env.type=libero needs the `libero_not_installed` package")
     ) as refused:
         CheckEnvConfig(env=LiberoEnv()).validate()
-    assert "pip install 'lerobot_policy_resample[libero]'" in str(refused.value)
+    assert "pip install 'lerobot_policy_resample[libero-offline]'" in str(refused.value)
