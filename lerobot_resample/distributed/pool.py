@@ -171,7 +171,7 @@ def connect(cfg: RayConfig) -> bool:
     """Join `--ray.address`, or start a local instance; returns whether this call started Ray.
 
     Raises:
-        ValueError: nothing to join at the address, or too few CPUs for the workers asked for.
+        ValueError: nothing to join at the address, or too few CPUs or GPUs for the workers asked for.
     """
     import ray
 
