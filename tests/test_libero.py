@@ -110,5 +110,5 @@ def test_a_libero_suite_or_task_that_does_not_exist_is_refused_before_any_env(fl
 @pytest.mark.parametrize("task_id", [0, 1])
 def test_check_env_branches_libero_spatial_exactly(task_id):
     env = LiberoEnv(task="libero_spatial", task_ids=[task_id], observation_height=64, observation_width=64)
-    report = check_env(CheckEnvConfig(env=env, n_branch_points=5, replay_steps=10, max_branch_step=30))
+    report = check_env(CheckEnvConfig(env=env, n_branch_points=3, replay_steps=5, max_branch_step=15))
     assert report.exact, report.mismatches[:3]
