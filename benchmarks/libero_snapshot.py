@@ -11,7 +11,8 @@ one run:
   snapshot took before (a hard reset builds a new simulator, so every episode paid it);
 - the peak memory that a trigger allocates (tracemalloc: one snapshot, then K restores, each
   followed by `--steps` env steps with random actions), with and without that model copy, and the
-  trigger's env-side time (the policy's share depends on the policy and the device).
+  trigger's env-side time (the policy's share depends on the policy and the device);
+- which model arrays two hard resets changed.
 """
 
 import argparse
@@ -104,6 +105,15 @@ def main() -> None:
     for copy in (False, True):
         peak = peak_allocated_mb(lambda c=copy: trigger(env, backend, args.k, args.steps, c, rng))
         print(f"    peak allocated, {'before (model copied)' if copy else 'now':22s} {peak:8.1f} MB")
+    changed = set()
+    for seed in (1, 2):  # hard resets: each compiles a new model
+        before = {n: a.copy() for n, a in _model_arrays(backend.snapshot(env).model).items()}
+        env.reset(seed=seed)
+        after = _model_arrays(backend.snapshot(env).model)
+        changed |= {
+            n for n in before if after[n].shape != before[n].shape or not np.array_equal(after[n], before[n])
+        }
+    print(f"  model arrays two hard resets changed: {sorted(changed)}, of {len(after)}")
     env.close()
 
 
