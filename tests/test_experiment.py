@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from lerobot_resample.experiment.config import ExperimentConfig, Variant
 from lerobot_resample.experiment.evaluation import INFO, load_rollouts
@@ -252,10 +253,15 @@ def test_another_seed_runs_beside_a_running_one_sharing_its_demos(micro_experime
     """`--seeds=[1]` beside a run of seed 0 (its lock held by another process): not refused, the
     shared demos stage is skipped, seed 1 gets its own stages. Seed 0 itself is refused."""
     out, config, _ = micro_experiment
-    flags = [f"--config_path={config}", "--conditions=[base]", f"--report_dir={out.parent / 'seed1'}"]
+    settings = yaml.safe_load(config.read_text())
+    for resample_only in ("variants", "ratio_sweep", "ratio_sweep_from"):
+        settings.pop(resample_only)
+    settings.update(name="micro_base", conditions=["base"], report_dir=str(out.parent / "base_only"))
+    base_only = out.parent / "base_only.yaml"
+    base_only.write_text(yaml.safe_dump(settings))
     with lock_held_elsewhere(out / "pick-place-v3" / "seed0"):
-        beside = run_cli("lerobot-resample", "experiment", *flags, "--seeds=[1]")
-        same = run_cli("lerobot-resample", "experiment", *flags, "--seeds=[0]")
+        beside = run_cli("lerobot-resample", "experiment", f"--config_path={base_only}", "--seeds=[1]")
+        same = run_cli("lerobot-resample", "experiment", f"--config_path={base_only}", "--seeds=[0]")
     assert beside.returncode == 0, beside.stderr[-3000:]
     assert "stage pick-place-v3/demos: up to date, skipped" in beside.stderr
     assert (out / "stages" / "pick-place-v3__seed1__eval_base.json").is_file()
