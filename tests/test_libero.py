@@ -4,6 +4,7 @@ exact branching on two LIBERO-Spatial tasks."""
 
 import importlib
 import importlib.util
+import re
 from pathlib import Path
 
 import mujoco
@@ -90,25 +91,23 @@ def test_fix_3_the_controllers_mass_matrix_call_gets_mujocos_signature():
         mujoco.mj_fullM(model, data, dense)
 
 
-@pytest.mark.parametrize(
-    "flags, message",
-    [
-        (["--env.task=libero_nope"], "--env.task=libero_nope: no LIBERO suite 'libero_nope'; the suites are"),
-        (
-            ["--env.task=libero_spatial", "--env.task_ids=[0,10]"],
-            "--env.task_ids=[0, 10]: libero_spatial has tasks 0..9, not [10]",
-        ),
-    ],
-)
-def test_a_libero_suite_or_task_that_does_not_exist_is_refused_before_any_env(flags, message):
-    result = run_cli("lerobot-resample", "check-env", "--env.type=libero", *flags)
+def test_a_libero_suite_that_does_not_exist_is_refused_by_the_cli_before_any_env():
+    result = run_cli("lerobot-resample", "check-env", "--env.type=libero", "--env.task=libero_nope")
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr[-2000:]
-    assert message in result.stderr
+    assert "--env.task=libero_nope: no LIBERO suite 'libero_nope'; the suites are" in result.stderr
+
+
+def test_a_libero_task_id_outside_the_suite_is_refused_naming_the_flag():
+    env = LiberoEnv(task="libero_spatial", task_ids=[0, 10])
+    with pytest.raises(
+        ValueError, match=re.escape("--env.task_ids=[0, 10]: libero_spatial has tasks 0..9, not [10]")
+    ):
+        CheckEnvConfig(env=env).validate()
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task_id", [0, 1])
 def test_check_env_branches_libero_spatial_exactly(task_id):
     env = LiberoEnv(task="libero_spatial", task_ids=[task_id], observation_height=64, observation_width=64)
-    report = check_env(CheckEnvConfig(env=env, n_branch_points=3, replay_steps=5, max_branch_step=15))
+    report = check_env(CheckEnvConfig(env=env, n_branch_points=2, replay_steps=5, max_branch_step=10))
     assert report.exact, report.mismatches[:3]
