@@ -20,6 +20,7 @@ from lerobot.envs.factory import make_env_pre_post_processors
 from lerobot.envs.utils import preprocess_observation
 from lerobot.utils.constants import ACTION
 
+from ..datasets.frames import batched
 from .noise import DeterministicNoise
 
 
@@ -62,7 +63,7 @@ class PolicyRunner:
 
     def encode(self, raw_obs: dict) -> dict[str, torch.Tensor]:
         """One env observation with LeRobot keys, batch 1, through the env's preprocessor."""
-        return self.env_pre(preprocess_observation({k: _batched(v) for k, v in raw_obs.items()}))
+        return self.env_pre(preprocess_observation(batched(raw_obs)))
 
     def pushed(self, history: tuple, obs: dict) -> tuple:
         """`history` with `obs` appended (the first observation fills it, like LeRobot's queues)."""
@@ -120,9 +121,3 @@ class PolicyRunner:
     def sample_chunks(self, k: int, generator: np.random.Generator) -> np.ndarray:
         """K candidate chunks at the current state; noise is added if the policy is deterministic."""
         return self.spread(self.predict(k), 0, lambda shape: generator.normal(0.0, 1.0, shape))
-
-
-def _batched(value):
-    if isinstance(value, dict):
-        return {k: _batched(v) for k, v in value.items()}
-    return np.asarray(value)[None]

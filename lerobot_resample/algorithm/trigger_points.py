@@ -26,7 +26,7 @@ from lerobot.utils.constants import ACTION
 
 from ..branching import get_branching_backend
 from ..branching.contact import ContactCue, contact_cue
-from ..datasets.frames import flatten_observation, read_frame_columns
+from ..datasets.frames import policy_feature_keys, read_frame_columns, recorded_observation
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from .triggers import InteractionConfig, TriggerSchedule
 
@@ -61,9 +61,8 @@ def episode_contacts(
     raw, _ = env.reset(seed=seed)
     flags = np.zeros(len(actions), dtype=bool)
     for t, action in enumerate(actions):
-        for raw_key, value in flatten_observation(raw).items():
-            key = env_cfg.features_map.get(raw_key)
-            if key in recorded and not np.allclose(np.asarray(value), recorded[key][t], atol=REPLAY_ATOL):
+        for key, value in recorded_observation(env_cfg, raw).items():
+            if key in recorded and not np.allclose(value, recorded[key][t], atol=REPLAY_ATOL):
                 raise ValueError(
                     f"Replaying episode {episode} (seed {seed}) in --env.type={env_cfg.type} --env.task={env_cfg.task} "
                     f"diverged from the dataset at frame {t} ({key}): the dataset was recorded in another env or "
@@ -109,7 +108,7 @@ def replay_contacts(
     env, env_cfg: EnvConfig, contact, columns: dict[str, np.ndarray], seeds: dict[int, int], actions_key: str
 ) -> dict[int, np.ndarray]:
     """`episode_contacts` of every episode in `columns`, which holds the recorded observations."""
-    recorded_keys = [k for k in env_cfg.features_map.values() if k in columns]
+    recorded_keys = [k for k in policy_feature_keys(env_cfg) if k in columns]
     out = {}
     for e in np.unique(columns["episode_index"]):
         rows = columns["episode_index"] == e
@@ -239,7 +238,12 @@ def dataset_triggers(
         The settings used (calibrated or not), each episode's trigger points, the calibration note.
     """
     dataset = LeRobotDataset(repo_id, root=root)
-    state_keys = [k for k in env_cfg.features_map.values() if k in dataset.meta.features and "image" not in k]
+    features = dataset.meta.features
+    state_keys = [
+        k
+        for k in policy_feature_keys(env_cfg)
+        if k in features and features[k]["dtype"] not in ("image", "video")
+    ]
     columns = read_frame_columns(dataset, sorted({*state_keys, trigger.observation_key, ACTION} - {None}))
     contacts = None
     if trigger.contact_cue and trigger.uses_cues and replayable(trigger, root, env_cfg):

@@ -58,7 +58,14 @@ def make_single_env(env_cfg: EnvConfig) -> gym.Env:
         apply_offline_fixes()
     envs = env_cfg.create_envs(n_envs=1, use_async_envs=False)
     vec = next(iter(next(iter(envs.values())).values()))
-    return vec.envs[0]
+    env = vec.envs[0]
+    if env_cfg.type == "libero":
+        # LeRobot's LiberoEnv never truncates: lerobot-eval's rollout loop stops it at its
+        # `_max_episode_steps` (`--env.episode_length`, else the suite's length). Rollouts and
+        # branches here run the env itself, so the limit becomes a TimeLimit, whose step counter
+        # the branching backend keeps with the other wrappers' attributes.
+        env = gym.wrappers.TimeLimit(env, max_episode_steps=env.unwrapped._max_episode_steps)
+    return env
 
 
 __all__ = [

@@ -7,10 +7,9 @@ of failing inside a rollout.
 
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
-from lerobot.envs.utils import env_to_policy_features
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 
-from ..datasets.frames import dataset_features_for_env
+from ..datasets.frames import dataset_features_for_env, policy_feature_keys
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from ..datasets.provenance import PROVENANCE
 
@@ -50,8 +49,8 @@ def _describe(feature) -> str:
 
 
 def check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
-    """The env gives every input the policy reads."""
-    env_keys = set(env_to_policy_features(env_cfg))
+    """The env gives every input the policy reads (as the env's own processor leaves them)."""
+    env_keys = policy_feature_keys(env_cfg)
     missing = sorted(k for k in policy_cfg.input_features if k not in env_keys)
     if missing:
         raise ValueError(
@@ -69,7 +68,7 @@ def check_critic_fits_env(critic_cfg, env_cfg: EnvConfig, path: str) -> None:
             f"--critic.path={path} scores {critic_action}-d actions, --env.type={env_cfg.type} "
             f"acts in {env_action}: train the critic on this env's demonstrations."
         )
-    env_keys = set(env_to_policy_features(env_cfg))
+    env_keys = policy_feature_keys(env_cfg)
     missing = sorted(
         k for k in critic_cfg.input_features if k not in env_keys and k.startswith("observation.")
     )

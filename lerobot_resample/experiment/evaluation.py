@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from ..algorithm.policy_runner import PolicyRunner, RunnerState
 from ..configs.distributed import RayConfig
-from ..datasets.frames import flatten_observation
+from ..datasets.frames import recorded_observation
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..utils.files import atomic_path, atomic_write
@@ -255,10 +255,9 @@ def _visited_arrays(visited: dict[int, dict]) -> dict[str, np.ndarray]:
 
 def _record(visited: dict, env_cfg: EnvConfig, raw_obs: dict, action: np.ndarray) -> None:
     """One episode's state-action pairs under LeRobot keys, so they compare with dataset columns."""
-    for raw_key, value in flatten_observation(raw_obs).items():
-        value = np.asarray(value)
-        if raw_key in env_cfg.features_map and value.ndim == 1:
-            visited.setdefault(env_cfg.features_map[raw_key], []).append(value.astype(np.float32))
+    for key, value in recorded_observation(env_cfg, raw_obs).items():
+        if value.ndim == 1:
+            visited.setdefault(key, []).append(value)
     visited.setdefault(ACTION, []).append(np.asarray(action, dtype=np.float32))
 
 
