@@ -15,7 +15,7 @@ VENV_BIN = Path(sys.executable).parent
 
 # Fixtures that train a real policy (or run the micro experiment): every test that uses one,
 # directly or through another fixture, is in the slow tier (`-m "not slow"` skips it).
-SLOW_FIXTURES = {"tiny_diffusion", "tiny_critic", "micro_experiment", "pixel_chain"}
+SLOW_FIXTURES = {"tiny_diffusion", "tiny_critic", "micro_experiment", "pixel_chain", "libero_chain"}
 
 
 def pytest_collection_modifyitems(items):
@@ -72,6 +72,17 @@ FAST_AUGMENT = [
     "--trigger.threshold=-1",
     "--trigger.cooldown=20",
     "--trigger.max_triggers_per_episode=2",
+]
+
+# `lerobot-train` for two steps at batch 4: an image policy that exists, not one that works.
+TWO_TRAINING_STEPS = [
+    "--batch_size=4",
+    "--steps=2",
+    "--save_freq=2",
+    "--log_freq=1",
+    "--num_workers=0",
+    "--wandb.enable=false",
+    "--env_eval_freq=0",
 ]
 
 SMALL_DIFFUSION = [

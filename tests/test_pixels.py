@@ -11,18 +11,7 @@ from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 
-from .conftest import FAST_AUGMENT, SMALL_DIFFUSION, run_cli
-
-# `lerobot-train` for two steps at batch 4: an image policy that exists, not one that works.
-TWO_TRAINING_STEPS = [
-    "--batch_size=4",
-    "--steps=2",
-    "--save_freq=2",
-    "--log_freq=1",
-    "--num_workers=0",
-    "--wandb.enable=false",
-    "--env_eval_freq=0",
-]
+from .conftest import FAST_AUGMENT, SMALL_DIFFUSION, TWO_TRAINING_STEPS, run_cli
 
 PIXEL_ENV = [
     "--env.type=metaworld_state",
