@@ -1,15 +1,21 @@
-"""What `augment` costs per env step, measured side by side in one run.
+"""What `augment` costs per env step and per trigger, measured side by side in one run.
 
     .venv/bin/python benchmarks/augment_overhead.py --dataset-root outputs/acc/demos \
         --policy outputs/acc/diffusion/checkpoints/last/pretrained_model \
         --critic outputs/acc/critic/checkpoints/last/pretrained_model --rollouts 5
+
+On LIBERO (inputs from `benchmarks/libero_inputs.py`, which prints these flags):
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/augment_overhead.py --env-type libero --size 128 \
+        --dataset-root ... --repo-id local/libero_bench --policy ... --critic ... --rollouts 1
 
 1. Wall time per executed env step: `augment`'s rollouts (main path, K candidates, recovery,
    continuation; every step counted) vs LeRobot's own `lerobot_eval.rollout` of the same policy
    and env on the same seeds. Goal: ratio <= 1.15.
 2. The candidate phase at the same trigger states with K=8 vs K=1 (lockstep branches, batched
    policy calls). Goal: K=8 / K=1 <= 2.
-3. Where `augment`'s time goes: policy, env, critic, snapshot/restore, writing.
+3. Where `augment`'s time goes: policy, env, critic, snapshot/restore, writing; and per trigger,
+   the env steps and seconds of each.
 """
 
 import argparse
@@ -20,6 +26,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from lerobot.envs.configs import LiberoEnv  # noqa: E402
 from lerobot.envs.factory import make_env_pre_post_processors  # noqa: E402
 from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
 
@@ -87,13 +94,27 @@ def main() -> None:
     parser.add_argument("--repo-id", default="local/pick_place")
     parser.add_argument("--policy", required=True)
     parser.add_argument("--critic", required=True)
-    parser.add_argument("--task", default="pick-place-v3")
+    parser.add_argument("--env-type", choices=["metaworld_state", "libero"], default="metaworld_state")
+    parser.add_argument("--task", default=None, help="pick-place-v3 / libero_spatial by default")
+    parser.add_argument("--task-id", type=int, default=0, help="LIBERO task id")
+    parser.add_argument("--size", type=int, default=128, help="LIBERO camera size")
+    parser.add_argument("--episode-length", type=int, default=100, help="LIBERO episode length")
     parser.add_argument("--rollouts", type=int, default=5)
     args = parser.parse_args()
 
+    if args.env_type == "libero":
+        env_cfg = LiberoEnv(
+            task=args.task or "libero_spatial",
+            task_ids=[args.task_id],
+            observation_height=args.size,
+            observation_width=args.size,
+            episode_length=args.episode_length,
+        )
+    else:
+        env_cfg = MetaworldStateEnvConfig(task=args.task or "pick-place-v3")
     cfg = AugmentConfig(
         dataset=DatasetRef(args.repo_id, args.dataset_root),
-        env=MetaworldStateEnvConfig(task=args.task),
+        env=env_cfg,
         output=DatasetRef("local/benchmark", "/nonexistent/benchmark"),
         policy_path=args.policy,
         critic_path=args.critic,
@@ -103,13 +124,15 @@ def main() -> None:
     seeds = [cfg.seed + i for i in range(args.rollouts)]
 
     plain_s, plain_steps = plain_rollouts(cfg, ctx, seeds)
-    timers, aug_s, aug_steps, kept = Timers(), 0.0, 0, 0
+    timers, aug_s, aug_steps, kept, triggers, main_steps = Timers(), 0.0, 0, 0, 0, 0
     for i in range(args.rollouts):
         start = time.perf_counter()
         record, _ = explorer.rollout(i)
         aug_s += time.perf_counter() - start
         aug_steps += record["env_steps"]
         kept += len(record["episodes"])
+        triggers += record["triggers"]
+        main_steps += record["rollout_steps"]
         timers.add(record["seconds"])
     k8 = candidate_phase_seconds(explorer, seeds, 8)
     k1 = candidate_phase_seconds(explorer, seeds, 1)
@@ -135,6 +158,15 @@ def main() -> None:
     )
     breakdown = ", ".join(f"{name} {100 * s / aug_s:.1f}%" for name, s in sorted(timers.seconds.items()))
     print(f"augment time: {breakdown}, other {100 * (1 - sum(timers.seconds.values()) / aug_s):.1f}%")
+    if triggers:
+        # The main path costs what a plain rollout does; the rest is what the triggers added.
+        branch_steps = aug_steps - main_steps
+        branch_s = aug_s - main_steps * plain_s / plain_steps
+        print(
+            f"per trigger ({triggers} triggers, K={cfg.num_candidates}, {cfg.validity_checks} validity checks): "
+            f"{branch_steps / triggers:.0f} env steps, {branch_s / triggers:.1f} s beyond the main path "
+            f"(the main path's steps at the plain rollout's rate)"
+        )
 
 
 if __name__ == "__main__":

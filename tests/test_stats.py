@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lerobot_resample.experiment.report import claims, pooled
+from lerobot_resample.experiment.report import claim_text, claims, pooled
 from lerobot_resample.experiment.runner import equal_budget_ratio
 from lerobot_resample.experiment.stats import (
     mcnemar_exact,
@@ -102,6 +102,26 @@ def test_claims_pair_episodes_by_training_and_evaluation_seed():
     assert (verdict["wins"], verdict["losses"], verdict["pairs"]) == (5, 1, 8)
     assert verdict["p_mcnemar"] == pytest.approx(mcnemar_exact(5, 1))
     assert "p_mcnemar" not in claims(table)["resample > naive"]  # no episodes: no paired test
+
+
+def test_a_claim_reads_yes_only_outside_the_noise():
+    def verdict(wins, losses, difference=0.02, separated=False):
+        return {
+            "holds": difference > 0,
+            "separated": separated,
+            "difference": difference,
+            "pairs": 400,
+            "wins": wins,
+            "losses": losses,
+            "p_mcnemar": mcnemar_exact(wins, losses),
+        }
+
+    assert claim_text(verdict(15, 5)).startswith("yes (+2 points; paired 15/5 of 400, p = 0.0414")
+    assert claim_text(verdict(11, 5)).startswith("not shown, inside the noise (+2 points; paired 11/5")
+    assert claim_text(verdict(5, 11, -0.02)).startswith("no (-2 points")
+    unpaired = {"holds": True, "difference": 0.1}
+    assert claim_text({**unpaired, "separated": True}).startswith("yes")
+    assert claim_text({**unpaired, "separated": False}).startswith("not shown")
 
 
 def test_nearest_distances_match_brute_force_and_skip_the_own_group():

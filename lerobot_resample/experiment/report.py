@@ -309,8 +309,12 @@ def variant_claims(variants: list[str]) -> list[tuple[str, str]]:
     return pairs
 
 
-def _claim_text(verdict: dict) -> str:
-    text = f"{'yes' if verdict['holds'] else 'no'} ({100 * verdict['difference']:+.0f} points"
+def claim_text(verdict: dict) -> str:
+    """`yes` only where the difference is outside the noise (paired p < 0.05, or with no pairs the
+    95 % intervals apart); a higher point estimate inside the noise says so."""
+    significant = verdict["p_mcnemar"] < 0.05 if "p_mcnemar" in verdict else verdict["separated"]
+    word = "no" if not verdict["holds"] else "yes" if significant else "not shown, inside the noise"
+    text = f"{word} ({100 * verdict['difference']:+.0f} points"
     text += ", separated" if verdict["separated"] else ""
     if "p_mcnemar" in verdict:
         text += f"; paired {verdict['wins']}/{verdict['losses']} of {verdict['pairs']}, p = {verdict['p_mcnemar']:.3g}"
@@ -381,7 +385,7 @@ def markdown(cfg, results: dict) -> str:
     for task in tasks:
         for claim, verdict in results["tasks"][task]["claims"].items():
             if verdict is not None:
-                lines.append(f"- {task}: {claim}: {_claim_text(verdict)}")
+                lines.append(f"- {task}: {claim}: {claim_text(verdict)}")
     lines += ["", "Stage cost (wall s / peak MiB):", ""]
     for run in results["runs"]:
         cost = ", ".join(
