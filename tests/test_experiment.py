@@ -121,11 +121,10 @@ augment_args: ["--num_candidates=3", "--validity_checks=3", "--exploratory_steps
 augment_budget: 0.4
 ratio: 0.2
 ratio_sweep: [0.3]
-ratio_sweep_from: [resample_k2, naive]
+ratio_sweep_from: [naive]
 variants:
-  k2:
+  k2alpha0:
     augment_args: ["--num_candidates=2", "--validity_checks=2"]
-  alpha0:
     critic_args: ["--critic.alpha=0"]
 finetune_steps: 2
 finetune_args: ["--policy.optimizer_lr=5e-5"]
@@ -153,10 +152,8 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         "naive",
         "random",
         "resample",
-        "resample_k2@0.3",
         "naive@0.3",
-        "resample_k2",
-        "resample_alpha0",
+        "resample_k2alpha0",
     }
     for name, entry in run["conditions"].items():
         assert (
@@ -201,37 +198,36 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
     }
     assert len(set(ratios.values())) == 1
 
-    # Variants: the augment flags added last; alpha0 branches with its own critic, k2 with the demo critic.
+    # The variant: its augment flags added last, and it branches with its own critic.
     def argv(stage):
         return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
 
-    assert argv("augment_resample_k2")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
+    assert argv("augment_resample_k2alpha0")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
     # Every fine-tune, the demos-only control included, gets the same extra training flags.
     assert all(
-        "--policy.optimizer_lr=5e-5" in argv(f"finetune_{c}") for c in ("refine", "naive", "resample_k2")
+        "--policy.optimizer_lr=5e-5" in argv(f"finetune_{c}")
+        for c in ("refine", "naive", "resample_k2alpha0")
     )
     assert "--policy.optimizer_lr=5e-5" not in argv("base")
     k2 = json.loads(
         (
-            out / "pick-place-v3" / "seed0" / "recovery_resample_k2" / "meta" / "resample_augment.json"
+            out / "pick-place-v3" / "seed0" / "recovery_resample_k2alpha0" / "meta" / "resample_augment.json"
         ).read_text()
     )
     assert k2["config"]["num_candidates"] == 2  # the variant's flag wins over augment_args'
-    # Each sweep point mixes its own source's recovery data: a variant's, and a baseline's (dose control).
-    assert any(a.endswith("/recovery_resample_k2") for a in argv("mix_resample_k2@0.3"))
+    # A sweep point mixes its own source's recovery data: here a baseline's (dose control).
     assert any(a.endswith("/recovery_naive") for a in argv("mix_naive@0.3"))
     assert argv("mix_naive@0.3")[-1] == "--ratio=0.300000"
-    assert "--critic.alpha=0" in argv("critic_resample_alpha0") and "--critic.alpha=0" not in argv("critic")
+    assert "--critic.alpha=0" in argv("critic_resample_k2alpha0") and "--critic.alpha=0" not in argv("critic")
     critic_of = {
         s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path="))
-        for s in ("resample", "resample_k2", "resample_alpha0")
+        for s in ("resample", "resample_k2alpha0")
     }
     assert (
-        "/critic/" in critic_of["resample_k2"] and "/critic_resample_alpha0/" in critic_of["resample_alpha0"]
+        "/critic/" in critic_of["resample"] and "/critic_resample_k2alpha0/" in critic_of["resample_k2alpha0"]
     )
-    assert critic_of["resample"] == critic_of["resample_k2"]
-    assert argv("mix_resample_k2")[-1] == ratios["resample"]
-    assert "resample_alpha0 > resample" in (out / "micro.md").read_text()
+    assert argv("mix_resample_k2alpha0")[-1] == ratios["resample"]
+    assert "resample_k2alpha0 > resample" in (out / "micro.md").read_text()
     table = (out / "micro.md").read_text()
     assert "| resample |" in table and "resample > naive" in table
     assert "| condition | pick-place-v3 |" in result.stdout
@@ -325,6 +321,26 @@ def test_variants_of_each_strategy_name_their_condition_and_run_that_strategy(tm
     pairs = variant_claims(cfg.variant_conditions)
     assert ("naive_expert", "naive") in pairs and ("resample_expert", "naive_expert") in pairs
     assert ("resample_expert", "random_expert") in pairs and ("random_expert", "refine") in pairs
+
+
+def test_a_variant_without_critic_args_branches_with_the_demo_critic_and_its_sweep_mixes_its_data(tmp_path):
+    cfg = ExperimentConfig(
+        name="plan",
+        output_dir=str(tmp_path / "out"),
+        variants={"k2": Variant(augment_args=["--num_candidates=2"])},
+        ratio_sweep=[0.3],
+        ratio_sweep_from=["resample_k2"],
+    )
+    cfg.validate()
+    plan = Plan(cfg)
+    critic_of = {
+        c: next(a for a in plan.augment_stage("pick-place-v3", 0, c).argv if a.startswith("--critic.path="))
+        for c in ("resample", "resample_k2")
+    }
+    assert critic_of["resample_k2"] == critic_of["resample"] and "/critic/" in critic_of["resample"]
+    mix = plan.mix_stage("pick-place-v3", 0, "resample_k2@0.3", "resample_k2", 0.3)
+    assert any(a.endswith("/recovery_resample_k2") for a in mix.argv) and mix.argv[-1] == "--ratio=0.300000"
+    assert mix.inputs == ["pick-place-v3/seed0/augment_resample_k2"]
 
 
 def test_label_disagreement_weights_each_relabelled_episode_by_its_frames():
