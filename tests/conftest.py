@@ -97,6 +97,39 @@ SMALL_DIFFUSION = [
 ]
 
 
+def image_policy_and_critic(root: Path, repo_id: str, demos: Path) -> tuple[Path, Path]:
+    """A small image diffusion policy (`lerobot-train`, two steps, no ImageNet download) and a coverage
+    critic against it (`train-critic`, four steps) on the image demos at `demos`: their checkpoints."""
+    dataset = [f"--dataset.repo_id={repo_id}", f"--dataset.root={demos}"]
+    policy_dir = root / "policy"
+    result = run_cli(
+        "lerobot-train",
+        *dataset,
+        *SMALL_DIFFUSION,
+        "--policy.crop_shape=[56,56]",
+        "--policy.pretrained_backbone_weights=null",
+        *TWO_TRAINING_STEPS,
+        f"--output_dir={policy_dir}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    policy = policy_dir / "checkpoints" / "last" / "pretrained_model"
+    critic_dir = root / "critic"
+    result = run_cli(
+        "lerobot-resample",
+        "train-critic",
+        *dataset,
+        f"--policy.path={policy}",
+        f"--output_dir={critic_dir}",
+        "--steps=4",
+        "--batch_size=32",
+        "--holdout_episodes=1",
+        "--critic.n_policy_samples=2",
+        f"--cache_dir={root / 'cache'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return policy, critic_dir / "checkpoints" / "last" / "pretrained_model"
+
+
 def lerobot_train(dataset_cfg, output_dir, *flags, steps=6):
     return run_cli(
         "lerobot-train",

@@ -28,7 +28,7 @@ from lerobot_resample.envs.compatibility import check_policy_fits_env
 from lerobot_resample.envs.libero import apply_offline_fixes, libero_distribution
 from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
-from .conftest import FAST_AUGMENT, SMALL_DIFFUSION, TWO_TRAINING_STEPS, run_cli
+from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_policy_and_critic, run_cli
 
 TWO_LINKS = """
 <mujoco><worldbody><body><joint type="hinge"/><geom type="capsule" size="0.1" fromto="0 0 0 0 0 1"/>
@@ -220,34 +220,7 @@ def libero_chain(tmp_path_factory):
         dataset.save_episode()
     dataset.finalize()
     env.close()
-    policy_dir = root / "policy"
-    result = run_cli(
-        "lerobot-train",
-        "--dataset.repo_id=local/libero_demos",
-        f"--dataset.root={demos}",
-        *SMALL_DIFFUSION,
-        "--policy.crop_shape=[56,56]",
-        "--policy.pretrained_backbone_weights=null",  # no ImageNet download
-        *TWO_TRAINING_STEPS,
-        f"--output_dir={policy_dir}",
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    policy = policy_dir / "checkpoints" / "last" / "pretrained_model"
-    critic_dir = root / "critic"
-    result = run_cli(
-        "lerobot-resample",
-        "train-critic",
-        "--dataset.repo_id=local/libero_demos",
-        f"--dataset.root={demos}",
-        f"--policy.path={policy}",
-        f"--output_dir={critic_dir}",
-        "--steps=4",
-        "--batch_size=32",
-        "--holdout_episodes=1",
-        "--critic.n_policy_samples=2",
-        f"--cache_dir={root / 'cache'}",
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
+    policy, critic = image_policy_and_critic(root, "local/libero_demos", demos)
     recovery = root / "recovery"
     result = run_cli(
         "lerobot-resample",
@@ -255,7 +228,7 @@ def libero_chain(tmp_path_factory):
         "--dataset.repo_id=local/libero_demos",
         f"--dataset.root={demos}",
         f"--policy.path={policy}",
-        f"--critic.path={critic_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+        f"--critic.path={critic}",
         *LIBERO_FLAGS,
         "--output.repo_id=local/libero_recovery",
         f"--output.root={recovery}",

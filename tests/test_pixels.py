@@ -11,7 +11,7 @@ from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 
-from .conftest import FAST_AUGMENT, SMALL_DIFFUSION, TWO_TRAINING_STEPS, run_cli
+from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_policy_and_critic, run_cli
 
 PIXEL_ENV = [
     "--env.type=metaworld_state",
@@ -78,34 +78,7 @@ def pixel_chain(tmp_path_factory):
         "--dataset.num_episodes=3",
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    policy_dir = root / "policy"
-    result = run_cli(
-        "lerobot-train",
-        "--dataset.repo_id=local/pixel_demos",
-        f"--dataset.root={demos}",
-        *SMALL_DIFFUSION,
-        "--policy.crop_shape=[56,56]",
-        "--policy.pretrained_backbone_weights=null",  # no ImageNet download
-        *TWO_TRAINING_STEPS,
-        f"--output_dir={policy_dir}",
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    policy = policy_dir / "checkpoints" / "last" / "pretrained_model"
-    critic_dir = root / "critic"
-    result = run_cli(
-        "lerobot-resample",
-        "train-critic",
-        "--dataset.repo_id=local/pixel_demos",
-        f"--dataset.root={demos}",
-        f"--policy.path={policy}",
-        f"--output_dir={critic_dir}",
-        "--steps=4",
-        "--batch_size=32",
-        "--holdout_episodes=1",
-        "--critic.n_policy_samples=2",
-        f"--cache_dir={root / 'cache'}",
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
+    policy, critic = image_policy_and_critic(root, "local/pixel_demos", demos)
     recovery = root / "recovery"
     result = run_cli(
         "lerobot-resample",
@@ -113,7 +86,7 @@ def pixel_chain(tmp_path_factory):
         "--dataset.repo_id=local/pixel_demos",
         f"--dataset.root={demos}",
         f"--policy.path={policy}",
-        f"--critic.path={critic_dir / 'checkpoints' / 'last' / 'pretrained_model'}",
+        f"--critic.path={critic}",
         *PIXEL_ENV,
         "--output.repo_id=local/pixel_recovery",
         f"--output.root={recovery}",
