@@ -134,6 +134,7 @@ def main() -> None:
         triggers += record["triggers"]
         main_steps += record["rollout_steps"]
         timers.add(record["seconds"])
+    k = cfg.num_candidates  # the candidate phase below sets it to 8, then 1
     k8 = candidate_phase_seconds(explorer, seeds, 8)
     k1 = candidate_phase_seconds(explorer, seeds, 1)
 
@@ -163,7 +164,7 @@ def main() -> None:
         branch_steps = aug_steps - main_steps
         branch_s = aug_s - main_steps * plain_s / plain_steps
         print(
-            f"per trigger ({triggers} triggers, K={cfg.num_candidates}, {cfg.validity_checks} validity checks): "
+            f"per trigger ({triggers} triggers, K={k}, {cfg.validity_checks} validity checks): "
             f"{branch_steps / triggers:.0f} env steps, {branch_s / triggers:.1f} s beyond the main path "
             f"(the main path's steps at the plain rollout's rate)"
         )
