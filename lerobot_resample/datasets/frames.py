@@ -76,7 +76,7 @@ def recorded_observation(env_cfg: EnvConfig, obs: dict[str, Any]) -> dict[str, n
     if processor is None:
         recorded = {}
         for raw_key, value in flatten_observation(obs).items():
-            if raw_key in env_cfg.features_map and raw_key != ACTION:
+            if raw_key in env_cfg.features_map:
                 value = np.asarray(value)
                 recorded[env_cfg.features_map[raw_key]] = (
                     value if value.dtype == np.uint8 else value.astype(np.float32)
