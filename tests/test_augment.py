@@ -172,6 +172,64 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     assert (tmp_path / "tuned" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
+def test_a_mix_cut_by_trainable_frames_counts_the_fine_tuned_policys_windows(
+    recovery, demo_dataset, tiny_diffusion, tmp_path
+):
+    out, _ = recovery
+    cfg, _ = demo_dataset
+    # What lerobot-train's sampler leaves out at each episode's end for this policy.
+    drop = PreTrainedConfig.from_pretrained(tiny_diffusion).drop_n_last_frames
+    assert drop > 0
+    refused = run_cli(*mix_args(cfg, out, tmp_path / "refused"), "--count=trainable")
+    assert refused.returncode == 2 and "give --policy.path" in refused.stderr
+    assert not (tmp_path / "refused").exists()
+    mixed = tmp_path / "mix"
+    args = ["--ratio=0.1", "--order=rollout", "--count=trainable", f"--policy.path={tiny_diffusion}"]
+    result = run_cli(*mix_args(cfg, out, mixed), *args)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((mixed / "meta" / "resample_mix.json").read_text())["summary"]
+    demo_lengths = list(LeRobotDataset(cfg.dataset.repo_id, root=cfg.root).meta.episodes["length"])
+    lengths = list(LeRobotDataset("local/recovery", root=out).meta.episodes["length"])
+    n = summary["recovery_episodes"]
+    assert (summary["count"], summary["order"]) == ("trainable", "rollout")
+    # Rollout order: the first n recovery episodes, and their frames minus each episode's last `drop`.
+    assert summary["recovery_frames"] == sum(lengths[:n])
+    assert summary["recovery_trainable_frames"] == sum(max(0, x - drop) for x in lengths[:n])
+    assert summary["demo_trainable_frames"] == sum(x - drop for x in demo_lengths)
+    assert summary["recovery_trainable_frames"] < summary["recovery_frames"]
+    share = summary["achieved_trainable_ratio"]
+    assert abs(share - 0.1) <= max(lengths) / summary["demo_trainable_frames"]
+    assert (
+        f"trainable {summary['demo_trainable_frames']} + {summary['recovery_trainable_frames']}"
+        in result.stdout
+    )
+
+
+def test_the_critic_free_arm_checks_the_same_candidates_in_a_seeded_order_no_critic_chose(
+    recovery, demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
+    cfg, _ = demo_dataset
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        args = augment_args(cfg, tiny_diffusion, critic_path, out, "--n_episodes=2", "--selection=random")
+        result = run_cli("lerobot-resample", *args)
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs.append(json.loads((out / "meta" / SIDECAR).read_text())["episodes"])
+    assert runs[0] == runs[1]  # seeded: the same run twice picks the same candidates
+    free = runs[0]
+    assert free and all(e["strategy"] == "resample" and e["selection"] == "random" for e in free)
+    assert all(e["score"] is None and e["j_dev"] is not None for e in free)  # scored for the record only
+    # The critic's run (same seeds, K, triggers) branches at the same states, but picks otherwise.
+    ranked = [
+        e for e in json.loads((recovery[0] / "meta" / SIDECAR).read_text())["episodes"] if e["seed"] < 100_002
+    ]
+    assert all(e["selection"] == "critic" and e["score"] is not None for e in ranked)
+    assert [(e["seed"], e["trigger_step"]) for e in free] == [(e["seed"], e["trigger_step"]) for e in ranked]
+    assert [e["candidate_j_dev"] for e in free] == [e["candidate_j_dev"] for e in ranked]
+    assert [e["candidate"] for e in free] != [e["candidate"] for e in ranked]
+
+
 def test_mix_card_is_the_card_lerobot_pushes_and_the_dry_run_lists_the_push(
     recovery, demo_dataset, tmp_path, monkeypatch
 ):
@@ -402,6 +460,8 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
         ),
         ({"relabel": "teleop"}, "--relabel must be one of ('policy', 'expert')"),
         ({"recovery_driver": "expert", "strategy": "naive"}, "--strategy=naive has none"),
+        ({"selection": "best"}, "--selection must be one of ('critic', 'random')"),
+        ({"selection": "random", "strategy": "random"}, "--selection=random orders RESample's"),
     ],
 )
 def test_augment_refuses_bad_flags_before_any_rollout(demo_dataset, tmp_path, overrides, message):

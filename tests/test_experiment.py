@@ -1,7 +1,9 @@
 """`eval` and `experiment` end to end on real Meta-World with real (tiny) LeRobot policies."""
 
 import json
+from pathlib import Path
 
+import draccus
 import numpy as np
 import pytest
 import yaml
@@ -14,6 +16,8 @@ from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes
 
 from .conftest import SMALL_DIFFUSION, run_cli
 from .test_robustness import lock_held_elsewhere
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "metaworld" / "experiments"
 
 EVAL = [
     "--env.type=metaworld_state",
@@ -290,6 +294,8 @@ def test_eval_refuses_a_batch_size_below_one(tmp_path):
             {"conditions": ["base", "refine", "resample"], "variants": {"naive_expert": Variant()}},
             "--variants.naive_expert varies naive: add it to --conditions",
         ),
+        ({"demos_per_seed": True, "seeds": [0, 100]}, "--seeds must lie in \\[0, 99\\]"),
+        ({"demos_per_seed": True, "demos": 600}, "--demos=600 with --demos_per_seed=true"),
     ],
 )
 def test_experiment_refuses_bad_settings(tmp_path, settings, message):
@@ -351,3 +357,70 @@ def test_label_disagreement_weights_each_relabelled_episode_by_its_frames():
     ]
     assert label_disagreement(episodes) == pytest.approx((30 * 0.5 + 10 * 0.1) / 40)
     assert label_disagreement([{"length": 5}]) is None  # nothing relabelled: no value, not 0
+
+
+def _actions(root):
+    import pandas as pd
+
+    frames = pd.concat([pd.read_parquet(p) for p in sorted((root / "data").rglob("*.parquet"))])
+    return np.stack(frames["action"].to_numpy()), np.stack(frames["observation.environment_state"].to_numpy())
+
+
+def test_demos_per_seed_give_each_training_seed_demos_of_its_own(tmp_path):
+    shared = Plan(ExperimentConfig(name="shared", output_dir=str(tmp_path / "shared"), seeds=[2, 3]))
+    # Off: one demo set for every seed, collected from seed 0 as before (earlier runs' stage keys).
+    assert shared.collect_stage("pick-place-v3", 2).argv == shared.collect_stage("pick-place-v3", 3).argv
+    assert "--seed=0" in shared.collect_stage("pick-place-v3", 2).argv
+    cfg = ExperimentConfig(
+        name="own", output_dir=str(tmp_path / "own"), seeds=[2, 3], demos=2, demos_per_seed=True
+    )
+    cfg.validate()
+    plan = Plan(cfg)
+    stages = {seed: plan.collect_stage("pick-place-v3", seed) for seed in (2, 3)}
+    assert [stages[s].name for s in (2, 3)] == ["pick-place-v3/seed2/demos", "pick-place-v3/seed3/demos"]
+    assert "--seed=2000" in stages[2].argv and "--seed=3000" in stages[3].argv
+    # Every stage that reads demos reads its own seed's.
+    own = str(plan.demos("pick-place-v3", 3))
+    assert own.endswith("seed3/demos")
+    for stage in (
+        plan.base_stage("pick-place-v3", 3),
+        plan.critic_stage("pick-place-v3", 3),
+        plan.augment_stage("pick-place-v3", 3, "resample"),
+        plan.mix_stage("pick-place-v3", 3, "resample", "resample", 0.2),
+        plan.finetune_stage("pick-place-v3", 3, "refine"),
+    ):
+        assert any(a.endswith(f"={own}") for a in stage.argv), stage.name
+    assert plan.base_stage("pick-place-v3", 3).inputs == ["pick-place-v3/seed3/demos"]
+    # Collected for real, the two seeds' demos are different episodes.
+    for seed in (2, 3):
+        result = run_cli(*stages[seed].argv)
+        assert result.returncode == 0, result.stderr[-3000:]
+    (a2, s2), (a3, s3) = (_actions(plan.demos("pick-place-v3", seed)) for seed in (2, 3))
+    assert not np.allclose(s2[0], s3[0]) and not np.array_equal(a2[: len(a3)], a3[: len(a2)])
+
+
+def test_fair_mixes_take_rollout_order_and_count_the_fine_tuned_policys_trainable_frames(tmp_path):
+    plain = Plan(ExperimentConfig(name="plain", output_dir=str(tmp_path / "plain")))
+    assert plain.mix_stage("pick-place-v3", 0, "random", "random", 0.2).argv[-1] == "--ratio=0.200000"
+    fair = Plan(ExperimentConfig(name="fair", output_dir=str(tmp_path / "fair"), fair_mixes=True))
+    argv = fair.mix_stage("pick-place-v3", 0, "random", "random", 0.2).argv
+    base = fair.checkpoint("pick-place-v3", 0, "base")
+    assert argv[-3:] == ["--order=rollout", "--count=trainable", f"--policy.path={base}"]
+
+
+@pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_example_experiment_config_parses_and_validates(path):
+    cfg = draccus.parse(ExperimentConfig, config_path=str(path), args=[])
+    cfg.validate()
+    assert cfg.name == path.stem  # results land under the name of the file that made them
+
+
+def test_the_preregistered_confirmation_differs_from_the_headline_only_where_it_says():
+    headline, confirm = (
+        draccus.parse(ExperimentConfig, config_path=str(EXAMPLES / f"{name}.yaml"), args=[])
+        for name in ("protocol_push10k", "confirm_push10k")
+    )
+    differs = {k for k, v in vars(confirm).items() if vars(headline)[k] != v}
+    assert differs == {"name", "output_dir", "seeds", "demos_per_seed", "variants", "fair_mixes", "eval_seed"}
+    assert confirm.seeds == [2, 3] and confirm.eval_seed == 2_000_000
+    assert confirm.variants["nocritic"].augment_args == ["--selection=random"]

@@ -4,12 +4,13 @@ import pytest
 from lerobot_resample.algorithm.scoring import (
     actions_valid,
     candidate_scores,
+    critic_free_order,
     segment_means,
     selection_diagnostics,
     selection_order,
 )
 from lerobot_resample.algorithm.triggers import InteractionConfig, TriggerSchedule, interaction_score
-from lerobot_resample.datasets.mixing import select_recovery_episodes
+from lerobot_resample.datasets.mixing import select_recovery_episodes, trainable_frames
 
 NAN = np.nan
 
@@ -151,3 +152,65 @@ def test_mix_selection_takes_best_scored_episodes_up_to_the_ratio():
     assert select_recovery_episodes(lengths, scores, 800, 0.2) == [1, 2]
     assert select_recovery_episodes(lengths, scores, 800, 0.0) == []
     assert select_recovery_episodes(lengths, scores, 8000, 0.2) == [0, 1, 2, 3]  # too few: all of them
+
+
+def test_the_critic_free_order_is_seeded_and_is_not_the_critics_order():
+    j_dev, j_rec = (
+        np.array([0.9, 0.1, 0.5, 0.7, 0.3, 0.8, 0.2, 0.6]),
+        np.array([0.8, 0.2, 0.6, 0.9, 0.1, 0.7, 0.3, 0.5]),
+    )
+    ranked = selection_order(j_dev, j_rec)
+    orders = [
+        critic_free_order(8, rollout_seed=100_000 + i, trigger_index=t) for i in range(5) for t in range(3)
+    ]
+    # Deterministic: the same rollout seed and trigger give the same order, in any process.
+    again = [
+        critic_free_order(8, rollout_seed=100_000 + i, trigger_index=t) for i in range(5) for t in range(3)
+    ]
+    assert all(np.array_equal(a, b) for a, b in zip(orders, again, strict=True))
+    assert all(sorted(o) == list(range(8)) for o in orders)  # a permutation of the K candidates
+    # Another trigger or rollout gives another order, and no score moves it: it is not the critic's.
+    assert len({tuple(o) for o in orders}) == len(orders)
+    assert sum(o[0] != ranked[0] for o in orders) >= len(orders) // 2
+    assert not any(np.array_equal(o, ranked) for o in orders)
+
+
+def test_mixes_cut_by_trainable_frames_hold_equal_trainable_frames_across_strategies():
+    # Diffusion's sampler starts no window in an episode's last 7 frames. Naive keeps long rollouts,
+    # RESample many short branches: equal stored frames would give RESample far fewer trainable ones.
+    drop = 7
+    naive = [120, 130, 110, 125, 140, 115]
+    resample = [12, 30, 9, 45, 8, 20, 15, 60, 11, 25, 14, 33, 10, 18, 40, 9, 22, 13]
+    random = [50, 35, 8, 70, 16, 28, 44, 19, 9, 31]
+    demos = [100] * 50
+    demo_trainable = sum(trainable_frames(demos, drop))
+    assert trainable_frames([8, 7, 3], drop) == [1, 0, 0]
+    # The shared budget: the fewest trainable frames any strategy has, capped at a 10 % share.
+    sizes = {
+        name: trainable_frames(lengths, drop)
+        for name, lengths in [("naive", naive), ("resample", resample), ("random", random)]
+    }
+    common = min([0.1 / 0.9 * demo_trainable, *(sum(v) for v in sizes.values())])
+    ratio = common / (demo_trainable + common)
+    taken = {}
+    for name, s in sizes.items():
+        chosen = select_recovery_episodes(s, [None] * len(s), demo_trainable, ratio, order="rollout")
+        assert chosen == list(range(len(chosen)))  # rollout order: a prefix, whatever the scores
+        taken[name] = sum(s[i] for i in chosen)
+    longest = max(max(s) for s in sizes.values())
+    assert max(taken.values()) - min(taken.values()) <= longest  # equal within one episode
+    # Negative control: cut by stored frames, RESample's trainable frames fall well behind naive's.
+    stored = {
+        name: select_recovery_episodes(lengths, [None] * len(lengths), sum(demos), 0.1, order="rollout")
+        for name, lengths in [("naive", naive), ("resample", resample)]
+    }
+    trainable_of = {name: sum(sizes[name][i] for i in chosen) for name, chosen in stored.items()}
+    assert trainable_of["resample"] < 0.8 * trainable_of["naive"]
+
+
+def test_rollout_order_ignores_scores_and_score_order_follows_them():
+    sizes, scores = [100, 100, 100, 100], [0.1, 0.9, 0.5, None]
+    assert select_recovery_episodes(sizes, scores, 800, 0.2, order="rollout") == [0, 1]
+    assert select_recovery_episodes(sizes, scores, 800, 0.2, order="score") == [1, 2]
+    with pytest.raises(ValueError, match="--order"):
+        select_recovery_episodes(sizes, scores, 800, 0.2, order="best")

@@ -36,7 +36,7 @@ from ..utils.timing import Timers
 from .candidates import Brancher, Step, branch_coverage
 from .labellers import make_labeller, relabelled
 from .policy_runner import PolicyRunner
-from .scoring import actions_valid, candidate_scores, selection_order
+from .scoring import actions_valid, candidate_scores, critic_free_order, selection_order
 from .triggers import InteractionConfig, TriggerSchedule
 
 
@@ -102,7 +102,7 @@ class Explorer:
             contact = self.ctx.contact() if self.ctx.contact is not None else None
             if cfg.strategy != "naive" and schedule(len(main), obs, contact):
                 counts["triggers"] += 1
-                branch, coverage = self._branch(raw_obs, obs, rng, counts)
+                branch, coverage = self._branch(raw_obs, obs, rng, counts, seed)
                 if self.ctx.critic is not None:
                     scored.append(
                         {"step": len(main), "coverage": [[_float(c) for c in row] for row in coverage]}
@@ -137,9 +137,9 @@ class Explorer:
         }
         return record, episodes
 
-    def _branch(self, raw_obs: dict, obs: dict, rng: np.random.Generator, counts: dict):
+    def _branch(self, raw_obs: dict, obs: dict, rng: np.random.Generator, counts: dict, seed: int):
         """Alg. 1 at one trigger state: K candidates from one snapshot, scored, and the first valid
-        one in selection order (by min(J_dev, J_rec), or at random for `random`) kept.
+        one in selection order (`_order`) kept.
 
         Returns (the steps from the trigger to the episode's end and their provenance, or None
         when no candidate was valid) and the (K, H) coverage of all candidates. The env and the
@@ -151,9 +151,7 @@ class Explorer:
         counts["env_steps"] += sum(len(s.steps) for s in segments)
         counts["candidates"] += len(segments)
         coverage, j_dev, j_rec = self._score(segments)
-        order = (
-            selection_order(j_dev, j_rec) if cfg.strategy == "resample" else rng.permutation(len(segments))
-        )
+        order = self._order(j_dev, j_rec, rng, seed, counts["triggers"])
         first_actions = [[s.action for s in seg.steps[: cfg.exploratory_steps]] for seg in segments]
         chosen = self._first_valid(
             segments, order[: cfg.validity_checks], counts, (trigger, raw_obs, first_actions)
@@ -163,6 +161,17 @@ class Explorer:
             return None, coverage
         k, steps = chosen
         return (steps, self._provenance(k, coverage, j_dev, j_rec)), coverage
+
+    def _order(
+        self, j_dev: np.ndarray, j_rec: np.ndarray, rng: np.random.Generator, seed: int, trigger: int
+    ) -> np.ndarray:
+        """The order in which the candidates are checked for validity: by min(J_dev, J_rec) for
+        RESample, at random for `random` and for RESample's critic-free arm (`--selection=random`)."""
+        if self.cfg.strategy == "random":
+            return rng.permutation(len(j_dev))
+        if self.cfg.selection == "random":
+            return critic_free_order(len(j_dev), seed, trigger)
+        return selection_order(j_dev, j_rec)
 
     def _score(self, segments: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, H) coverage c along each candidate and its (J_dev, J_rec); NaN without a critic."""
@@ -214,14 +223,19 @@ class Explorer:
     def _provenance(self, k: int, coverage: np.ndarray, j_dev: np.ndarray, j_rec: np.ndarray) -> dict:
         """What the kept episode's record says about its selection: all K scores, its coverage."""
         h_e = self.cfg.exploratory_steps
+        critic_free = self.cfg.strategy == "resample" and self.cfg.selection == "random"
         return {
             "strategy": self.cfg.strategy,
+            # Who ordered the candidates: the critic, or a random order. The critic-free arm's
+            # episodes have no `score`, so no mix ranks them by the critic either (j_dev and j_rec
+            # stay, for the record).
+            "selection": "critic" if self.cfg.strategy == "resample" and not critic_free else "random",
             "candidate": k,
             # Steps after the trigger at which the stored episode starts (H_e when dropped).
             "first_step": self.cfg.first_kept_step,
             "j_dev": _float(j_dev[k]),
             "j_rec": _float(j_rec[k]),
-            "score": _float(min(j_dev[k], j_rec[k])),
+            "score": None if critic_free else _float(min(j_dev[k], j_rec[k])),
             "c_exploratory": _nanmean(coverage[k, :h_e]),
             "c_recovery": _nanmean(coverage[k, h_e:]),
             "coverage": [_float(c) for c in coverage[k]],

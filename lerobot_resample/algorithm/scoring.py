@@ -98,6 +98,15 @@ def selection_order(j_dev: np.ndarray, j_rec: np.ndarray) -> np.ndarray:
     return np.argsort(-np.minimum(j_dev, j_rec), kind="stable")
 
 
+def critic_free_order(num_candidates: int, rollout_seed: int, trigger_index: int) -> np.ndarray:
+    """Candidate indices in a random order that no score touches: the critic-free arm's selection.
+
+    Seeded by the source rollout and the trigger's index in it, so the same run gives the same
+    order wherever it runs (and however many draws the exploration itself made before).
+    """
+    return np.random.default_rng([rollout_seed, trigger_index]).permutation(num_candidates)
+
+
 def coverage_traces(scored_triggers: list[dict]) -> list[np.ndarray]:
     """The (K, H) coverage arrays of recorded triggers (`{"coverage": [[c or None, ...], ...]}`,
     as `augment` stores them), NaN where a candidate had ended."""

@@ -22,6 +22,7 @@ from ..algorithm.trigger_points import check_replayable
 from ..algorithm.triggers import InteractionConfig
 from ..branching import get_branching_backend
 from ..datasets import outputs
+from ..datasets.mixing import dropped_last_frames
 from ..datasets.outputs import DatasetRef
 from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
 from ..envs.compatibility import (
@@ -37,12 +38,13 @@ from .distributed import RayConfig
 STRATEGIES = ("resample", "naive", "random")
 RANDOM_MODES = ("uniform", "gaussian")
 EXPLORATORY_FRAMES = ("keep", "drop")
+SELECTIONS = ("critic", "random")
 
 
 def min_trainable_frames(policy_cfg) -> int:
     """The shortest episode that holds a frame `lerobot-train` samples for this policy: its
     sampler never starts a training window in an episode's last `drop_n_last_frames` frames."""
-    return (getattr(policy_cfg, "drop_n_last_frames", None) or 0) + 1
+    return dropped_last_frames(policy_cfg) + 1
 
 
 @dataclass
@@ -78,6 +80,10 @@ class AugmentConfig(PathFlags):
     # How J_dev and J_rec rank the K candidates: rank (default, best measured), affine, zscore, log or
     # raw (docs/method.md).
     score: str = "rank"
+    # How --strategy=resample orders its K policy-sampled candidates for the validity check: `critic`
+    # (by min(J_dev, J_rec) of the coverage critic, eqs. 4-6) or `random` (a seeded random order: the
+    # critic-free arm, everything else as RESample; a --critic.path given still scores, for the record).
+    selection: str = "critic"
     # Validity needs task success within the time limit (docs/method.md, "Validity").
     require_success: bool = True
     # Candidates continued to the time limit per trigger, best first, until one is valid. The
@@ -201,6 +207,13 @@ class AugmentConfig(PathFlags):
             )
         if self.score not in SCORE_MODES:
             raise ValueError(f"--score must be one of {SCORE_MODES}, got {self.score!r}.")
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"--selection must be one of {SELECTIONS}, got {self.selection!r}.")
+        if self.selection != "critic" and self.strategy != "resample":
+            raise ValueError(
+                f"--selection={self.selection} orders RESample's policy-sampled candidates; "
+                f"--strategy={self.strategy} has its own: use --strategy=resample, or drop --selection."
+            )
         if self.random_mode not in RANDOM_MODES:
             raise ValueError(f"--random_mode must be one of {RANDOM_MODES}, got {self.random_mode!r}.")
         if not 1 <= self.validity_checks <= self.num_candidates:
@@ -277,7 +290,7 @@ class AugmentConfig(PathFlags):
 
     @property
     def uses_critic(self) -> bool:
-        return bool(self.critic_path) or self.strategy == "resample"
+        return bool(self.critic_path) or (self.strategy == "resample" and self.selection == "critic")
 
     @property
     def mix_ref(self) -> DatasetRef:

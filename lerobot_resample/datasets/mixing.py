@@ -1,9 +1,12 @@
 """Demos + recovery episodes at a frame ratio, as ONE LeRobotDataset (what `lerobot-train` takes).
 
 `ratio` is the fraction of the mix's frames that come from recovery episodes
-(docs/method.md, "Mixing"). Recovery episodes are taken best-scored first while each brings the
-recovery share closer to the target; with too few, all are used and the share reached is
-reported. The mix is built with LeRobot's own `delete_episodes`, `add_features` (the
+(docs/method.md, "Mixing"), counted as stored frames or as *trainable* frames: those that can
+start a training window of the policy fine-tuned on the mix (`lerobot-train`'s sampler never starts
+one in an episode's last `drop_n_last_frames`, so many short episodes hold fewer of them than their
+length says). Recovery episodes are taken best-scored first, or in rollout order (the same
+critic-independent order for every strategy), while each brings the recovery share closer to the
+target; with too few, all are used and the share reached is reported. The mix is built with LeRobot's own `delete_episodes`, `add_features` (the
 `resample.origin` column, `datasets.provenance`) and `aggregate_datasets`.
 """
 
@@ -40,19 +43,42 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
         )
 
 
+MIX_ORDERS = ("score", "rollout")
+FRAME_COUNTS = ("frames", "trainable")
+
+
+def dropped_last_frames(policy_cfg) -> int:
+    """Frames at an episode's end where `lerobot-train` starts no training window for this policy
+    (it passes the policy config's `drop_n_last_frames`, if it has one, to its sampler)."""
+    return getattr(policy_cfg, "drop_n_last_frames", None) or 0
+
+
+def trainable_frames(lengths: list[int], drop_n_last_frames: int) -> list[int]:
+    """Per episode, the frames that can start a training window: all but the last `drop_n_last_frames`."""
+    return [max(0, n - drop_n_last_frames) for n in lengths]
+
+
 def select_recovery_episodes(
-    lengths: list[int], scores: list[float | None], demo_frames: int, ratio: float
+    sizes: list[int], scores: list[float | None], demo_size: int, ratio: float, order: str = "score"
 ) -> list[int]:
-    """Recovery episodes for a frame ratio: best score first (unscored last, in order), each added
-    while it brings recovery / (demos + recovery) closer to `ratio`."""
-    target = ratio / (1 - ratio) * demo_frames
-    order = sorted(range(len(lengths)), key=lambda i: (scores[i] is None, -(scores[i] or 0.0), i))
+    """Recovery episodes for a ratio: each added while it brings recovery / (demos + recovery)
+    closer to `ratio`, in `order`: `score` (best first, unscored last, in rollout order) or
+    `rollout` (episode index order, which no critic touches).
+
+    `sizes` and `demo_size` are in one unit: stored frames, or trainable frames (`trainable_frames`).
+    """
+    if order not in MIX_ORDERS:
+        raise ValueError(f"--order must be one of {MIX_ORDERS}, got {order!r}.")
+    target = ratio / (1 - ratio) * demo_size
+    indices = range(len(sizes))
+    if order == "score":
+        indices = sorted(indices, key=lambda i: (scores[i] is None, -(scores[i] or 0.0), i))
     chosen, total = [], 0
-    for i in order:
-        if abs(total + lengths[i] - target) >= abs(total - target):
+    for i in indices:
+        if abs(total + sizes[i] - target) >= abs(total - target):
             break
         chosen.append(i)
-        total += lengths[i]
+        total += sizes[i]
     return sorted(chosen)
 
 

@@ -14,6 +14,10 @@ from ..configs.distributed import RayConfig
 from .evaluation import EVAL_SEED
 
 STRATEGIES = ("naive", "random", "resample")
+# With `demos_per_seed`, training seed s collects its demos from seed DEMO_SEED_STRIDE * s on.
+DEMO_SEED_STRIDE = 1000
+# Source rollouts of training seed s's `augment` reset from AUGMENT_SEED + 10 000 * s on.
+AUGMENT_SEED = 100_000
 CONDITIONS = ("base", "refine", *STRATEGIES)
 
 SMALL_DIFFUSION = [
@@ -63,6 +67,10 @@ class ExperimentConfig:
     demos: int = 50
     # Std of the noise on the expert's actions (collect --noise_std).
     demo_noise_std: float = 0.1
+    # Each training seed collects its own demos, from seeds DEMO_SEED_STRIDE * seed on, so a seed
+    # replicates demos, base, critic, augment and fine-tunes. Off: one demo set per task (collect
+    # seeds from 0), which keeps the stage keys of earlier runs. On in every new config.
+    demos_per_seed: bool = False
     # Base policy: `lerobot-train` flags for its type and size, and its training length.
     base_policy: list[str] = field(default_factory=lambda: list(SMALL_DIFFUSION))
     # Training steps of the base policy.
@@ -84,6 +92,11 @@ class ExperimentConfig:
     augment_budget: float = 0.4
     # Recovery share of the fine-tuning data, the same for every strategy.
     ratio: float = 0.2
+    # Fair mixes: every strategy's recovery episodes enter its mix in rollout order (no critic orders
+    # them), and the shared budget counts trainable frames (those the fine-tuned policy's lerobot-train
+    # can start a training window at) instead of stored frames. Off keeps the stage keys of earlier
+    # runs (best critic score first, stored frames). On in every new config.
+    fair_mixes: bool = False
     # Extra mixes for the success-vs-ratio plot (0 is the refine control, `ratio` the main one), each
     # condition `<source>@<share>`, from the recovery data of every `ratio_sweep_from` entry: a strategy
     # (naive and random next to resample tell "any added data hurts" from "this data hurts"), or a
@@ -170,6 +183,19 @@ class ExperimentConfig:
         ):
             if getattr(self, flag) < 1:
                 raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
+        if self.demos_per_seed:
+            last = max(self.seeds) * DEMO_SEED_STRIDE + DEMO_SEED_STRIDE
+            if min(self.seeds) < 0 or last > AUGMENT_SEED:
+                raise ValueError(
+                    f"--demos_per_seed=true collects seed s's demos from seeds {DEMO_SEED_STRIDE}*s on: --seeds "
+                    f"must lie in [0, {AUGMENT_SEED // DEMO_SEED_STRIDE - 1}] (apart from the augment seeds), "
+                    f"got {self.seeds}."
+                )
+            if self.demos > DEMO_SEED_STRIDE // 2:
+                raise ValueError(
+                    f"--demos={self.demos} with --demos_per_seed=true: at most {DEMO_SEED_STRIDE // 2} "
+                    f"(each seed's demo seeds, failed attempts included, stay below the next seed's)."
+                )
         if self.eval_seed < 1_000_000:
             raise ValueError(
                 f"--eval_seed={self.eval_seed} overlaps the demo (0, ...) or augment (100000 + ...) "

@@ -7,7 +7,7 @@ Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `aug
 from pathlib import Path
 
 from ..utils.paths import LAST_CHECKPOINT
-from .config import ExperimentConfig, variant_strategy
+from .config import AUGMENT_SEED, DEMO_SEED_STRIDE, ExperimentConfig, variant_strategy
 from .stages import Stage
 
 
@@ -29,8 +29,16 @@ class Plan:
     def repo(task: str, what: str) -> str:
         return f"local/{task.replace('-', '_')}_{what}"
 
-    def demos(self, task: str) -> Path:
-        return self.root / task / "demos"
+    def demos(self, task: str, seed: int) -> Path:
+        """The demos of training seed `seed`: its own with `demos_per_seed`, else the task's."""
+        return (self.run_dir(task, seed) if self.cfg.demos_per_seed else self.root / task) / "demos"
+
+    def demos_stage_name(self, task: str, seed: int) -> str:
+        return f"{task}/seed{seed}/demos" if self.cfg.demos_per_seed else f"{task}/demos"
+
+    def demo_seed(self, seed: int) -> int:
+        """`collect --seed` of training seed `seed`'s demos."""
+        return DEMO_SEED_STRIDE * seed if self.cfg.demos_per_seed else 0
 
     def run_dir(self, task: str, seed: int) -> Path:
         return self.root / task / f"seed{seed}"
@@ -58,22 +66,22 @@ class Plan:
 
     # ---- stages ------------------------------------------------------------------------
 
-    def collect_stage(self, task: str) -> Stage:
+    def collect_stage(self, task: str, seed: int) -> Stage:
         cfg = self.cfg
         return Stage(
-            f"{task}/demos",
+            self.demos_stage_name(task, seed),
             [
                 "lerobot-resample",
                 "collect",
                 *self.env_flags(task),
                 f"--dataset.repo_id={self.repo(task, 'demos')}",
-                f"--dataset.root={self.demos(task)}",
+                f"--dataset.root={self.demos(task, seed)}",
                 f"--dataset.num_episodes={cfg.demos}",
                 f"--noise_std={cfg.demo_noise_std}",
-                "--seed=0",
+                f"--seed={self.demo_seed(seed)}",
                 "--resume=true",
             ],
-            [self.demos(task)],
+            [self.demos(task, seed)],
             resumable=True,
         )
 
@@ -117,11 +125,11 @@ class Plan:
             f"{task}/seed{seed}/base",
             out,
             self.repo(task, "demos"),
-            self.demos(task),
+            self.demos(task, seed),
             self.cfg.base_policy,
             self.cfg.base_steps,
             seed,
-            [f"{task}/demos"],
+            [self.demos_stage_name(task, seed)],
         )
 
     def eval_stage(self, task: str, seed: int, condition: str, training_stage: str) -> Stage:
@@ -151,7 +159,7 @@ class Plan:
             data_repo, data_root = self.repo(task, "mix_resample"), self.mix(task, seed, "resample")
             inputs = [f"{task}/seed{seed}/base", f"{task}/seed{seed}/mix_resample"]
         else:
-            data_repo, data_root = self.repo(task, "demos"), self.demos(task)
+            data_repo, data_root = self.repo(task, "demos"), self.demos(task, seed)
             inputs = [f"{task}/seed{seed}/base"]
         return Stage(
             f"{task}/seed{seed}/{out.name}",
@@ -181,7 +189,7 @@ class Plan:
         strategy = variant_strategy(condition) if variant is not None else condition
         out = self.recovery(task, seed, condition)
         critic = self.critic(task, seed, condition=condition)
-        inputs = [f"{task}/demos", f"{task}/seed{seed}/base"]
+        inputs = [self.demos_stage_name(task, seed), f"{task}/seed{seed}/base"]
         critic_flags = []
         if strategy != "naive":
             critic_flags = [f"--critic.path={critic / LAST_CHECKPOINT}"]
@@ -192,7 +200,7 @@ class Plan:
                 "lerobot-resample",
                 "augment",
                 f"--dataset.repo_id={self.repo(task, 'demos')}",
-                f"--dataset.root={self.demos(task)}",
+                f"--dataset.root={self.demos(task, seed)}",
                 f"--policy.path={self.checkpoint(task, seed, 'base')}",
                 *critic_flags,
                 *self.env_flags(task),
@@ -201,7 +209,7 @@ class Plan:
                 f"--strategy={strategy}",
                 f"--n_episodes={cfg.augment_episodes}",
                 f"--target_ratio={cfg.augment_budget}",
-                f"--seed={100_000 + 10_000 * seed}",
+                f"--seed={AUGMENT_SEED + 10_000 * seed}",
                 "--resume=true",
                 *cfg.augment_args,
                 *(variant.augment_args if variant is not None else []),
@@ -220,21 +228,34 @@ class Plan:
                 "lerobot-resample",
                 "mix",
                 f"--demos.repo_id={self.repo(task, 'demos')}",
-                f"--demos.root={self.demos(task)}",
+                f"--demos.root={self.demos(task, seed)}",
                 f"--recovery.repo_id={self.repo(task, 'recovery_' + strategy)}",
                 f"--recovery.root={self.recovery(task, seed, strategy)}",
                 f"--output.repo_id={self.repo(task, 'mix_' + condition)}",
                 f"--output.root={out}",
                 f"--ratio={ratio:.6f}",
+                *self.fair_mix_flags(task, seed),
             ],
             [out],
             [f"{task}/seed{seed}/augment_{strategy}"],
         )
 
+    def fair_mix_flags(self, task: str, seed: int) -> list[str]:
+        """With `fair_mixes`: rollout order, and the ratio in frames the fine-tuned policy (the base's
+        config: the fine-tunes start from it) can start a training window at."""
+        if not self.cfg.fair_mixes:
+            return []
+        return [
+            "--order=rollout",
+            "--count=trainable",
+            f"--policy.path={self.checkpoint(task, seed, 'base')}",
+        ]
+
     def finetune_stage(self, task: str, seed: int, condition: str) -> Stage:
         """From the base checkpoint, same steps for every condition; `refine` trains on the demos."""
         if condition == "refine":
-            repo, root, data_stage = self.repo(task, "demos"), self.demos(task), f"{task}/demos"
+            repo, root = self.repo(task, "demos"), self.demos(task, seed)
+            data_stage = self.demos_stage_name(task, seed)
         else:
             repo, root = self.repo(task, "mix_" + condition), self.mix(task, seed, condition)
             data_stage = f"{task}/seed{seed}/mix_{condition}"

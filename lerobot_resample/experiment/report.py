@@ -168,12 +168,12 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
     probe = None
     if (base_eval / INFO).is_file():
         keys = [k for k in load_rollouts(base_eval) if k != "episode_index"]
-        demos = _dataset_samples(plan.repo(task, "demos"), plan.demos(task), keys)
+        demos = _dataset_samples(plan.repo(task, "demos"), plan.demos(task, seed), keys)
         probe = MMDProbe(demos, _rollout_samples(base_eval, keys))
         obs_keys = [k for k in keys if k.startswith("observation.")]
         base_obs = _rollout_samples(base_eval, obs_keys)
         distance = DemoDistance(
-            *_dataset_frames(plan.repo(task, "demos"), plan.demos(task), obs_keys), base_obs
+            *_dataset_frames(plan.repo(task, "demos"), plan.demos(task, seed), obs_keys), base_obs
         )
         out["demo_distance"] = {
             "demos_to_other_demos": distance.demos_to_other_demos(),
@@ -195,6 +195,12 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
             mix_info = json.loads(mix_sidecar.read_text())
             entry["recovery_frames"] = mix_info["summary"]["recovery_frames"]
             entry["recovery_share"] = mix_info["summary"]["achieved_ratio"]
+            # With fair mixes (or any mix given --policy.path): the frames that start training windows.
+            for key in ("recovery_trainable_frames", "demo_trainable_frames", "achieved_trainable_ratio"):
+                if mix_info["summary"].get(key) is not None:
+                    entry[key.replace("achieved_trainable_ratio", "recovery_trainable_share")] = mix_info[
+                        "summary"
+                    ][key]
             disagreement = label_disagreement(mix_info["recovery_episodes"])
             if disagreement is not None:
                 entry["label_disagreement"] = disagreement
@@ -321,6 +327,29 @@ def claim_text(verdict: dict) -> str:
     return text + ")"
 
 
+def _budget_sentence(cfg) -> str:
+    if cfg.fair_mixes:
+        return (
+            "Every mix (variants included) holds the same number of trainable recovery frames (frames the "
+            "fine-tuned policy can start a training window at): the fewest any kept, at most "
+            f"{cfg.ratio:.0%} of the trainable fine-tuning frames, taken in rollout order. Recovery frames "
+            "below: stored (trainable, trainable share)."
+        )
+    return (
+        "Every strategy's mix holds the same number of recovery frames: the fewest any strategy kept, at "
+        f"most {cfg.ratio:.0%} of the fine-tuning frames (the share reached is in the runs' JSON)."
+    )
+
+
+def _recovery_cell(entry: dict) -> str:
+    if entry.get("recovery_trainable_frames") is None:
+        return str(entry["recovery_frames"])
+    return (
+        f"{entry['recovery_frames']} ({entry['recovery_trainable_frames']}, "
+        f"{entry['recovery_trainable_share']:.1%})"
+    )
+
+
 def markdown(cfg, results: dict) -> str:
     names = condition_names(cfg)
     tasks = list(results["tasks"])
@@ -328,9 +357,7 @@ def markdown(cfg, results: dict) -> str:
         f"# {cfg.name}",
         "",
         f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed "
-        f"(seeds {cfg.seeds}, pooled). Every strategy's mix holds the same number of recovery frames: "
-        f"the fewest any strategy kept, at most {cfg.ratio:.0%} of the fine-tuning frames "
-        f"(the share reached is in the runs' JSON).",
+        f"(seeds {cfg.seeds}, pooled). {_budget_sentence(cfg)}",
         "",
         "| condition | " + " | ".join(tasks) + " |",
         "|---|" + "---|" * len(tasks),
@@ -359,7 +386,7 @@ def markdown(cfg, results: dict) -> str:
         for name, e in run["conditions"].items():
             lines.append(
                 f"| {run['task']} | {run['seed']} | {name} | {e['successes']}/{e['n_episodes']} | "
-                f"{e['recovery_frames']} | {_fmt(e.get('recovery_demo_distance'), 2)} | "
+                f"{_recovery_cell(e)} | {_fmt(e.get('recovery_demo_distance'), 2)} | "
                 f"{_fmt(e.get('label_disagreement'), 3)} | {_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |"
             )
     for run in results["runs"]:

@@ -10,7 +10,8 @@ Per task and training seed, every stage a real CLI call (`collect`, `lerobot-tra
 
 then `<name>.json` / `<name>.md` in `report_dir` (success with 95 % Wilson intervals, MMD, per-stage time and
 memory) and the plots (`plots.py`). Equal budgets: every strategy's mix holds the same
-number of recovery frames, the smallest any strategy reached (capped at the `ratio` budget).
+number of recovery frames, the smallest any strategy reached (capped at the `ratio` budget); with
+`fair_mixes`, the same number of trainable frames, taken in rollout order.
 """
 
 import json
@@ -19,8 +20,11 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from lerobot.datasets import LeRobotDatasetMetadata
 from tqdm import tqdm
 
+from ..datasets.mixing import dropped_last_frames, trainable_frames
+from ..utils.inputs import check_checkpoint
 from ..utils.paths import LAST_CHECKPOINT
 from .config import ExperimentConfig, ratio_condition, variant_strategy
 from .plan import Plan
@@ -28,8 +32,8 @@ from .report import write_results
 from .stages import Stage, StageFailed, StageRunner
 
 
-def _total_frames(root: Path) -> int:
-    return json.loads((root / "meta" / "info.json").read_text())["total_frames"]
+def _episode_lengths(repo_id: str, root: Path) -> list[int]:
+    return [int(n) for n in LeRobotDatasetMetadata(repo_id, root=root).episodes["length"]]
 
 
 def equal_budget_ratio(demo_frames: int, recovery_frames: dict[str, int], ratio: float) -> float:
@@ -77,7 +81,7 @@ class Experiment:
     def run_one(self, task: str, seed: int) -> None:
         cfg, plan = self.cfg, self.plan
         prefix = f"{task}/seed{seed}"
-        if not (self.attempt(plan.collect_stage(task)) and self.attempt(plan.base_stage(task, seed))):
+        if not (self.attempt(plan.collect_stage(task, seed)) and self.attempt(plan.base_stage(task, seed))):
             return
         self.attempt(plan.eval_stage(task, seed, "base", f"{prefix}/base"))
         if "refine" in cfg.conditions and self.attempt(plan.finetune_stage(task, seed, "refine")):
@@ -91,27 +95,51 @@ class Experiment:
         augmented = [s for s in strategies if self.attempt(plan.augment_stage(task, seed, s))]
         if not augmented:
             return
-        demo_frames = _total_frames(plan.demos(task))
-        frames = {s: _total_frames(plan.recovery(task, seed, s)) for s in augmented}
-        ratio = equal_budget_ratio(demo_frames, frames, cfg.ratio)
+        variants = [c for c in cfg.variant_conditions if self.augment_variant(task, seed, c, augmented)]
+        # With fair mixes the variants' recovery data share the budget too (a variant is then compared
+        # at equal trainable frames); otherwise a variant that kept fewer frames mixes all it has.
+        ratio = self.shared_ratio(task, seed, augmented + (variants if cfg.fair_mixes else []))
         for strategy in augmented:
             self.finetune_and_eval(task, seed, strategy, strategy, ratio)
         if cfg.critic_after and "resample" in augmented and self.runner.marker(f"{prefix}/mix_resample"):
             self.attempt(plan.critic_stage(task, seed, after=True))
-        recovered = set(augmented)
-        for condition in cfg.variant_conditions:
-            if variant_strategy(condition) not in augmented:
-                continue
-            own_critic = plan.critic(task, seed, condition=condition).name != "critic"
-            if own_critic and not self.attempt(plan.critic_stage(task, seed, condition=condition)):
-                continue
-            if self.attempt(plan.augment_stage(task, seed, condition)):
-                recovered.add(condition)
-                # The main conditions' budget: a variant that kept fewer frames mixes all it has.
-                self.finetune_and_eval(task, seed, condition, condition, ratio)
+        for condition in variants:
+            self.finetune_and_eval(task, seed, condition, condition, ratio)
+        recovered = {*augmented, *variants}
         for source in [s for s in cfg.ratio_sweep_from if s in recovered]:
             for r in cfg.ratio_sweep:
                 self.finetune_and_eval(task, seed, ratio_condition(source, r), source, r)
+
+    def augment_variant(self, task: str, seed: int, condition: str, augmented: list[str]) -> bool:
+        """Augment a variant's recovery data (training its own critic first if it has one)."""
+        plan = self.plan
+        if variant_strategy(condition) not in augmented:
+            return False
+        own_critic = plan.critic(task, seed, condition=condition).name != "critic"
+        if own_critic and not self.attempt(plan.critic_stage(task, seed, condition=condition)):
+            return False
+        return self.attempt(plan.augment_stage(task, seed, condition))
+
+    def shared_ratio(self, task: str, seed: int, strategies: list[str]) -> float:
+        """The `mix --ratio` that gives every strategy the same recovery budget (`equal_budget_ratio`),
+        in stored frames, or with `fair_mixes` in the fine-tuned policy's trainable frames."""
+        plan = self.plan
+        drop = 0
+        if self.cfg.fair_mixes:
+            base = plan.checkpoint(task, seed, "base")
+            drop = dropped_last_frames(check_checkpoint(base, "the base checkpoint"))
+        demos = sum(
+            trainable_frames(_episode_lengths(plan.repo(task, "demos"), plan.demos(task, seed)), drop)
+        )
+        recovery = {
+            s: sum(
+                trainable_frames(
+                    _episode_lengths(plan.repo(task, "recovery_" + s), plan.recovery(task, seed, s)), drop
+                )
+            )
+            for s in strategies
+        }
+        return equal_budget_ratio(demos, recovery, self.cfg.ratio)
 
     def finetune_and_eval(self, task: str, seed: int, condition: str, recovery: str, ratio: float) -> None:
         plan = self.plan
@@ -124,8 +152,8 @@ class Experiment:
 def where_things_are(cfg: ExperimentConfig, plan: Plan) -> str:
     lines = []
     for task in cfg.tasks:
-        lines.append(f"{task} demos: {plan.demos(task)}")
         for seed in cfg.seeds:
+            lines.append(f"{task} seed {seed} demos: {plan.demos(task, seed)}")
             run = plan.run_dir(task, seed)
             lines += [
                 f"  seed {seed}: base policy {plan.checkpoint(task, seed, 'base')}",

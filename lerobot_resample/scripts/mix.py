@@ -5,8 +5,10 @@
         --output.repo_id=local/pick_place_mix --output.root=MIX --ratio=0.2
 
 `ratio` is the fraction of the mix's frames that come from recovery episodes; they are taken
-best-scored first (the score from augment's provenance) by `datasets.mixing`, in staging, and the
-mix is moved into place when final. Its card is the one LeRobot's `push_to_hub` uploads (LeRobot's
+best-scored first (the score from augment's provenance) or, with `--order=rollout`, in the order
+their source rollouts ran, by `datasets.mixing`, in staging, and the mix is moved into place when
+final. `--count=trainable --policy.path=<the policy to fine-tune>` counts the ratio in frames
+that policy's `lerobot-train` can start a training window at. Its card is the one LeRobot's `push_to_hub` uploads (LeRobot's
 card function, our provenance as its description, no local paths). With
 `--output.repo_id=user/name --output.push_to_hub=true` it is uploaded by LeRobot's `push_to_hub`;
 `--dry_run=true` writes the card and lists every file and tag a push creates.
@@ -16,6 +18,7 @@ import logging
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from huggingface_hub import DatasetCard
@@ -24,11 +27,21 @@ from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset, LeRobotDatasetMet
 from lerobot.datasets.utils import create_lerobot_dataset_card
 
 from ..datasets import outputs
-from ..datasets.mixing import check_compatible, mix_datasets, parts_root, select_recovery_episodes
+from ..datasets.mixing import (
+    FRAME_COUNTS,
+    MIX_ORDERS,
+    check_compatible,
+    dropped_last_frames,
+    mix_datasets,
+    parts_root,
+    select_recovery_episodes,
+    trainable_frames,
+)
 from ..datasets.outputs import AUGMENT_SIDECAR, COLLECT_SIDECAR, MIX_SIDECAR, DatasetRef
 from ..datasets.provenance import PROVENANCE, demo_origins, recovery_origin
-from ..utils.inputs import check_dataset_files
+from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.locks import OutputLock
+from ..utils.paths import PathFlags
 from .common import refuse_or_exit, take_deprecated, validate_or_exit
 
 CARD = "README.md"
@@ -38,6 +51,7 @@ CARD_TAGS = ["RESample", "recovery"]
 # The namespace of repo ids that never leave the disk (LeRobot's own examples use it too).
 LOCAL_NAMESPACE = "local/"
 CARD_LICENSE = "apache-2.0"  # LeRobotDataset.push_to_hub's default
+CRITIC_FREE = " (critic-free: the K candidates checked in a seeded random order)"
 # Our first spelling -> LeRobot's; the old one still works for this release, with a warning.
 DEPRECATED_FLAGS = {
     "push_to_hub": "output.push_to_hub",
@@ -57,7 +71,7 @@ class MixOutput(DatasetRef):
 
 
 @dataclass
-class MixConfig:
+class MixConfig(PathFlags):
     # The demonstrations, taken whole.
     demos: DatasetRef = field(default_factory=DatasetRef)
     # The recovery episodes `augment` wrote; the best-scored are taken first.
@@ -66,6 +80,14 @@ class MixConfig:
     output: MixOutput = field(default_factory=lambda: MixOutput("local/mix"))
     # Fraction of the mix's frames that come from recovery episodes, in [0, 1).
     ratio: float = 0.2
+    # The order recovery episodes are taken in: `score` (augment's, best first) or `rollout` (the order
+    # their source rollouts ran: the same critic-independent order for every strategy).
+    order: str = "score"
+    # What --ratio counts: stored `frames`, or `trainable` frames (where the fine-tuned policy's
+    # lerobot-train can start a training window; needs --policy.path).
+    count: str = "frames"
+    # Filled from --policy.path: the policy that will be fine-tuned on the mix (its config is read).
+    policy_path: str | None = None
     # Replace a dataset that --output.root already holds.
     overwrite: bool = False
     # With --output.push_to_hub: write the card, list every file and tag a push creates, send nothing.
@@ -77,7 +99,10 @@ class MixConfig:
     # Deprecated: use --output.private.
     private: bool | None = None
 
+    PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path"}
+
     def __post_init__(self):
+        super().__post_init__()
         # The Hub id, which only the deprecated --repo_id sets apart from --output.repo_id.
         self.hub_repo_id = self.output.repo_id
         for old, value in take_deprecated(self, DEPRECATED_FLAGS).items():
@@ -89,6 +114,17 @@ class MixConfig:
     def validate(self) -> None:
         if not 0 <= self.ratio < 1:
             raise ValueError(f"--ratio is a fraction of frames in [0, 1), got {self.ratio}.")
+        if self.order not in MIX_ORDERS:
+            raise ValueError(f"--order must be one of {MIX_ORDERS}, got {self.order!r}.")
+        if self.count not in FRAME_COUNTS:
+            raise ValueError(f"--count must be one of {FRAME_COUNTS}, got {self.count!r}.")
+        if self.count == "trainable" and not self.policy_path:
+            raise ValueError(
+                "--count=trainable reads the fine-tuned policy's training window: give --policy.path "
+                "(the checkpoint lerobot-train will fine-tune on the mix), or use --count=frames."
+            )
+        if self.policy_path:
+            check_checkpoint(self.policy_path, "--policy.path")
         if self.output.push_to_hub and (
             self.hub_repo_id.count("/") != 1 or self.hub_repo_id.startswith(LOCAL_NAMESPACE)
         ):
@@ -108,7 +144,11 @@ class MixConfig:
         outputs.check_apart(
             "--output.root",
             self.output.path,
-            {"--demos.root": self.demos.path, "--recovery.root": self.recovery.path},
+            {
+                "--demos.root": self.demos.path,
+                "--recovery.root": self.recovery.path,
+                "--policy.path": self.policy_path,
+            },
         )
         self.check_output()
 
@@ -140,6 +180,13 @@ class MixSummary:
     available_episodes: int
     target_ratio: float
     achieved_ratio: float
+    # What the ratio counted (`frames` or `trainable`) and the order episodes were taken in.
+    count: str = "frames"
+    order: str = "score"
+    # With --policy.path: the frames that policy can start a training window at, and their share.
+    demo_trainable_frames: int | None = None
+    recovery_trainable_frames: int | None = None
+    achieved_trainable_ratio: float | None = None
 
     def __str__(self) -> str:
         note = (
@@ -147,10 +194,18 @@ class MixSummary:
             if self.recovery_episodes < self.available_episodes or self.achieved_ratio >= self.target_ratio
             else " (all recovery episodes used; fewer frames than the ratio asks for)"
         )
+        trainable = (
+            ""
+            if self.recovery_trainable_frames is None
+            else f"; trainable {self.demo_trainable_frames} + {self.recovery_trainable_frames}, share "
+            f"{self.achieved_trainable_ratio:.3f}"
+        )
+        reached = self.achieved_trainable_ratio if self.count == "trainable" else self.achieved_ratio
         return (
             f"mix: {self.demo_frames} demo + {self.recovery_frames} recovery frames "
-            f"({self.recovery_episodes} of {self.available_episodes} episodes): recovery share "
-            f"{self.achieved_ratio:.3f}, target {self.target_ratio:.3f}{note} -> {self.root}"
+            f"({self.recovery_episodes} of {self.available_episodes} episodes, {self.order} order): recovery "
+            f"share {self.achieved_ratio:.3f}{trainable}; target {self.target_ratio:.3f} of {self.count} "
+            f"(reached {reached:.3f}){note} -> {self.root}"
         )
 
 
@@ -181,7 +236,15 @@ def _mix(cfg: MixConfig) -> MixSummary:
     provenance = augment_record.get("episodes")
     lengths = [int(n) for n in recovery.meta.episodes["length"]]
     scores = [p.get("score") for p in provenance] if provenance else [None] * len(lengths)
-    chosen = select_recovery_episodes(lengths, scores, demos.total_frames, cfg.ratio)
+    demo_lengths = [int(n) for n in demos.episodes["length"]]
+    drop = (
+        dropped_last_frames(check_checkpoint(cfg.policy_path, "--policy.path")) if cfg.policy_path else None
+    )
+    if cfg.count == "trainable":
+        sizes, demo_size = trainable_frames(lengths, drop), sum(trainable_frames(demo_lengths, drop))
+    else:
+        sizes, demo_size = lengths, demos.total_frames
+    chosen = select_recovery_episodes(sizes, scores, demo_size, cfg.ratio, cfg.order)
 
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
@@ -190,6 +253,15 @@ def _mix(cfg: MixConfig) -> MixSummary:
         mix_datasets(demos_dataset, recovery, chosen, cfg.output.repo_id, stage, origins)
 
     recovery_frames = sum(lengths[i] for i in chosen)
+    trainable = {}
+    if drop is not None:
+        demo_trainable = sum(trainable_frames(demo_lengths, drop))
+        recovery_trainable = sum(trainable_frames([lengths[i] for i in chosen], drop))
+        trainable = {
+            "demo_trainable_frames": demo_trainable,
+            "recovery_trainable_frames": recovery_trainable,
+            "achieved_trainable_ratio": recovery_trainable / (recovery_trainable + demo_trainable),
+        }
     summary = MixSummary(
         root=str(root),
         demo_frames=demos.total_frames,
@@ -198,6 +270,9 @@ def _mix(cfg: MixConfig) -> MixSummary:
         available_episodes=len(lengths),
         target_ratio=cfg.ratio,
         achieved_ratio=recovery_frames / (recovery_frames + demos.total_frames),
+        count=cfg.count,
+        order=cfg.order,
+        **trainable,
     )
     record = {
         "summary": asdict(summary),
@@ -255,7 +330,8 @@ def dataset_card_text(record: dict) -> str:
         lines += [
             f"- base policy: `{aug.get('policy_path')}`",
             f"- coverage critic: `{aug.get('critic_path')}`",
-            f"- strategy: {aug.get('strategy')}, K={aug.get('num_candidates')}, H_e={aug.get('exploratory_steps')}, "
+            f"- strategy: {aug.get('strategy')}{CRITIC_FREE if aug.get('selection') == 'random' else ''}, "
+            f"K={aug.get('num_candidates')}, H_e={aug.get('exploratory_steps')}, "
             f"H={aug.get('horizon')}, score={aug.get('score')}, exploratory frames "
             f"{aug.get('exploratory_frames', 'keep')}",
             f"- env: {aug.get('env', {}).get('type')} / {aug.get('env', {}).get('task')}, source rollout seeds "
