@@ -31,8 +31,8 @@ from lerobot_resample.datasets.outputs import DatasetRef  # noqa: E402
 from lerobot_resample.policies.coverage_critic.sample_cache import (  # noqa: E402
     SampleSpec,
     build_or_load_cache,
-    load_base_policy,
 )
+from lerobot_resample.policies.loading import load_base_policy  # noqa: E402
 from lerobot_resample.scripts.train_critic import TrainCriticConfig, train_pipeline  # noqa: E402
 
 

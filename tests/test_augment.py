@@ -461,6 +461,9 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
         ({"relabel": "teleop"}, "--relabel must be one of ('policy', 'expert')"),
         ({"recovery_driver": "expert", "strategy": "naive"}, "--strategy=naive has none"),
         ({"selection": "best"}, "--selection must be one of ('critic', 'random')"),
+        ({"seed": -1}, "--seed must be >= 0"),
+        ({"random_noise_std": float("inf")}, "--random_noise_std must be finite and >= 0"),
+        ({"deterministic_noise_std": float("nan")}, "--deterministic_noise_std must be finite"),
         ({"selection": "random", "strategy": "random"}, "--selection=random orders RESample's"),
     ],
 )

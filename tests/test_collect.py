@@ -82,7 +82,7 @@ def test_overwrite_replaces_and_a_stale_partial_folder_is_discarded(tmp_path):
     "overrides, message",
     [
         ({"n": 0}, "--dataset.num_episodes must be positive"),
-        ({"noise_std": -0.1}, "--noise_std must be >= 0"),
+        ({"noise_std": -0.1}, "--noise_std must be finite and >= 0"),
         ({"env": AlohaEnv()}, "--env.type=aloha has no scripted expert"),
     ],
 )

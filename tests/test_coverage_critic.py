@@ -302,7 +302,7 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
 @pytest.mark.parametrize(
     "flag, message",
     [
-        ("--critic.alpha=-1", "--critic.alpha must be >= 0"),
+        ("--critic.alpha=-1", "--critic.alpha must be finite and >= 0"),
         ("--critic.gamma=1.5", "--critic.gamma must be in [0, 1)"),
         ("--critic.uniform_samples=-2", "--critic.uniform_samples must be >= 0"),
     ],
@@ -327,7 +327,7 @@ def test_train_critic_cli_names_the_critic_flag_it_refuses(demo_dataset, tmp_pat
 def test_train_critic_refuses_a_folder_without_a_dataset(tmp_path):
     cfg = TrainCriticConfig(
         dataset=DatasetRef("local/x", "/nonexistent/ds"),
-        base_policy_path=str(tmp_path),
+        base_policy_path=str(tmp_path / "policy"),
         output_dir=str(tmp_path / "out"),
     )
     with pytest.raises(ValueError, match="--dataset.root=/nonexistent/ds holds no LeRobotDataset"):

@@ -372,7 +372,12 @@ def test_demos_per_seed_give_each_training_seed_demos_of_its_own(tmp_path):
     assert shared.collect_stage("pick-place-v3", 2).argv == shared.collect_stage("pick-place-v3", 3).argv
     assert "--seed=0" in shared.collect_stage("pick-place-v3", 2).argv
     cfg = ExperimentConfig(
-        name="own", output_dir=str(tmp_path / "own"), seeds=[2, 3], demos=2, demos_per_seed=True
+        name="own",
+        output_dir=str(tmp_path / "own"),
+        seeds=[2, 3],
+        demos=2,
+        demos_per_seed=True,
+        critic_holdout_episodes=1,
     )
     cfg.validate()
     plan = Plan(cfg)

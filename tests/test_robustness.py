@@ -15,12 +15,18 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from lerobot.datasets import LeRobotDataset
 
-from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, staging_root
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, DatasetRef, staging_root
 from lerobot_resample.envs import MetaworldStateEnvConfig
+from lerobot_resample.errors import NothingKept, Refusal
 from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
+from lerobot_resample.scripts.common import refuse_or_exit
+from lerobot_resample.scripts.evaluate import EvalConfig
+from lerobot_resample.scripts.train_critic import TrainCriticConfig
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
 from .conftest import VENV_BIN, collect_demos, run_cli
@@ -193,12 +199,27 @@ def damaged_copies(demos: Path, tmp_path: Path) -> dict[str, tuple[Path, str]]:
             lambda d: truncate(next((d / "data").rglob("*.parquet"))),
             "data/chunk-000/file-000.parquet is not a readable parquet file",
         ),
+        ("nan", nan_action, "action holds non-finite values in 1 frames, the first in episode 2 frame 5"),
     ]:
         copy = tmp_path / f"damaged_{name}"
         shutil.copytree(demos, copy)
         damage(copy)
         cases[name] = (copy, message)
     return cases
+
+
+def nan_action(dataset: Path, episode: int = 2, frame: int = 5) -> None:
+    """One NaN in the action of one frame, the file otherwise as LeRobot wrote it."""
+    file = next((dataset / "data").rglob("*.parquet"))
+    table = pq.read_table(file)
+    rows = zip(
+        table.column("episode_index").to_pylist(), table.column("frame_index").to_pylist(), strict=True
+    )
+    row = list(rows).index((episode, frame))
+    actions = table.column("action").to_pylist()
+    actions[row][0] = float("nan")
+    column = pa.array(actions, type=table.schema.field("action").type)
+    pq.write_table(table.set_column(table.schema.get_field_index("action"), "action", column), file)
 
 
 def truncate(file: Path) -> None:
@@ -234,6 +255,13 @@ def test_damaged_datasets_are_refused_naming_the_file_before_any_work(demo_datas
             "--strategy=naive",
         )
         assert augmented.returncode == 2 and message in augmented.stderr, augmented.stderr
+        critic = TrainCriticConfig(
+            dataset=DatasetRef("local/pick_place", str(copy)),
+            base_policy_path=str(tmp_path / "no_policy"),
+            output_dir=str(tmp_path / "critic"),
+        )
+        with pytest.raises(Refusal, match=re.escape(message)):
+            critic.validate()
 
 
 def test_inputs_of_another_task_are_refused_naming_both_sides(demo_dataset, tmp_path):
@@ -281,13 +309,22 @@ def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_
     config = tmp_path / "config"
     shutil.copytree(tiny_diffusion, config)
     truncate(config / "config.json")
+    swapped = tmp_path / "swapped"  # whole files, but another model's weights beside the config
+    shutil.copytree(tiny_diffusion, swapped)
+    shutil.copy(critic / "model.safetensors", swapped / "model.safetensors")
     for policy, message in [
         (weights, "model.safetensors is "),
         (config, "config.json is not valid JSON"),
+        (swapped, "model.safetensors is not the weights of the diffusion model its config.json describes"),
         (critic, "is a coverage critic, not a policy (`augment` takes a critic as --critic.path"),
     ]:
         result = run_cli(
-            "lerobot-resample", "eval", f"--policy.path={policy}", f"--output_dir={tmp_path / 'eval'}"
+            "lerobot-resample",
+            "eval",
+            f"--policy.path={policy}",
+            f"--output_dir={tmp_path / 'eval'}",
+            "--env.task=pick-place-v3",
+            "--eval.n_episodes=1",
         )
         assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
         assert f"--policy.path={policy}" in result.stderr and message in result.stderr
@@ -468,3 +505,62 @@ def test_mix_refuses_a_second_writer(demo_dataset, tmp_path):
     assert f"--output.root={out} is being written by another run (pid {holder.pid})" in result.stderr
     assert not out.exists()
     assert run_cli("lerobot-resample", "mix", *args).returncode == 0  # free once the holder is gone
+
+
+def test_only_our_refusals_exit_2_and_every_other_error_keeps_its_traceback():
+    def refuse():
+        raise Refusal("--flag=x is wrong: use y.")
+
+    def nothing_kept():
+        raise NothingKept("No recovery episode was kept.")
+
+    def third_party():
+        return int("not a number")  # a ValueError that is not ours: a bug, not bad input
+
+    for step, code in ((refuse, 2), (nothing_kept, 1)):
+        with pytest.raises(SystemExit) as ended:
+            refuse_or_exit(step)
+        assert ended.value.code == code
+    with pytest.raises(ValueError, match="invalid literal") as raised:
+        refuse_or_exit(third_party)
+    assert not isinstance(raised.value, Refusal)
+
+
+def test_outputs_inside_a_checkpoint_are_refused_before_anything_is_written(tmp_path):
+    checkpoint = tmp_path / "checkpoint"
+    checkpoint.mkdir()
+    (checkpoint / "config.json").write_text("{}")
+    before = tree_digest(checkpoint)
+    for output in (checkpoint, checkpoint / "eval"):
+        result = run_cli("lerobot-resample", "eval", f"--policy.path={checkpoint}", f"--output_dir={output}")
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert f"the input --policy.path={checkpoint}" in result.stderr
+    assert tree_digest(checkpoint) == before
+
+
+@pytest.mark.parametrize(
+    "command, settings, message",
+    [
+        ("eval", {"seed": -1}, "--seed must be >= 0"),
+        ("collect", {"seed": -1}, "--seed must be >= 0"),
+        ("collect", {"noise_std": float("nan")}, "--noise_std must be finite"),
+        ("train-critic", {"steps": -1}, "--steps must be >= 1"),
+        ("train-critic", {"log_freq": 0}, "--log_freq must be >= 1"),
+        ("train-critic", {"report_noise_std": -1.0}, "--report_noise_std must be a finite std > 0"),
+        ("train-critic", {"seed": -5}, "--seed must be >= 0"),
+    ],
+)
+def test_out_of_range_numbers_are_refused_naming_the_flag(demo_dataset, tmp_path, command, settings, message):
+    demos, _ = demo_dataset
+    out = tmp_path / "out"
+    if command == "eval":
+        cfg = EvalConfig(policy_path=str(tmp_path / "policy"), output_dir=str(out), **settings)
+    elif command == "collect":
+        dataset = CollectDatasetConfig(repo_id="local/x", root=str(out), num_episodes=1)
+        cfg = CollectConfig(env=MetaworldStateEnvConfig(task="reach-v3"), dataset=dataset, **settings)
+    else:
+        dataset = DatasetRef(demos.dataset.repo_id, str(demos.root))
+        cfg = TrainCriticConfig(dataset=dataset, output_dir=str(out), **settings)
+    with pytest.raises(Refusal, match=re.escape(message)):
+        cfg.validate()
+    assert not out.exists()

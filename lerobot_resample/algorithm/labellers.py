@@ -26,6 +26,7 @@ import numpy as np
 from lerobot.envs.configs import EnvConfig
 
 from ..envs.experts import has_scripted_expert, make_scripted_expert
+from ..errors import Refusal
 
 
 class Labeller(Protocol):
@@ -75,10 +76,10 @@ def labeller_names() -> tuple[str, ...]:
 def check_labeller(name: str, env_type: str, flag: str) -> None:
     """Refuse, naming `flag`, a labeller that does not exist or cannot serve `env_type`."""
     if name not in labeller_names():
-        raise ValueError(f"{flag} must be one of {labeller_names()}, got {name!r}.")
+        raise Refusal(f"{flag} must be one of {labeller_names()}, got {name!r}.")
     serves = _ENV_CHECKS.get(name)
     if serves is not None and not serves(env_type):
-        raise ValueError(
+        raise Refusal(
             f"{flag}={name}: --env.type={env_type} has no {name} to label with (a scripted expert exists "
             f"for metaworld_state); use {flag}={POLICY}."
         )

@@ -9,6 +9,8 @@ import warnings
 
 import numpy as np
 
+from ..errors import Refusal
+
 SCORE_MODES = ("affine", "zscore", "rank", "log", "raw")
 ZSCORE_EPS = 1e-8
 # Floor of c under the logarithm of the "log" mode (c is a sigmoid, never exactly 0 in practice).
@@ -51,7 +53,7 @@ def candidate_scores(
       selection ignores recovery (kept for comparison).
     """
     if mode not in SCORE_MODES:
-        raise ValueError(f"--score must be one of {SCORE_MODES}, got {mode!r}.")
+        raise Refusal(f"--score must be one of {SCORE_MODES}, got {mode!r}.")
     if mode == "log":
         return _log_scores(coverage, exploratory_steps)
     dev, rec = segment_means(coverage, exploratory_steps)

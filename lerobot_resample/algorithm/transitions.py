@@ -8,6 +8,8 @@ functions. Frames are ordered by global `index`, episodes contiguous.
 import numpy as np
 import torch
 
+from ..errors import Refusal
+
 
 def episode_last_frame(episode_index: np.ndarray) -> np.ndarray:
     """For every frame, the global index of the last frame of its episode."""
@@ -42,7 +44,7 @@ class DemoTransitions:
     ):
         episodes = episode_index.numpy()
         if (np.diff(episodes) < 0).any():
-            raise ValueError("demo frames must be ordered by index with contiguous episodes")
+            raise Refusal("demo frames must be ordered by index with contiguous episodes")
         self.observation = observation
         self.actions = action[torch.from_numpy(chunk_indices(episodes, chunk_length))]  # (N, L, A)
         nxt, terminal = next_indices(episodes, chunk_length)

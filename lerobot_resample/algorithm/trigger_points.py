@@ -28,6 +28,7 @@ from ..branching import get_branching_backend
 from ..branching.contact import ContactCue, contact_cue
 from ..datasets.frames import policy_feature_keys, read_frame_columns, recorded_observation
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
+from ..errors import Refusal
 from .triggers import InteractionConfig, TriggerSchedule
 
 REPLAY_ATOL = 1e-4
@@ -56,14 +57,14 @@ def episode_contacts(
     """The contact cue at every frame of a recorded episode, replayed from `reset(seed)`.
 
     Raises:
-        ValueError: a replayed observation differs from the recorded one (another task or env).
+        Refusal: a replayed observation differs from the recorded one (another task or env).
     """
     raw, _ = env.reset(seed=seed)
     flags = np.zeros(len(actions), dtype=bool)
     for t, action in enumerate(actions):
         for key, value in recorded_observation(env_cfg, raw).items():
             if key in recorded and not np.allclose(value, recorded[key][t], atol=REPLAY_ATOL):
-                raise ValueError(
+                raise Refusal(
                     f"Replaying episode {episode} (seed {seed}) in --env.type={env_cfg.type} --env.task={env_cfg.task} "
                     f"diverged from the dataset at frame {t} ({key}): the dataset was recorded in another env or "
                     "task. Use the flags it was collected with."
@@ -148,7 +149,7 @@ def calibrate_on(cfg: InteractionConfig, etas_under, share: float) -> tuple[Inte
         threshold = calibrated_threshold(cfg, etas_under(cfg), share)
         fallback = "; the engagement cues stayed off in too many demos, so speed alone decides"
     if threshold is None:
-        raise ValueError(
+        raise Refusal(
             f"Trigger calibration: too few demos are longer than --trigger.min_step={cfg.min_step} frames "
             "(or set --trigger.calibrate=false)."
         )
@@ -167,14 +168,14 @@ def collect_record(root: Path, env_cfg: EnvConfig, flag: str = "--dataset.root")
     """The dataset's `collect` record (reset seeds per episode), None if `collect` did not write it.
 
     Raises:
-        ValueError: `collect` recorded it in another env type or task than the flags say.
+        Refusal: `collect` recorded it in another env type or task than the flags say.
     """
     record = read_sidecar(root, COLLECT_SIDECAR)
     if record is None:
         return None
     recorded = (record["env"]["type"], record["env"].get("task"))
     if recorded != (env_cfg.type, env_cfg.task):
-        raise ValueError(
+        raise Refusal(
             f"{flag}={root} was collected with --env.type={recorded[0]} --env.task={recorded[1]}, not "
             f"--env.type={env_cfg.type} --env.task={env_cfg.task}: pass the flags it was collected with."
         )
@@ -186,7 +187,7 @@ def check_replayable(
 ) -> None:
     """The contact cue along recorded episodes needs their reset seeds, which `collect` records."""
     if not replayable(trigger, root, env_cfg, flag):
-        raise ValueError(
+        raise Refusal(
             f"{flag}={root} has no {COLLECT_SIDECAR} (the reset seed of each episode, written by "
             "`lerobot-resample collect`), so its episodes cannot be replayed for the contact cue: "
             "set --trigger.contact_cue=false to use the recorded observations alone."
@@ -222,6 +223,17 @@ def trigger_contact(trigger: InteractionConfig, env, env_type: str) -> ContactCu
     return contact_cue(get_branching_backend(env_type), env, trigger.contact_bodies, env_type)
 
 
+def check_episodes_fit(env_cfg: EnvConfig, lengths: list[int]) -> None:
+    """The env's time limit must hold every episode replayed in it for the contact cue."""
+    limit = getattr(env_cfg, "episode_length", None)
+    if limit is not None and lengths and limit < max(lengths):
+        raise Refusal(
+            f"--env.episode_length={limit} is shorter than the longest demo ({max(lengths)} frames), which "
+            f"is replayed for the contact cue: use --env.episode_length>={max(lengths)}, or "
+            "--trigger.contact_cue=false."
+        )
+
+
 def dataset_triggers(
     trigger: InteractionConfig,
     env_cfg: EnvConfig,
@@ -248,6 +260,7 @@ def dataset_triggers(
     contacts = None
     if trigger.contact_cue and trigger.uses_cues and replayable(trigger, root, env_cfg):
         seeds = {e["episode_index"]: e["seed"] for e in collect_record(root, env_cfg)["episodes"]}
+        check_episodes_fit(env_cfg, [int(n) for n in dataset.meta.episodes["length"]])
         contacts = replay_contacts(env, env_cfg, contact, columns, seeds, ACTION)
     note = None
     if calibrate:

@@ -18,6 +18,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from lerobot.utils.constants import OBS_STATE
 
+from ..errors import Refusal
+
 # Where each env type keeps its cues. Meta-World's `observation.state` is hand xyz (metres) and
 # the gripper opening (1 open, ~0.5 around a grasped object, 0 closed); demos move 2-15 mm a step
 # and slow to ~2 mm while closing on the object.
@@ -76,16 +78,47 @@ class InteractionConfig:
 
     def validate(self) -> None:
         if self.cooldown < 0 or self.max_triggers_per_episode < 1 or self.every_n_steps < 1:
-            raise ValueError(
+            raise Refusal(
                 "--trigger.cooldown must be >= 0, --trigger.max_triggers_per_episode and "
                 "--trigger.every_n_steps >= 1."
             )
         if not 0 < self.calibrate_share <= 1:
-            raise ValueError(f"--trigger.calibrate_share must be in (0, 1], got {self.calibrate_share}.")
+            raise Refusal(f"--trigger.calibrate_share must be in (0, 1], got {self.calibrate_share}.")
         if self.gripper_engaged_below is not None and self.gripper_engaged_above is not None:
-            raise ValueError(
+            raise Refusal(
                 "Set one of --trigger.gripper_engaged_below / --trigger.gripper_engaged_above, not both."
             )
+        if not (math.isfinite(self.threshold) and -1 <= self.threshold < 1):
+            raise Refusal(
+                f"--trigger.threshold must be in [-1, 1) (the interaction score lies in [0, 1]; -1 triggers at "
+                f"every allowed step), got {self.threshold}."
+            )
+        if self.v0 is not None and not (math.isfinite(self.v0) and self.v0 > 0):
+            raise Refusal(f"--trigger.v0 must be a finite speed scale > 0, got {self.v0}.")
+        for flag in ("gripper_engaged_below", "gripper_engaged_above"):
+            value = getattr(self, flag)
+            if value is not None and not math.isfinite(value):
+                raise Refusal(f"--trigger.{flag} must be finite, got {value}.")
+        if self.min_step < 0:
+            raise Refusal(f"--trigger.min_step must be >= 0, got {self.min_step}.")
+
+    def check_fits(self, features: dict[str, dict]) -> None:
+        """The cues' indices lie inside the observation they read (`features`: the demos', as stored)."""
+        if not self.uses_cues:
+            return
+        if self.observation_key not in features:
+            raise Refusal(
+                f"--trigger.observation_key={self.observation_key} is not a feature of the demos: use one of "
+                f"{sorted(k for k in features if k.startswith('observation.'))}."
+            )
+        size = int(np.prod(features[self.observation_key]["shape"]))
+        for flag, indices in (("ee_indices", self.ee_indices), ("gripper_index", [self.gripper_index])):
+            outside = [i for i in indices if not 0 <= i < size]
+            if outside:
+                raise Refusal(
+                    f"--trigger.{flag}: {outside} lie outside {self.observation_key}, which holds {size} "
+                    f"values: use indices in [0, {size})."
+                )
 
     def resolved(self, env_type: str) -> "InteractionConfig":
         """This config with unset cue fields filled from the env type's preset."""
@@ -96,11 +129,11 @@ class InteractionConfig:
             filled.pop("gripper_engaged_above", None)
         cfg = replace(self, **filled)
         if cfg.uses_cues and cfg.v0 is None:
-            raise ValueError("--trigger.v0 (end-effector speed scale) is required with --trigger.ee_indices.")
+            raise Refusal("--trigger.v0 (end-effector speed scale) is required with --trigger.ee_indices.")
         if cfg.contact_cue is None:
             cfg = replace(cfg, contact_cue=False)
         if cfg.contact_cue and not cfg.contact_bodies:
-            raise ValueError(
+            raise Refusal(
                 "--trigger.contact_cue=true needs --trigger.contact_bodies (the end-effector's body names), "
                 f"which --env.type={env_type} has no preset for."
             )

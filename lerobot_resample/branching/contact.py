@@ -16,6 +16,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ..errors import Refusal
+
 
 def body_names(model: mujoco.MjModel) -> list[str]:
     return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or "" for b in range(model.nbody)]
@@ -28,7 +30,7 @@ class ContactCue:
         names = body_names(model)
         missing = [n for n in effector_bodies if n not in names]
         if missing:
-            raise ValueError(
+            raise Refusal(
                 f"--trigger.contact_bodies: {missing} are not bodies of this simulation; it has "
                 f"{[n for n in names if n]}."
             )
@@ -54,10 +56,10 @@ class ContactCue:
 
 
 def contact_cue(backend, env, effector_bodies: list[str], env_type: str) -> ContactCue:
-    """The cue for a branching backend's env, or a ValueError naming the flag to turn it off."""
+    """The cue for a branching backend's env, or a Refusal naming the flag to turn it off."""
     handles = getattr(backend, "mujoco_handles", None)
     if handles is None:
-        raise ValueError(
+        raise Refusal(
             f"--env.type={env_type} has no MuJoCo simulation for the contact cue: "
             "set --trigger.contact_cue=false."
         )

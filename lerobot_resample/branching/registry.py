@@ -7,6 +7,8 @@ from typing import Any, Protocol
 
 import gymnasium as gym
 
+from ..errors import Refusal
+
 
 class BranchingBackend(Protocol):
     """`snapshot` and `restore`; a MuJoCo backend also has `mujoco_handles(env) -> (MjModel, MjData)`,
@@ -17,7 +19,7 @@ class BranchingBackend(Protocol):
     def restore(self, env: gym.Env, state: Any) -> None: ...
 
 
-class NoBranchingBackendError(ValueError):
+class NoBranchingBackendError(Refusal):
     pass
 
 
@@ -29,7 +31,7 @@ def register_branching_backend(env_type: str):
 
     def decorator(factory: Callable[[], BranchingBackend]):
         if env_type in _BACKENDS:
-            raise ValueError(f"A branching backend for env type {env_type!r} is already registered.")
+            raise Refusal(f"A branching backend for env type {env_type!r} is already registered.")
         _BACKENDS[env_type] = factory
         return factory
 

@@ -31,7 +31,8 @@ from ..envs.compatibility import (
     check_demos_task,
     check_policy_fits_env,
 )
-from ..utils.inputs import check_checkpoint, check_dataset_files
+from ..errors import Refusal
+from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.paths import PathFlags
 from .distributed import RayConfig
 
@@ -139,7 +140,7 @@ class AugmentConfig(PathFlags):
         """Every check that needs no rollout and loads no model; returns the demos' metadata.
 
         Raises:
-            ValueError: naming the flag to change and how.
+            Refusal: naming the flag to change and how.
         """
         trigger = self._validate_flags()
         root = self.dataset.path
@@ -154,11 +155,12 @@ class AugmentConfig(PathFlags):
                 "--mix.root", self.mix_ref.path, {**inputs, "--output.root": self.output.path}
             )
         if not outputs.is_dataset(root):
-            raise ValueError(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
+            raise Refusal(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
         check_dataset_files(root, "--dataset.root")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
         check_dataset_matches_env(meta, self.env)
         check_demos_task(meta, self.env)
+        trigger.check_fits(meta.features)
         if trigger.calibrate and self.strategy != "naive":
             check_replayable(trigger, root, self.env)
         self._validate_policy()
@@ -194,59 +196,68 @@ class AugmentConfig(PathFlags):
         """The checks of the flags alone; returns the trigger settings resolved for the env type."""
         require_simulator(self.env)
         self.ray.validate()
-        if not self.dataset.repo_id:
-            raise ValueError("--dataset.repo_id is required (the demonstrations the recovery data extends).")
+        self.dataset.check("dataset", " (the demonstrations the recovery data extends)")
+        self.output.check("output")
+        if self.mix.ratio is not None:
+            self.mix_ref.check("mix")
         if self.strategy not in STRATEGIES:
-            raise ValueError(f"--strategy must be one of {STRATEGIES}, got {self.strategy!r}.")
+            raise Refusal(f"--strategy must be one of {STRATEGIES}, got {self.strategy!r}.")
         if self.num_candidates < 1:
-            raise ValueError(f"--num_candidates (K) must be >= 1, got {self.num_candidates}.")
+            raise Refusal(f"--num_candidates (K) must be >= 1, got {self.num_candidates}.")
         if not 1 <= self.exploratory_steps < self.horizon:
-            raise ValueError(
+            raise Refusal(
                 f"Need 1 <= --exploratory_steps (H_e) < --horizon (H), got H_e={self.exploratory_steps}, "
                 f"H={self.horizon}: the recovery segment would be empty."
             )
         if self.score not in SCORE_MODES:
-            raise ValueError(f"--score must be one of {SCORE_MODES}, got {self.score!r}.")
+            raise Refusal(f"--score must be one of {SCORE_MODES}, got {self.score!r}.")
         if self.selection not in SELECTIONS:
-            raise ValueError(f"--selection must be one of {SELECTIONS}, got {self.selection!r}.")
+            raise Refusal(f"--selection must be one of {SELECTIONS}, got {self.selection!r}.")
         if self.selection != "critic" and self.strategy != "resample":
-            raise ValueError(
+            raise Refusal(
                 f"--selection={self.selection} orders RESample's policy-sampled candidates; "
                 f"--strategy={self.strategy} has its own: use --strategy=resample, or drop --selection."
             )
         if self.random_mode not in RANDOM_MODES:
-            raise ValueError(f"--random_mode must be one of {RANDOM_MODES}, got {self.random_mode!r}.")
+            raise Refusal(f"--random_mode must be one of {RANDOM_MODES}, got {self.random_mode!r}.")
         if not 1 <= self.validity_checks <= self.num_candidates:
-            raise ValueError(
+            raise Refusal(
                 f"--validity_checks must be in [1, --num_candidates={self.num_candidates}], "
                 f"got {self.validity_checks}."
             )
         if self.n_episodes < 1:
-            raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}.")
+            raise Refusal(f"--n_episodes must be >= 1, got {self.n_episodes}.")
+        if self.seed < 0:
+            raise Refusal(f"--seed must be >= 0 (source rollout i resets with seed + i), got {self.seed}.")
+        check_device(self.device, "--device")
+        for flag in ("deterministic_noise_std", "random_noise_std"):
+            value = getattr(self, flag)
+            if not (math.isfinite(value) and value >= 0):
+                raise Refusal(f"--{flag} must be finite and >= 0, got {value}.")
         if self.max_frames is not None and self.target_ratio is not None:
-            raise ValueError("Give the budget as --max_frames or as --target_ratio, not both.")
+            raise Refusal("Give the budget as --max_frames or as --target_ratio, not both.")
         for flag, ratio in (("--target_ratio", self.target_ratio), ("--mix.ratio", self.mix.ratio)):
             if ratio is not None and not 0 <= ratio < 1:
-                raise ValueError(f"{flag} is a fraction of frames in [0, 1), got {ratio}.")
+                raise Refusal(f"{flag} is a fraction of frames in [0, 1), got {ratio}.")
         if self.max_frames is not None and self.max_frames < 1:
-            raise ValueError(f"--max_frames must be >= 1, got {self.max_frames}.")
+            raise Refusal(f"--max_frames must be >= 1, got {self.max_frames}.")
         if self.prefix_steps < 0:
-            raise ValueError(f"--prefix_steps must be >= 0, got {self.prefix_steps}.")
+            raise Refusal(f"--prefix_steps must be >= 0, got {self.prefix_steps}.")
         if self.min_episode_frames is not None and self.min_episode_frames < 1:
-            raise ValueError(f"--min_episode_frames must be >= 1, got {self.min_episode_frames}.")
+            raise Refusal(f"--min_episode_frames must be >= 1, got {self.min_episode_frames}.")
         if self.exploratory_frames not in EXPLORATORY_FRAMES:
-            raise ValueError(
+            raise Refusal(
                 f"--exploratory_frames must be one of {EXPLORATORY_FRAMES}, got {self.exploratory_frames!r}."
             )
         for flag, name in (("--relabel", self.relabel), ("--recovery_driver", self.recovery_driver)):
             check_labeller(name, self.env.type, flag)
         if self.recovery_driver != "policy" and self.strategy == "naive":
-            raise ValueError(
+            raise Refusal(
                 f"--recovery_driver={self.recovery_driver} drives a branch after its exploratory segment; "
                 "--strategy=naive has none: use --strategy=resample or random, or --relabel instead."
             )
         if self.exploratory_frames == "drop" and self.prefix_steps:
-            raise ValueError(
+            raise Refusal(
                 "--prefix_steps > 0 with --exploratory_frames=drop would join the main rollout to the "
                 "deviated state across the dropped frames: set --prefix_steps=0 or --exploratory_frames=keep."
             )
@@ -258,21 +269,21 @@ class AugmentConfig(PathFlags):
         check_policy_fits_env(policy_cfg, self.env, self.policy_path)
         trainable = min_trainable_frames(policy_cfg)
         if self.min_episode_frames is not None and self.min_episode_frames < trainable:
-            raise ValueError(
+            raise Refusal(
                 f"--min_episode_frames={self.min_episode_frames} keeps episodes in which the {policy_cfg.type} "
                 f"policy trains on no frame (lerobot-train never samples an episode's last "
                 f"drop_n_last_frames={trainable - 1}): use --min_episode_frames>={trainable}, or leave it unset."
             )
         chunk = getattr(policy_cfg, "n_action_steps", None)
         if self.strategy == "resample" and chunk is not None and self.exploratory_steps > chunk:
-            raise ValueError(
+            raise Refusal(
                 f"--exploratory_steps (H_e) = {self.exploratory_steps} exceeds the policy's chunk of "
                 f"{chunk} actions (n_action_steps): lower --exploratory_steps."
             )
 
     def _validate_critic(self) -> None:
         if not self.critic_path or not Path(self.critic_path, "config.json").is_file():
-            raise ValueError(
+            raise Refusal(
                 f"--critic.path={self.critic_path} is not a coverage critic checkpoint; --strategy=resample "
                 "needs one (train it with `lerobot-resample train-critic`)."
             )

@@ -9,8 +9,11 @@ run may change them.
 """
 
 import importlib.util
+import math
 import socket
 from dataclasses import dataclass
+
+from ..errors import Refusal
 
 RAY_PIP = 'pip install "lerobot_policy_resample[ray]"'
 
@@ -32,19 +35,17 @@ class RayConfig:
         """Refuse bad settings before any work: negative counts, Ray missing, an address no one
         answers at. Imports nothing when `num_workers` is 0."""
         if self.num_workers < 0:
-            raise ValueError(
-                f"--ray.num_workers must be >= 0 (0 runs in this process), got {self.num_workers}."
-            )
+            raise Refusal(f"--ray.num_workers must be >= 0 (0 runs in this process), got {self.num_workers}.")
         if self.torch_threads < 1:
-            raise ValueError(f"--ray.torch_threads must be >= 1, got {self.torch_threads}.")
-        if self.gpus_per_worker < 0:
-            raise ValueError(f"--ray.gpus_per_worker must be >= 0, got {self.gpus_per_worker}.")
+            raise Refusal(f"--ray.torch_threads must be >= 1, got {self.torch_threads}.")
+        if not (math.isfinite(self.gpus_per_worker) and self.gpus_per_worker >= 0):
+            raise Refusal(f"--ray.gpus_per_worker must be finite and >= 0, got {self.gpus_per_worker}.")
         if self.num_workers == 0:
             if self.address is not None:
-                raise ValueError("--ray.address needs --ray.num_workers >= 1 (workers to run there).")
+                raise Refusal("--ray.address needs --ray.num_workers >= 1 (workers to run there).")
             return
         if importlib.util.find_spec("ray") is None:
-            raise ValueError(
+            raise Refusal(
                 f"--ray.num_workers={self.num_workers} needs Ray, which is not installed: {RAY_PIP}"
             )
         if self.address not in (None, "auto"):
@@ -64,18 +65,18 @@ class RayConfig:
 
 
 def check_reachable(address: str, timeout_s: float = 3.0) -> None:
-    """Raise ValueError unless something accepts a TCP connection at `address` (`host:port`, or a
+    """Raise Refusal unless something accepts a TCP connection at `address` (`host:port`, or a
     Ray Client `ray://host:port`)."""
     host, _, port = address.removeprefix("ray://").rpartition(":")
     if not host or not port.isdigit():
-        raise ValueError(
+        raise Refusal(
             f"--ray.address={address} is not `<host>:<port>` (or `ray://<host>:<port>`, or `auto`)."
         )
     try:
         with socket.create_connection((host, int(port)), timeout=timeout_s):
             pass
     except OSError as err:
-        raise ValueError(
+        raise Refusal(
             f"--ray.address={address}: nothing answers there ({err.strerror or err}). Start the head node "
             "with `ray start --head`, pass its address, or leave --ray.address unset for a local Ray instance."
         ) from err

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import Refusal
 from ..utils.files import atomic_path, atomic_write
 
 CONFIG_FILE = "config.json"
@@ -32,7 +33,7 @@ class RolloutJournal:
             changed = sorted(
                 k for k in set(stored) | set(config_record) if stored.get(k) != config_record.get(k)
             )
-            raise ValueError(
+            raise Refusal(
                 f"{self.dir} holds an interrupted run with other settings ({', '.join(changed)}). "
                 "Rerun with the same flags to continue it, or pass --overwrite=true to start over."
             )

@@ -18,6 +18,7 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata, aggregate_d
 from lerobot.datasets.dataset_tools import add_features, delete_episodes
 from lerobot.utils.constants import DEFAULT_FEATURES
 
+from ..errors import Refusal
 from .provenance import PROVENANCE, PROVENANCE_FEATURE
 
 
@@ -36,7 +37,7 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
     if foreign:
         problems.append(f"--recovery's tasks {foreign} are not among the demos' {sorted(demos.tasks.index)}")
     if problems:
-        raise ValueError(
+        raise Refusal(
             "--demos and --recovery cannot be mixed: "
             + "; ".join(problems)
             + ". Recovery data must come from `augment` on these demonstrations."
@@ -68,7 +69,7 @@ def select_recovery_episodes(
     `sizes` and `demo_size` are in one unit: stored frames, or trainable frames (`trainable_frames`).
     """
     if order not in MIX_ORDERS:
-        raise ValueError(f"--order must be one of {MIX_ORDERS}, got {order!r}.")
+        raise Refusal(f"--order must be one of {MIX_ORDERS}, got {order!r}.")
     target = ratio / (1 - ratio) * demo_size
     indices = range(len(sizes))
     if order == "score":

@@ -20,16 +20,14 @@ from typing import Any
 import numpy as np
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
+from ..errors import Refusal
 from ..utils.files import atomic_write
+from ..utils.names import check_folder, check_repo_id
 
 # Sidecars under meta/: how `collect`, `augment` and `mix` made the dataset.
 COLLECT_SIDECAR = "resample_collect.json"
 AUGMENT_SIDECAR = "resample_augment.json"
 MIX_SIDECAR = "resample_mix.json"
-
-
-def resolve_root(repo_id: str, root: str | Path | None) -> Path:
-    return Path(root) if root is not None else HF_LEROBOT_HOME / repo_id
 
 
 @dataclass
@@ -43,7 +41,15 @@ class DatasetRef:
 
     @property
     def path(self) -> Path:
-        return resolve_root(self.repo_id, self.root)
+        return Path(self.root) if self.root is not None else HF_LEROBOT_HOME / self.repo_id
+
+    def check(self, name: str, why: str = "") -> None:
+        """`--<name>.repo_id` is given (`why`: what for) and a safe `<owner>/<name>`."""
+        if not self.repo_id:
+            raise Refusal(f"--{name}.repo_id is required{why}.")
+        check_repo_id(self.repo_id, f"--{name}.repo_id")
+        if self.root is not None:
+            check_folder(self.root, f"--{name}.root")
 
 
 def is_dataset(root: Path) -> bool:
@@ -68,19 +74,19 @@ def check_output_root(
     `resume=None`: the output cannot be resumed (the command has no `--resume`, or not for it).
     """
     if resume and overwrite:
-        raise ValueError("--resume and --overwrite exclude each other: pick one.")
+        raise Refusal("--resume and --overwrite exclude each other: pick one.")
     if len(root.name.encode()) > MAX_NAME_BYTES:
-        raise ValueError(
+        raise Refusal(
             f"{flag}: the folder name {root.name[:40]}... is {len(root.name.encode())} bytes; its staging "
             f"folder beside it needs it at most {MAX_NAME_BYTES} bytes (a name ends at 255). Shorten it."
         )
     if not root.exists() or (root.is_dir() and not any(root.iterdir())):
         return
     if not is_dataset(root):
-        raise ValueError(f"{flag}={root} exists and is not a LeRobotDataset: choose another folder.")
+        raise Refusal(f"{flag}={root} exists and is not a LeRobotDataset: choose another folder.")
     if not (resume or overwrite):
         add = "" if resume is None else "--resume=true to add to it or "
-        raise ValueError(
+        raise Refusal(
             f"{flag}={root} already holds a dataset. Pass {add}--overwrite=true to replace it, or "
             "choose another folder."
         )
@@ -103,7 +109,7 @@ def check_apart(output_flag: str, output: Path, inputs: dict[str, str | Path | N
         given = Path(path).resolve()
         if out == given or given in out.parents or out in given.parents:
             relation = "is" if out == given else ("is inside" if given in out.parents else "holds")
-            raise ValueError(
+            raise Refusal(
                 f"{output_flag}={output} {relation} the input {flag}={path}: writing it would destroy "
                 f"that input, whatever --overwrite says. Choose an output folder apart from the inputs."
             )
@@ -128,7 +134,7 @@ def check_free_space(root: Path, needed: int, flag: str, what: str) -> None:
     existing = next(p for p in [root, *root.parents] if p.exists())
     free = shutil.disk_usage(existing).free
     if free < needed:
-        raise ValueError(
+        raise Refusal(
             f"{flag}={root}: {free / 2**20:.1f} MiB free there, and this run needs about "
             f"{needed / 2**20:.1f} MiB ({what}): free some space or choose another folder."
         )
@@ -145,7 +151,7 @@ def removed_if_disk_fills(root: Path, flag: str, *scratch: Path) -> Iterator[Non
             raise
         for path in scratch:
             shutil.rmtree(path, ignore_errors=True)
-        raise ValueError(
+        raise Refusal(
             f"{flag}={root}: the disk filled up while writing it; its partial copy was removed. Free "
             "some space and run the command again."
         ) from None

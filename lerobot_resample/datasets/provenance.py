@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..errors import Refusal
+
 PROVENANCE = "resample.origin"
 PROVENANCE_FIELDS = ("strategy", "rollout_seed", "trigger_step", "source_episode")
 PROVENANCE_FEATURE = {"dtype": "int64", "shape": (len(PROVENANCE_FIELDS),), "names": list(PROVENANCE_FIELDS)}
@@ -48,12 +50,10 @@ def episode_origins(dataset) -> pd.DataFrame:
     """One row per episode of a LeRobotDataset: its index and the origin its frames carry.
 
     Raises:
-        ValueError: the dataset has no `resample.origin` column.
+        Refusal: the dataset has no `resample.origin` column.
     """
     if PROVENANCE not in dataset.meta.features:
-        raise ValueError(
-            f"{dataset.root} has no {PROVENANCE} column: it was not written by lerobot-resample."
-        )
+        raise Refusal(f"{dataset.root} has no {PROVENANCE} column: it was not written by lerobot-resample.")
     table = dataset.hf_dataset.data
     episodes = table.column("episode_index").to_numpy()
     values = np.stack(table.column(PROVENANCE).to_numpy(zero_copy_only=False)).astype(np.int64)

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from ..configs.distributed import RayConfig
+from ..errors import Refusal
 
 # Environment a worker on another node needs as the driver has it (forwarded when joining a cluster;
 # a local instance's workers inherit the driver's environment).
@@ -171,7 +172,7 @@ def connect(cfg: RayConfig) -> bool:
     """Join `--ray.address`, or start a local instance; returns whether this call started Ray.
 
     Raises:
-        ValueError: nothing to join at the address, or too few CPUs or GPUs for the workers asked for.
+        Refusal: nothing to join at the address, or too few CPUs or GPUs for the workers asked for.
     """
     import ray
 
@@ -189,7 +190,7 @@ def connect(cfg: RayConfig) -> bool:
         try:
             ray.init(address=cfg.address, runtime_env={"env_vars": env}, logging_level=logging.WARNING)
         except ConnectionError as err:
-            raise ValueError(
+            raise Refusal(
                 f"--ray.address={cfg.address}: no Ray cluster to join ({err}). Start one with "
                 "`ray start --head`, or leave --ray.address unset for a local Ray instance."
             ) from None
@@ -203,7 +204,7 @@ def connect(cfg: RayConfig) -> bool:
         if needed > there:
             if started:
                 ray.shutdown()
-            raise ValueError(
+            raise Refusal(
                 f"--ray.num_workers={cfg.num_workers} with {flag}={each:g} needs {needed:g} {resource}s; "
                 f"the Ray cluster has {there:g}: ask for fewer workers, or add nodes."
             )

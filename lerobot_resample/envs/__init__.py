@@ -5,6 +5,7 @@ import importlib.util
 import gymnasium as gym
 from lerobot.envs.configs import EnvConfig
 
+from ..errors import Refusal
 from .libero import (
     LIBERO_ASSETS_REPO,
     apply_offline_fixes,
@@ -33,14 +34,12 @@ def require_simulator(env_cfg: EnvConfig, flag: str = "--env.type") -> None:
             if extra
             else "pip install lerobot_policy_resample"
         )
-        raise ValueError(
-            f"{flag}={env_cfg.type} needs the `{module}` package, which is not installed: {how}."
-        )
+        raise Refusal(f"{flag}={env_cfg.type} needs the `{module}` package, which is not installed: {how}.")
     if env_cfg.type == "libero":
         if problem := libero_assets_problem(libero_assets_dir()):
-            raise ValueError(f"{flag}=libero: {problem}")
+            raise Refusal(f"{flag}=libero: {problem}")
         if problem := libero_task_problem(env_cfg.task, env_cfg.task_ids):
-            raise ValueError(problem)
+            raise Refusal(problem)
 
 
 def env_record(env_cfg: EnvConfig) -> dict:

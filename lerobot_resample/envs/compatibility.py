@@ -1,7 +1,7 @@
 """Does a dataset, a policy or a critic fit an env? Checked from their configs, before any work.
 
 Each check reads only metadata (the dataset's `info.json`, a checkpoint's `config.json`) and
-raises a `ValueError` that names the flag to change, so a mismatch is refused up front instead
+raises a `Refusal` (`errors.py`) that names the flag to change, so a mismatch is refused up front instead
 of failing inside a rollout.
 """
 
@@ -12,6 +12,7 @@ from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 from ..datasets.frames import dataset_features_for_env, policy_feature_keys
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from ..datasets.provenance import PROVENANCE
+from ..errors import Refusal
 
 
 def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
@@ -24,7 +25,7 @@ def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) 
         if a is None or b is None or a["dtype"] != b["dtype"] or tuple(a["shape"]) != tuple(b["shape"]):
             diff.append(f"{key}: env {_describe(a)} vs dataset {_describe(b)}")
     if diff:
-        raise ValueError(
+        raise Refusal(
             f"--dataset.root={meta.root} does not have the features --env.type={env_cfg.type} "
             f"--env.task={env_cfg.task} records, so recovery episodes could not be mixed with it: "
             + "; ".join(diff)
@@ -38,7 +39,7 @@ def check_demos_task(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
     record = read_sidecar(meta.root, COLLECT_SIDECAR)
     recorded = record["env"].get("task") if record else None
     if recorded is not None and recorded != env_cfg.task:
-        raise ValueError(
+        raise Refusal(
             f"--dataset.root={meta.root} was collected with --env.task={recorded}, not "
             f"--env.task={env_cfg.task}: pass the task it was collected in."
         )
@@ -53,7 +54,7 @@ def check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
     env_keys = policy_feature_keys(env_cfg)
     missing = sorted(k for k in policy_cfg.input_features if k not in env_keys)
     if missing:
-        raise ValueError(
+        raise Refusal(
             f"--policy.path={path} expects {missing}, which --env.type={env_cfg.type} does not give "
             f"(it gives {sorted(env_keys)}): use a policy trained on this env's observations."
         )
@@ -64,7 +65,7 @@ def check_critic_fits_env(critic_cfg, env_cfg: EnvConfig, path: str) -> None:
     env_action = env_cfg.features[ACTION].shape[0] if ACTION in env_cfg.features else None
     critic_action = critic_cfg.action_feature.shape[0]
     if env_action is not None and critic_action != env_action:
-        raise ValueError(
+        raise Refusal(
             f"--critic.path={path} scores {critic_action}-d actions, --env.type={env_cfg.type} "
             f"acts in {env_action}: train the critic on this env's demonstrations."
         )
@@ -73,6 +74,4 @@ def check_critic_fits_env(critic_cfg, env_cfg: EnvConfig, path: str) -> None:
         k for k in critic_cfg.input_features if k not in env_keys and k.startswith("observation.")
     )
     if missing:
-        raise ValueError(
-            f"--critic.path={path} reads {missing}, which --env.type={env_cfg.type} does not give."
-        )
+        raise Refusal(f"--critic.path={path} reads {missing}, which --env.type={env_cfg.type} does not give.")

@@ -7,6 +7,7 @@ from collections.abc import Callable
 import numpy as np
 from lerobot.envs.configs import EnvConfig
 
+from ..errors import Refusal
 from .metaworld_state import join_obs, scripted_expert
 
 ExpertFn = Callable[[dict[str, np.ndarray]], np.ndarray]
@@ -33,7 +34,7 @@ def has_scripted_expert(env_type: str) -> bool:
 def make_scripted_expert(env_cfg: EnvConfig) -> ExpertFn:
     """A function from one raw env observation to one expert action."""
     if env_cfg.type not in _EXPERT_FACTORIES:
-        raise ValueError(
+        raise Refusal(
             f"--env.type={env_cfg.type} has no scripted expert; "
             f"scripted demonstrations exist for: {', '.join(sorted(_EXPERT_FACTORIES))}."
         )

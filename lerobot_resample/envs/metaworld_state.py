@@ -22,6 +22,8 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
+from ..errors import Refusal
+
 METAWORLD_FPS = 80
 # LeRobot's `metaworld` env flips this camera's frames upside down and left-right; so do we, so
 # images from both env types look alike. Other cameras come as MuJoCo renders them.
@@ -57,7 +59,7 @@ def validate_metaworld_task(task: str | None, flag: str = "--env.task") -> str:
         return task
     close = difflib.get_close_matches(str(task), names, n=3)
     hint = f" Did you mean {', '.join(close)}?" if close else ""
-    raise ValueError(f"{flag}={task!r} is not a Meta-World v3 task.{hint} Known tasks: {', '.join(names)}.")
+    raise Refusal(f"{flag}={task!r} is not a Meta-World v3 task.{hint} Known tasks: {', '.join(names)}.")
 
 
 def scripted_expert(task: str):
@@ -132,7 +134,7 @@ class MetaworldStateEnv(gym.Env):
         known = camera_names(env.model)
         unknown = [c for c in [*self.cameras, *([video_camera] if video_camera else [])] if c not in known]
         if unknown:
-            raise ValueError(f"--env.cameras: {unknown} are not cameras of {self.task}; it has {known}.")
+            raise Refusal(f"--env.cameras: {unknown} are not cameras of {self.task}; it has {known}.")
         spaces_ = {
             "agent_pos": spaces.Box(-np.inf, np.inf, (ROBOT_STATE_DIM,), np.float64),
             "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float64),
@@ -247,16 +249,16 @@ class MetaworldStateEnvConfig(EnvConfig):
     def __post_init__(self):
         self.task = validate_metaworld_task(self.task)
         if self.episode_length <= 0:
-            raise ValueError(f"--env.episode_length must be positive, got {self.episode_length}.")
+            raise Refusal(f"--env.episode_length must be positive, got {self.episode_length}.")
         if self.image_size <= 0:
-            raise ValueError(f"--env.image_size must be positive, got {self.image_size}.")
+            raise Refusal(f"--env.image_size must be positive, got {self.image_size}.")
         unknown = [
             c
             for c in [*self.cameras, *([self.video_camera] if self.video_camera else [])]
             if c not in METAWORLD_CAMERAS
         ]
         if unknown:
-            raise ValueError(
+            raise Refusal(
                 f"--env.cameras / --env.video_camera: {unknown} are not Meta-World cameras; choose from "
                 f"{list(METAWORLD_CAMERAS)}."
             )

@@ -6,11 +6,16 @@ plus variants of a strategy (`<strategy>_<name>`: `resample_prev`, `naive_expert
 a ratio sweep (`resample@<share>`).
 """
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lerobot.envs.configs import EnvConfig
+
 from ..configs.distributed import RayConfig
+from ..errors import Refusal
+from ..utils.names import check_folder, check_name
 from .evaluation import EVAL_SEED
 
 STRATEGIES = ("naive", "random", "resample")
@@ -137,30 +142,39 @@ class ExperimentConfig:
         self.ray.validate()
         unknown = [c for c in self.conditions if c not in CONDITIONS]
         if unknown or "base" not in self.conditions:
-            raise ValueError(
+            raise Refusal(
                 f"--conditions must include 'base' and be among {list(CONDITIONS)}, got {self.conditions}."
             )
         bad = [n for n in self.variants if not re.fullmatch(r"[a-z0-9_]+", n)]
         if bad:
-            raise ValueError(
+            raise Refusal(
                 f"--variants names must be lower-case letters, digits and '_' (they name "
                 f"directories and repo ids), got {bad}."
             )
         for name in self.variants:
             if variant_strategy(name) not in self.strategies:
-                raise ValueError(
+                raise Refusal(
                     f"--variants.{name} varies {variant_strategy(name)}: add it to --conditions "
                     f"({self.strategies})."
                 )
         sources = [*self.strategies, *self.variant_conditions]
         unknown = [source for source in self.ratio_sweep_from if source not in sources]
         if self.ratio_sweep and unknown:
-            raise ValueError(
+            raise Refusal(
                 f"--ratio_sweep_from entries must be strategies in --conditions or variants' conditions "
                 f"{sources}, got {unknown}."
             )
         if not self.tasks or not self.seeds:
-            raise ValueError("--tasks and --seeds need at least one entry each.")
+            raise Refusal("--tasks and --seeds need at least one entry each.")
+        self._validate_names()
+        if min(self.seeds) < 0 or len(set(self.seeds)) != len(self.seeds):
+            raise Refusal(f"--seeds must be distinct and >= 0 (each names its own runs), got {self.seeds}.")
+        if not 0 <= self.critic_holdout_episodes < self.demos:
+            raise Refusal(
+                f"--critic_holdout_episodes must be in [0, --demos={self.demos}), got {self.critic_holdout_episodes}."
+            )
+        if not (math.isfinite(self.demo_noise_std) and self.demo_noise_std >= 0):
+            raise Refusal(f"--demo_noise_std must be finite and >= 0, got {self.demo_noise_std}.")
         if self.env_type == "metaworld_state":
             from ..envs.metaworld_state import validate_metaworld_task
 
@@ -168,7 +182,7 @@ class ExperimentConfig:
                 validate_metaworld_task(task, flag="--tasks")
         for flag, ratio in [("--ratio", self.ratio), *(("--ratio_sweep", r) for r in self.ratio_sweep)]:
             if not 0 < ratio <= self.augment_budget < 1:
-                raise ValueError(
+                raise Refusal(
                     f"{flag} values are recovery frame shares in (0, --augment_budget="
                     f"{self.augment_budget}] (and the budget below 1), got {ratio}."
                 )
@@ -180,26 +194,42 @@ class ExperimentConfig:
             "finetune_steps",
             "eval_episodes",
             "eval_batch_size",
+            "batch_size",
+            "episode_length",
         ):
             if getattr(self, flag) < 1:
-                raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
+                raise Refusal(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
         if self.demos_per_seed:
             last = max(self.seeds) * DEMO_SEED_STRIDE + DEMO_SEED_STRIDE
             if min(self.seeds) < 0 or last > AUGMENT_SEED:
-                raise ValueError(
+                raise Refusal(
                     f"--demos_per_seed=true collects seed s's demos from seeds {DEMO_SEED_STRIDE}*s on: --seeds "
                     f"must lie in [0, {AUGMENT_SEED // DEMO_SEED_STRIDE - 1}] (apart from the augment seeds), "
                     f"got {self.seeds}."
                 )
             if self.demos > DEMO_SEED_STRIDE // 2:
-                raise ValueError(
+                raise Refusal(
                     f"--demos={self.demos} with --demos_per_seed=true: at most {DEMO_SEED_STRIDE // 2} "
                     f"(each seed's demo seeds, failed attempts included, stay below the next seed's)."
                 )
         if self.eval_seed < 1_000_000:
-            raise ValueError(
+            raise Refusal(
                 f"--eval_seed={self.eval_seed} overlaps the demo (0, ...) or augment (100000 + ...) "
                 "seeds: use 1000000 or more."
+            )
+
+    def _validate_names(self) -> None:
+        """What becomes a path: the report's name, the run folders' task names, a known env type."""
+        check_name(self.name, "--name")
+        for task in self.tasks:
+            check_name(task, "--tasks")
+        for flag, folder in (("--output_dir", self.output_dir), ("--report_dir", self.report_dir)):
+            if folder is not None:
+                check_folder(folder, flag)
+        if self.env_type not in EnvConfig.get_known_choices():
+            raise Refusal(
+                f"--env_type={self.env_type!r} is not a LeRobot env type: use one of "
+                f"{sorted(EnvConfig.get_known_choices())}."
             )
 
     @property

@@ -21,7 +21,6 @@ import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
-from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
@@ -30,6 +29,7 @@ from ..configs.distributed import RayConfig
 from ..datasets.frames import recorded_observation
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
+from ..policies.loading import load_policy
 from ..utils.files import atomic_path, atomic_write
 from .stats import wilson_interval
 
@@ -100,9 +100,7 @@ class EvalBatches:
     def __init__(
         self, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig, n_episodes: int, seed: int, batch_size: int
     ):
-        policy = make_policy(policy_cfg, env_cfg=env_cfg)
-        policy.eval()
-        pre, post = make_pre_post_processors(policy_cfg, pretrained_path=str(policy_cfg.pretrained_path))
+        policy, pre, post = load_policy(policy_cfg, "--policy.path", env_cfg=env_cfg)
         self.envs = [make_single_env(env_cfg) for _ in range(batch_size)]
         task = getattr(self.envs[0].unwrapped, "task_description", None) or env_cfg.task or ""
         self.runner = PolicyRunner(

@@ -14,7 +14,6 @@ the recovery dataset from the journal in staging. The rollouts run in this proce
 """
 
 import logging
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import closing
@@ -41,7 +40,8 @@ from ..datasets.outputs import AUGMENT_SIDECAR
 from ..datasets.provenance import PROVENANCE
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
-from ..policies.coverage_critic.sample_cache import load_base_policy
+from ..errors import NothingKept, Refusal
+from ..policies.loading import load_base_policy
 from ..utils.locks import OutputLock
 from ..utils.timing import Timers
 from .common import refuse_or_exit, validate_or_exit
@@ -63,14 +63,14 @@ def load_context(
         The loaded context.
 
     Raises:
-        ValueError: the env cannot provide what the settings need (no `is_success` signal while
+        Refusal: the env cannot provide what the settings need (no `is_success` signal while
             validity requires success, or an env task the dataset does not hold).
     """
     meta = meta or LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.path)
     env = make_single_env(cfg.env)
     _, info = env.reset(seed=cfg.seed)
     if cfg.require_success and "is_success" not in info:
-        raise ValueError(
+        raise Refusal(
             f"--env.type={cfg.env.type} reports no `is_success` in its info, and validity requires task "
             "success: pass --require_success=false (keep branches that stay valid to the time limit)."
         )
@@ -117,7 +117,7 @@ def _task_string(env, meta: LeRobotDatasetMetadata) -> str:
             "The env's task %r is not among the dataset's tasks; recovery episodes use %r.", task, tasks[0]
         )
         return tasks[0]
-    raise ValueError(f"The env's task {task!r} is not one of the dataset's tasks {tasks}: check --env.task.")
+    raise Refusal(f"The env's task {task!r} is not one of the dataset's tasks {tasks}: check --env.task.")
 
 
 @dataclass
@@ -183,7 +183,7 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
 
     Raises:
         RuntimeError: no episode was kept (nothing is written).
-        ValueError: `--resume` on an output written with other settings, another run is writing
+        Refusal: `--resume` on an output written with other settings, another run is writing
             the output, or the disk filled up (the staging folder is removed, the journal kept).
     """
     if ctx is None:
@@ -205,7 +205,7 @@ def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSumm
     records = _run_rollouts(cfg, ctx, journal, budget)
     summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
     if summary.kept == 0:
-        raise RuntimeError(
+        raise NothingKept(
             f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
             "trigger cues (--trigger.*), or relax validity (--require_success=false). Nothing was written."
         )
@@ -219,7 +219,7 @@ def _completed_run(cfg: AugmentConfig, root: Path) -> AugmentSummary:
     """The summary of a finished output written with the same settings (`--resume=true`)."""
     previous = outputs.read_sidecar(root, AUGMENT_SIDECAR)
     if previous is None or previous["config"] != cfg.record():
-        raise ValueError(
+        raise Refusal(
             f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
         )
     logging.info("%s is complete for these settings: nothing to do.", root)
@@ -391,11 +391,7 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
 def augment_main(cfg: AugmentConfig) -> AugmentSummary:
     meta = validate_or_exit(cfg)
     ctx = refuse_or_exit(load_context, cfg, meta)
-    try:
-        summary = refuse_or_exit(augment, cfg, ctx)  # another writer, or a resume with other settings
-    except RuntimeError as err:  # nothing kept
-        logging.error(str(err))
-        sys.exit(1)
+    summary = refuse_or_exit(augment, cfg, ctx)  # another writer, a resume with other settings, nothing kept
     print(f"augment: {summary.kept} recovery episodes, {summary.frames} frames -> {summary.root}")
     print(summary.table())
     if cfg.mix.ratio is not None:

@@ -19,6 +19,7 @@ from ..branching import get_branching_backend
 from ..datasets.frames import flatten_observation
 from ..envs import MetaworldStateEnvConfig, make_single_env, require_simulator
 from ..envs.experts import has_scripted_expert, make_scripted_expert
+from ..errors import Refusal
 from .common import validate_or_exit
 
 CONTAMINATION_STEPS = 20
@@ -47,9 +48,9 @@ class CheckEnvConfig:
             ("--max_branch_step", self.max_branch_step, 0),
         ):
             if value < low:
-                raise ValueError(f"{flag} must be >= {low}, got {value}.")
+                raise Refusal(f"{flag} must be >= {low}, got {value}.")
         if self.noise_std < 0:
-            raise ValueError(f"--noise_std must be >= 0, got {self.noise_std}.")
+            raise Refusal(f"--noise_std must be >= 0, got {self.noise_std}.")
         require_simulator(self.env)
         get_branching_backend(self.env.type)
 

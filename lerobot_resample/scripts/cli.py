@@ -10,6 +10,8 @@ import logging
 import sys
 from pathlib import Path
 
+from ..errors import Refusal
+
 # command -> (module, wrapped entry point, one-line help)
 COMMANDS = {
     "collect": (
@@ -93,7 +95,7 @@ def main() -> None:
         getattr(importlib.import_module(module_name), entry)()
     except ParsingError as err:
         # A config's own __post_init__ check (e.g. --env.task) reaches us wrapped by draccus.
-        cause = _root_value_error(err)
+        cause = _root_refusal(err)
         if cause is None:
             raise
         message = str(cause)
@@ -123,10 +125,10 @@ def _config_file_problem(args: list[str]) -> str | None:
     return None
 
 
-def _root_value_error(err: BaseException) -> ValueError | None:
+def _root_refusal(err: BaseException) -> Refusal | None:
     while err.__cause__ is not None:
         err = err.__cause__
-    return err if isinstance(err, ValueError) else None
+    return err if isinstance(err, Refusal) else None
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ and is kept only if it succeeded. Seeds of kept and rejected attempts are record
 """
 
 import logging
+import math
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
@@ -20,15 +21,16 @@ from tqdm import tqdm
 
 from ..datasets import outputs
 from ..datasets.frames import dataset_features_for_env, make_frame
-from ..datasets.outputs import COLLECT_SIDECAR
+from ..datasets.outputs import COLLECT_SIDECAR, DatasetRef
 from ..envs import MetaworldStateEnvConfig, env_record, make_single_env
 from ..envs.experts import make_scripted_expert
+from ..errors import NothingKept, Refusal
 from ..utils.locks import OutputLock
 from .common import refuse_or_exit, validate_or_exit
 
 
 @dataclass
-class CollectDatasetConfig:
+class CollectDatasetConfig(DatasetRef):
     # The dataset's repo id (<user>/<name>).
     repo_id: str = "local/metaworld_demos"
     # Defaults to $HF_LEROBOT_HOME/<repo_id>.
@@ -56,15 +58,18 @@ class CollectConfig:
 
     @property
     def root(self) -> Path:
-        return outputs.resolve_root(self.dataset.repo_id, self.dataset.root)
+        return self.dataset.path
 
     def validate(self) -> None:
+        self.dataset.check("dataset")
         if self.dataset.num_episodes <= 0:
-            raise ValueError(f"--dataset.num_episodes must be positive, got {self.dataset.num_episodes}.")
-        if self.noise_std < 0:
-            raise ValueError(f"--noise_std must be >= 0, got {self.noise_std}.")
+            raise Refusal(f"--dataset.num_episodes must be positive, got {self.dataset.num_episodes}.")
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise Refusal(f"--noise_std must be finite and >= 0, got {self.noise_std}.")
+        if self.seed < 0:
+            raise Refusal(f"--seed must be >= 0 (episode attempt i resets with seed + i), got {self.seed}.")
         if self.max_attempts is not None and self.max_attempts < self.dataset.num_episodes:
-            raise ValueError(
+            raise Refusal(
                 f"--max_attempts={self.max_attempts} is below --dataset.num_episodes="
                 f"{self.dataset.num_episodes}."
             )
@@ -84,12 +89,12 @@ class CollectConfig:
         if self.resume and outputs.is_dataset(self.root):
             previous = outputs.read_sidecar(self.root, COLLECT_SIDECAR)
             if previous is None:
-                raise ValueError(
+                raise Refusal(
                     f"--resume: {self.root} was not written by `collect` (no meta/{COLLECT_SIDECAR})."
                 )
             for name, now in (("env", env_record(self.env)), ("noise_std", self.noise_std)):
                 if previous[name] != now:
-                    raise ValueError(
+                    raise Refusal(
                         f"--resume: the dataset was collected with {name}={previous[name]}, this run "
                         f"asks for {now}. Use the same flags, or --overwrite=true."
                     )
@@ -139,7 +144,7 @@ def collect(cfg: CollectConfig) -> CollectSummary:
         episodes asked for, nothing runs and the summary describes that dataset.
 
     Raises:
-        ValueError: bad settings (naming the flag), another run is writing the output, or the
+        Refusal: bad settings (naming the flag), another run is writing the output, or the
             disk filled up (the staging folder is removed).
         RuntimeError: no attempt succeeded; nothing is written.
     """
@@ -179,7 +184,7 @@ def _collect_into(cfg: CollectConfig, stage: Path, resuming: bool, start: float)
         )
     if kept == 0:
         shutil.rmtree(stage)
-        raise RuntimeError(f"No successful episode in {attempted} attempts; nothing was written.")
+        raise NothingKept(f"No successful episode in {attempted} attempts; nothing was written.")
     outputs.write_sidecar(stage, COLLECT_SIDECAR, record)
     outputs.commit_staged(stage, root)
     return _summary(root, record, time.perf_counter() - start)

@@ -19,12 +19,15 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 
 from ..configs.distributed import RayConfig
+from ..datasets import outputs
 from ..distributed.pool import WorkerFailed
 from ..envs import MetaworldStateEnvConfig
 from ..envs.compatibility import check_policy_fits_env
+from ..errors import Refusal
 from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
 from ..utils.inputs import check_checkpoint
 from ..utils.locks import OutputLock
+from ..utils.names import check_folder
 from ..utils.paths import PathFlags
 from .common import refuse_or_exit, take_deprecated, validate_or_exit
 
@@ -83,13 +86,18 @@ class EvalConfig(PathFlags):
     def validate(self) -> PreTrainedConfig:
         self.ray.validate()
         if self.eval.n_episodes < 1:
-            raise ValueError(f"--eval.n_episodes must be >= 1, got {self.eval.n_episodes}.")
+            raise Refusal(f"--eval.n_episodes must be >= 1, got {self.eval.n_episodes}.")
         if self.eval.batch_size < 1:
-            raise ValueError(f"--eval.batch_size must be >= 1, got {self.eval.batch_size}.")
+            raise Refusal(f"--eval.batch_size must be >= 1, got {self.eval.batch_size}.")
+        if self.seed < 0:
+            raise Refusal(f"--seed must be >= 0 (episode i resets with seed + i), got {self.seed}.")
+        check_folder(self.output_dir, "--output_dir")
         if Path(self.output_dir).exists() and not Path(self.output_dir).is_dir():
-            raise ValueError(f"--output_dir={self.output_dir} is a file: choose a folder.")
+            raise Refusal(f"--output_dir={self.output_dir} is a file: choose a folder.")
+        if self.policy_path:
+            outputs.check_apart("--output_dir", Path(self.output_dir), {"--policy.path": self.policy_path})
         if Path(self.output_dir, INFO).exists() and not self.overwrite:
-            raise ValueError(
+            raise Refusal(
                 f"--output_dir={self.output_dir} already holds an evaluation: pass --overwrite=true "
                 "or choose another folder."
             )
@@ -105,7 +113,7 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
     """Runs the episodes, writes `eval_info.json` and `rollouts.npz`, returns the info dict.
 
     Raises:
-        ValueError: bad settings (naming the flag), or another run is writing `--output_dir`.
+        Refusal: bad settings (naming the flag), or another run is writing `--output_dir`.
     """
     policy_cfg = policy_cfg or cfg.validate()
     with OutputLock(cfg.output_dir, "--output_dir"):

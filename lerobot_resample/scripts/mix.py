@@ -39,8 +39,10 @@ from ..datasets.mixing import (
 )
 from ..datasets.outputs import AUGMENT_SIDECAR, COLLECT_SIDECAR, MIX_SIDECAR, DatasetRef
 from ..datasets.provenance import PROVENANCE, demo_origins, recovery_origin
+from ..errors import Refusal
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.locks import OutputLock
+from ..utils.names import check_repo_id
 from ..utils.paths import PathFlags
 from .common import refuse_or_exit, take_deprecated, validate_or_exit
 
@@ -113,13 +115,13 @@ class MixConfig(PathFlags):
 
     def validate(self) -> None:
         if not 0 <= self.ratio < 1:
-            raise ValueError(f"--ratio is a fraction of frames in [0, 1), got {self.ratio}.")
+            raise Refusal(f"--ratio is a fraction of frames in [0, 1), got {self.ratio}.")
         if self.order not in MIX_ORDERS:
-            raise ValueError(f"--order must be one of {MIX_ORDERS}, got {self.order!r}.")
+            raise Refusal(f"--order must be one of {MIX_ORDERS}, got {self.order!r}.")
         if self.count not in FRAME_COUNTS:
-            raise ValueError(f"--count must be one of {FRAME_COUNTS}, got {self.count!r}.")
+            raise Refusal(f"--count must be one of {FRAME_COUNTS}, got {self.count!r}.")
         if self.count == "trainable" and not self.policy_path:
-            raise ValueError(
+            raise Refusal(
                 "--count=trainable reads the fine-tuned policy's training window: give --policy.path "
                 "(the checkpoint lerobot-train will fine-tune on the mix), or use --count=frames."
             )
@@ -128,14 +130,18 @@ class MixConfig(PathFlags):
         if self.output.push_to_hub and (
             self.hub_repo_id.count("/") != 1 or self.hub_repo_id.startswith(LOCAL_NAMESPACE)
         ):
-            raise ValueError(
+            raise Refusal(
                 f"--output.push_to_hub=true uploads the mix as --output.repo_id, which must be the Hub "
                 f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.hub_repo_id!r}."
             )
+        self.output.check("output")
+        if self.hub_repo_id != self.output.repo_id:
+            check_repo_id(self.hub_repo_id, "--repo_id")
         metas = {}
         for flag, ref in (("--demos", self.demos), ("--recovery", self.recovery)):
-            if not ref.repo_id or not outputs.is_dataset(ref.path):
-                raise ValueError(
+            ref.check(flag.removeprefix("--"))
+            if not outputs.is_dataset(ref.path):
+                raise Refusal(
                     f"{flag}.root={ref.path} holds no LeRobotDataset (set {flag}.repo_id and {flag}.root)."
                 )
             check_dataset_files(ref.path, f"{flag}.root")
@@ -219,7 +225,7 @@ def mix(cfg: MixConfig) -> MixSummary:
         The frame counts and the recovery share reached (also in `meta/resample_mix.json`).
 
     Raises:
-        ValueError: bad settings (naming the flag), another run is writing the output, or the
+        Refusal: bad settings (naming the flag), another run is writing the output, or the
             disk filled up (the partial mix is removed).
     """
     cfg.validate()

@@ -10,6 +10,8 @@ The last `--holdout_episodes` episodes are left out of training and used for the
 
 import json
 import logging
+import math
+import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,16 +26,14 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
+from ..errors import NothingKept, Refusal
 from ..policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
 from ..policies.coverage_critic.report import critic_report, plot_coverage_separation
-from ..policies.coverage_critic.sample_cache import (
-    SampleSpec,
-    build_or_load_cache,
-    check_base_policy,
-    load_policy_samples,
-)
-from ..utils.inputs import check_checkpoint, check_dataset_files
+from ..policies.coverage_critic.sample_cache import SampleSpec, build_or_load_cache, load_policy_samples
+from ..policies.loading import check_base_policy
+from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.locks import OutputLock
+from ..utils.names import check_folder
 from ..utils.paths import LAST_CHECKPOINT, PathFlags
 from .common import refuse_or_exit, validate_or_exit
 
@@ -76,26 +76,55 @@ class TrainCriticConfig(PathFlags):
         return self.dataset.path
 
     def validate(self) -> LeRobotDatasetMetadata:
-        if not self.dataset.repo_id:
-            raise ValueError("--dataset.repo_id is required.")
-        if not outputs.is_dataset(self.root):
-            raise ValueError(f"--dataset.root={self.root} holds no LeRobotDataset (no meta/info.json).")
-        check_dataset_files(self.root, "--dataset.root")
+        self._validate_numbers()
+        self.dataset.check("dataset", " (the demonstrations the critic learns)")
+        check_folder(self.output_dir, "--output_dir")
+        check_folder(self.cache_dir, "--cache_dir")
         if not self.base_policy_path:
-            raise ValueError(
+            raise Refusal(
                 "--policy.path=<base policy checkpoint> is required: the critic is trained against its samples."
             )
+        inputs = {"--dataset.root": self.root, "--policy.path": self.base_policy_path}
+        outputs.check_apart("--output_dir", Path(self.output_dir), inputs)
+        cache = Path(self.cache_dir).resolve()
+        for flag, path in inputs.items():
+            if cache == Path(path).resolve() or Path(path).resolve() in cache.parents:
+                raise Refusal(
+                    f"--cache_dir={self.cache_dir} lies inside the input {flag}={path}: the sample cache "
+                    "would be written into it. Choose a cache folder apart from the inputs."
+                )
+        if not outputs.is_dataset(self.root):
+            raise Refusal(f"--dataset.root={self.root} holds no LeRobotDataset (no meta/info.json).")
+        check_dataset_files(self.root, "--dataset.root")
         check_checkpoint(self.base_policy_path, "--policy.path")
         if Path(self.output_dir).exists():
-            raise ValueError(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
-        outputs.check_apart("--output_dir", Path(self.output_dir), {"--dataset.root": self.root})
+            raise Refusal(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
         if not 0 <= self.holdout_episodes < meta.total_episodes:
-            raise ValueError(
+            raise Refusal(
                 f"--holdout_episodes must be in [0, {meta.total_episodes}) for this dataset, got {self.holdout_episodes}."
             )
         check_base_policy(Path(self.base_policy_path), meta, self.device)
         return meta
+
+    def _validate_numbers(self) -> None:
+        """Counts, seeds and noise levels in range, before anything is read or trained."""
+        for flag in ("steps", "batch_size", "log_freq", "sample_batch_size"):
+            if getattr(self, flag) < 1:
+                raise Refusal(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
+        if self.seed < 0:
+            raise Refusal(f"--seed must be >= 0, got {self.seed}.")
+        if self.holdout_episodes < 0:
+            raise Refusal(f"--holdout_episodes must be >= 0, got {self.holdout_episodes}.")
+        check_device(self.device, "--device")
+        if not (math.isfinite(self.report_noise_std) and self.report_noise_std > 0):
+            raise Refusal(
+                f"--report_noise_std must be a finite std > 0 (the report's noisy actions), got {self.report_noise_std}."
+            )
+        if not (math.isfinite(self.deterministic_noise_std) and self.deterministic_noise_std >= 0):
+            raise Refusal(
+                f"--deterministic_noise_std must be finite and >= 0, got {self.deterministic_noise_std}."
+            )
 
 
 def state_input_features(meta: LeRobotDatasetMetadata) -> dict:
@@ -159,12 +188,12 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
         as `critic_report.json` and `coverage_separation.png` in `--output_dir`.
 
     Raises:
-        ValueError: bad settings (naming the flag), or another run is writing `--output_dir`.
+        Refusal: bad settings (naming the flag), or another run is writing `--output_dir`.
     """
     meta = meta or cfg.validate()
     with OutputLock(cfg.output_dir, "--output_dir"):
         if Path(cfg.output_dir).exists():  # again under the lock: another run may have made it since
-            raise ValueError(f"--output_dir={cfg.output_dir} exists: choose another folder or remove it.")
+            raise Refusal(f"--output_dir={cfg.output_dir} exists: choose another folder or remove it.")
         return _train_critic(cfg, meta)
 
 
@@ -200,6 +229,12 @@ def _train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata):
         cfg.report_noise_std,
         cfg.seed,
     )
+    if not report.finite:
+        shutil.rmtree(cfg.output_dir)
+        raise NothingKept(
+            f"train-critic: the trained critic scores the held-out demos as NaN (c_demo {report.c_demo}), so "
+            f"--output_dir={cfg.output_dir} was removed; lower --critic.optimizer_lr or check the dataset."
+        )
     (Path(cfg.output_dir) / "critic_report.json").write_text(json.dumps(report.to_dict(), indent=2))
     plot_coverage_separation(scores, Path(cfg.output_dir) / "coverage_separation.png", cfg.report_noise_std)
     return checkpoint, report

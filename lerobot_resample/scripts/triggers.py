@@ -28,6 +28,7 @@ from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..envs import MetaworldStateEnvConfig, make_single_env, require_simulator
 from ..envs.compatibility import check_dataset_matches_env
+from ..errors import Refusal
 from .common import refuse_or_exit, validate_or_exit
 
 
@@ -43,14 +44,15 @@ class TriggersConfig:
     def validate(self) -> InteractionConfig:
         """Checks from metadata only; returns the trigger settings resolved for the env type."""
         require_simulator(self.env)
-        if not self.dataset.repo_id:
-            raise ValueError("--dataset.repo_id is required (the episodes to replay).")
+        self.dataset.check("dataset", " (the episodes to replay)")
         root = self.dataset.path
         if not outputs.is_dataset(root):
-            raise ValueError(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
-        check_dataset_matches_env(LeRobotDatasetMetadata(self.dataset.repo_id, root=root), self.env)
+            raise Refusal(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
+        meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
+        check_dataset_matches_env(meta, self.env)
         self.trigger.validate()
         trigger = self.trigger.resolved(self.env.type)
+        trigger.check_fits(meta.features)
         check_replayable(trigger, root, self.env)
         if trigger.contact_cue:
             get_branching_backend(self.env.type)

@@ -18,6 +18,8 @@ import fcntl
 import os
 from pathlib import Path
 
+from ..errors import Refusal
+
 
 def lock_path(root: Path) -> Path:
     return root.parent / f".{root.name}.lock"
@@ -28,7 +30,7 @@ class OutputLock:
     a `with` block).
 
     Raises:
-        ValueError: another live process holds it (naming its pid), or the folder beside the
+        Refusal: another live process holds it (naming its pid), or the folder beside the
             output cannot be written (naming `flag`); nothing has been changed then.
     """
 
@@ -43,7 +45,7 @@ class OutputLock:
             except BlockingIOError:
                 holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "not yet recorded"
                 os.close(fd)
-                raise ValueError(
+                raise Refusal(
                     f"{flag}={self.root} is being written by another run (pid {holder}): wait for it to "
                     "finish, or choose another folder."
                 ) from None
@@ -59,7 +61,7 @@ class OutputLock:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             return os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as err:
-            raise ValueError(
+            raise Refusal(
                 f"{flag}={self.root}: cannot write in {self.path.parent} ({err.strerror}): choose a "
                 "folder this user can write to."
             ) from None

@@ -1,9 +1,12 @@
 """Configuration of the conservative coverage function C(s, a) (RESample, paper eq. 3)."""
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
+
+from ...errors import Refusal
 
 TERMINAL_VALUES = ("absorbing", "zero")
 BOOTSTRAPS = ("policy", "dataset")
@@ -74,26 +77,33 @@ class CoverageCriticConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.alpha < 0:
-            raise ValueError(f"--policy.alpha must be >= 0, got {self.alpha}.")
+        if not (math.isfinite(self.alpha) and self.alpha >= 0):
+            raise Refusal(f"--policy.alpha must be finite and >= 0, got {self.alpha}.")
         if not 0 <= self.gamma < 1:
-            raise ValueError(f"--policy.gamma must be in [0, 1), got {self.gamma}.")
+            raise Refusal(f"--policy.gamma must be in [0, 1), got {self.gamma}.")
         if not 0 < self.tau <= 1:
-            raise ValueError(f"--policy.tau must be in (0, 1], got {self.tau}.")
+            raise Refusal(f"--policy.tau must be in (0, 1], got {self.tau}.")
         if self.n_policy_samples < 1:
-            raise ValueError(f"--policy.n_policy_samples (M) must be >= 1, got {self.n_policy_samples}.")
+            raise Refusal(f"--policy.n_policy_samples (M) must be >= 1, got {self.n_policy_samples}.")
         if self.uniform_samples < 0:
-            raise ValueError(f"--policy.uniform_samples must be >= 0, got {self.uniform_samples}.")
+            raise Refusal(f"--policy.uniform_samples must be >= 0, got {self.uniform_samples}.")
         if self.chunk_length < 1:
-            raise ValueError(f"--policy.chunk_length must be >= 1, got {self.chunk_length}.")
+            raise Refusal(f"--policy.chunk_length must be >= 1, got {self.chunk_length}.")
         if self.terminal_value not in TERMINAL_VALUES:
-            raise ValueError(
+            raise Refusal(
                 f"--policy.terminal_value must be one of {TERMINAL_VALUES}, got {self.terminal_value!r}."
             )
         if self.bootstrap not in BOOTSTRAPS:
-            raise ValueError(f"--policy.bootstrap must be one of {BOOTSTRAPS}, got {self.bootstrap!r}.")
+            raise Refusal(f"--policy.bootstrap must be one of {BOOTSTRAPS}, got {self.bootstrap!r}.")
         if not self.hidden_dims or min(self.hidden_dims) < 1:
-            raise ValueError(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
+            raise Refusal(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
+        for name, lowest, value in (
+            ("optimizer_lr", "> 0", self.optimizer_lr),
+            ("optimizer_weight_decay", ">= 0", self.optimizer_weight_decay),
+            ("optimizer_grad_clip_norm", "> 0", self.optimizer_grad_clip_norm),
+        ):
+            if not (math.isfinite(value) and (value > 0 if lowest == "> 0" else value >= 0)):
+                raise Refusal(f"--policy.{name} must be finite and {lowest}, got {value}.")
 
     @property
     def max_value(self) -> float:
@@ -111,14 +121,14 @@ class CoverageCriticConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         if self.image_features:
-            raise ValueError(
+            raise Refusal(
                 "coverage_critic scores state observations; image inputs are not supported yet: "
                 f"drop {sorted(self.image_features)} (e.g. with --policy.input_features)."
             )
         if not (self.robot_state_feature or self.env_state_feature):
-            raise ValueError("coverage_critic needs observation.state or observation.environment_state.")
+            raise Refusal("coverage_critic needs observation.state or observation.environment_state.")
         if self.action_feature is None:
-            raise ValueError("coverage_critic needs an `action` output feature.")
+            raise Refusal("coverage_critic needs an `action` output feature.")
 
     # Transitions are assembled from the cache's in-memory demo columns by frame `index`
     # (see `CoverageCriticPolicy.forward`), so the dataset is read without delta timestamps.

@@ -8,6 +8,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
+from ...errors import Refusal
 from .configuration_coverage_critic import CoverageCriticConfig
 
 STD_EPS = 1e-6
@@ -107,7 +108,7 @@ class CoverageCriticPolicy(PreTrainedPolicy):
 
         cfg = self.config
         if cfg.sample_cache is None:
-            raise ValueError(
+            raise Refusal(
                 "Training coverage_critic needs cached base-policy samples: build them with "
                 "`lerobot-resample train-critic` (which passes them on), or pass "
                 "--policy.sample_cache=PATH to a cache it built."
@@ -115,14 +116,14 @@ class CoverageCriticPolicy(PreTrainedPolicy):
         samples, columns = load_cache(cfg.sample_cache)
         expected = (cfg.n_policy_samples, cfg.chunk_length, self.action_dim)
         if tuple(samples.shape[1:]) != expected:
-            raise ValueError(
+            raise Refusal(
                 f"--policy.sample_cache holds samples of shape (frames, M, L, A) = {tuple(samples.shape)}, "
                 f"the critic expects (frames, {', '.join(map(str, expected))}): rebuild the cache "
                 "or set --policy.n_policy_samples / --policy.chunk_length to match."
             )
         missing = [k for k in (*self.observation_keys, ACTION, "episode_index") if k not in columns]
         if missing:
-            raise ValueError(
+            raise Refusal(
                 f"--policy.sample_cache={cfg.sample_cache} lacks the demo columns {missing}: rebuild it "
                 "with `lerobot-resample train-critic`."
             )

@@ -8,6 +8,7 @@ paper's "coverage separation" figure.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -64,6 +65,12 @@ class CriticReport:
     @property
     def ordered(self) -> bool:
         return self.c_demo > self.c_policy > self.c_random
+
+    @property
+    def finite(self) -> bool:
+        """Every mean and rate is a number (a diverged critic scores NaN)."""
+        values = [self.c_demo, self.c_policy, self.c_noisy, self.c_random, self.auroc_demo_vs_noisy]
+        return all(math.isfinite(v) for v in values + [self.paired_win_demo_vs_noisy])
 
     def summary(self) -> str:
         return "\n".join(

@@ -20,10 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.factory import resolve_delta_timestamps
-from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
@@ -31,7 +29,9 @@ from tqdm import tqdm
 
 from ...algorithm.noise import DeterministicNoise
 from ...datasets.frames import read_frame_columns
+from ...errors import Refusal
 from ...utils.files import atomic_path
+from ..loading import load_base_policy
 
 SAMPLES_KEY = "policy_samples"
 # Demo columns are stored as f"{DEMO_PREFIX}{column}".
@@ -97,42 +97,10 @@ def demo_columns(dataset: LeRobotDataset) -> dict[str, torch.Tensor]:
     ]
     columns = read_frame_columns(dataset, keys)
     if not (columns["index"] == np.arange(len(columns["index"]))).all():
-        raise ValueError(
+        raise Refusal(
             f"{dataset.root}: frame indices are not 0..N-1; the sample cache needs a whole dataset."
         )
     return {k: torch.from_numpy(np.ascontiguousarray(columns[k])) for k in ["episode_index", *keys]}
-
-
-def check_base_policy(
-    policy_path: Path, ds_meta: LeRobotDatasetMetadata, device: str = "cpu"
-) -> PreTrainedConfig:
-    """The policy checkpoint's config, checked against the dataset (no weights loaded)."""
-    cfg = PreTrainedConfig.from_pretrained(policy_path)
-    cfg.pretrained_path = policy_path  # else processors load without stats (lerobot issue #4647)
-    cfg.device = device
-    missing = sorted(set(cfg.input_features) - set(ds_meta.features))
-    if missing:
-        raise ValueError(
-            f"--policy.path={policy_path} expects input features {missing} that the dataset lacks "
-            f"(it has {sorted(k for k in ds_meta.features if k.startswith('observation.'))})."
-        )
-    policy_dim = cfg.action_feature.shape[0]
-    dataset_dim = ds_meta.features[ACTION]["shape"][0]
-    if policy_dim != dataset_dim:
-        raise ValueError(
-            f"--policy.path={policy_path} acts in {policy_dim} dimensions, the dataset's `action` has "
-            f"{dataset_dim}: use a policy trained on this kind of data."
-        )
-    return cfg
-
-
-def load_base_policy(policy_path: Path, ds_meta: LeRobotDatasetMetadata, device: str):
-    """A pretrained LeRobot policy with its own processors, checked against the dataset."""
-    cfg = check_base_policy(policy_path, ds_meta, device)
-    policy = make_policy(cfg, ds_meta=ds_meta)
-    policy.eval()
-    pre, post = make_pre_post_processors(cfg, pretrained_path=str(policy_path))
-    return cfg, policy, pre, post
 
 
 def draw_policy_samples(
@@ -178,7 +146,7 @@ def draw_policy_samples(
         with torch.inference_mode():
             chunk = post(policy.predict_action_chunk(pre(observation))).cpu().float()
         if chunk.shape[1] < spec.chunk_length:
-            raise ValueError(
+            raise Refusal(
                 f"--policy.path={policy_path} predicts chunks of {chunk.shape[1]} steps, fewer than "
                 f"--policy.chunk_length={spec.chunk_length}."
             )

@@ -1,0 +1,37 @@
+"""Names that become paths: repo ids, experiment, task and variant names, checked before use.
+
+A repo id without `--<name>.root` is a folder under `$HF_LEROBOT_HOME`, an experiment's name is a
+file under its report folder, a task's name is a run folder that a stage's clean-up may remove. A
+`..`, a separator or an absolute path in any of them would put that folder somewhere else, so each
+is refused, naming its flag, before anything is written.
+"""
+
+import re
+
+from ..errors import Refusal
+
+# One path component: starts with a letter or digit, then letters, digits, '_', '-', '.'.
+_PART = r"[A-Za-z0-9][A-Za-z0-9_.-]*"
+_NAME = re.compile(_PART)
+_REPO_ID = re.compile(f"{_PART}/{_PART}")
+_ALLOWED = "letters, digits, '_', '-' and '.', starting with a letter or digit, no '..'"
+
+
+def check_repo_id(repo_id: str, flag: str) -> None:
+    """A Hub-style `<owner>/<name>` that stays one folder deep under `$HF_LEROBOT_HOME`."""
+    if not _REPO_ID.fullmatch(repo_id) or ".." in repo_id:
+        raise Refusal(f"{flag}={repo_id!r} is not a repo id: write <owner>/<name>, each part of {_ALLOWED}.")
+
+
+def check_name(name: str, flag: str) -> None:
+    """A name that becomes one file or folder name (an experiment, a task, a variant)."""
+    if not _NAME.fullmatch(name) or ".." in name:
+        raise Refusal(f"{flag}: {name!r} names a folder: use {_ALLOWED}.")
+
+
+def check_folder(folder: str, flag: str) -> None:
+    """A folder flag that names a folder: an empty one would write into the working directory."""
+    if not folder.strip():
+        raise Refusal(
+            f"{flag} is empty: name a folder (an empty one would write into the working directory)."
+        )
