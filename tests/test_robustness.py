@@ -323,6 +323,7 @@ def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_
             "eval",
             f"--policy.path={policy}",
             f"--output_dir={tmp_path / 'eval'}",
+            "--env.type=metaworld_state",
             "--env.task=pick-place-v3",
             "--eval.n_episodes=1",
         )
@@ -564,3 +565,16 @@ def test_out_of_range_numbers_are_refused_naming_the_flag(demo_dataset, tmp_path
     with pytest.raises(Refusal, match=re.escape(message)):
         cfg.validate()
     assert not out.exists()
+
+
+def test_a_flag_draccus_cannot_place_is_one_line_exit_2_naming_the_fix(tmp_path):
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        "--env.task=pick-place-v3",
+        f"--policy.path={tmp_path}",
+        f"--output_dir={tmp_path / 'e'}",
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "needs --<name>.type first, e.g. --env.type=metaworld_state" in result.stderr
+    assert not (tmp_path / "e").exists()

@@ -94,11 +94,12 @@ def main() -> None:
     try:
         getattr(importlib.import_module(module_name), entry)()
     except ParsingError as err:
-        # A config's own __post_init__ check (e.g. --env.task) reaches us wrapped by draccus.
+        # A config's own __post_init__ check (e.g. --env.task) reaches us wrapped by draccus; draccus's
+        # own refusal of a flag has no cause. Anything else raised while parsing keeps its traceback.
         cause = _root_refusal(err)
-        if cause is None:
+        if cause is None and err.__cause__ is not None:
             raise
-        message = str(cause)
+        message = str(cause) if cause is not None else _parse_problem(err)
         if command in NESTED_FLAG_PREFIXES:
             message = message.replace(*NESTED_FLAG_PREFIXES[command])
         logging.error(message)
@@ -123,6 +124,17 @@ def _config_file_problem(args: list[str]) -> str | None:
     if not isinstance(content, dict):
         return f"--config_path={path} holds no settings (a YAML or JSON mapping of flag names to values)."
     return None
+
+
+def _parse_problem(err: BaseException) -> str:
+    """draccus's refusal of the flags, in one line, with the fix for its most common case."""
+    message = f"{err}"
+    if "Expected a dict with a 'type' key" in message:
+        message += (
+            " (a --<name>.<field> flag of a config with types needs --<name>.type first, e.g. "
+            "--env.type=metaworld_state)"
+        )
+    return message
 
 
 def _root_refusal(err: BaseException) -> Refusal | None:
