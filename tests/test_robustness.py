@@ -200,6 +200,16 @@ def damaged_copies(demos: Path, tmp_path: Path) -> dict[str, tuple[Path, str]]:
             "data/chunk-000/file-000.parquet is not a readable parquet file",
         ),
         ("nan", nan_action, "action holds non-finite values in 1 frames, the first in episode 2 frame 5"),
+        (
+            "totals",
+            lambda d: edit_info(d, total_frames=7),
+            "meta/info.json says total_frames=7, the files under data/",
+        ),
+        (
+            "no_stats",
+            lambda d: (d / "meta" / "stats.json").write_text("{}"),
+            "meta/stats.json has no mean/std/min/max",
+        ),
     ]:
         copy = tmp_path / f"damaged_{name}"
         shutil.copytree(demos, copy)
@@ -220,6 +230,11 @@ def nan_action(dataset: Path, episode: int = 2, frame: int = 5) -> None:
     actions[row][0] = float("nan")
     column = pa.array(actions, type=table.schema.field("action").type)
     pq.write_table(table.set_column(table.schema.get_field_index("action"), "action", column), file)
+
+
+def edit_info(dataset: Path, **fields) -> None:
+    info = json.loads((dataset / "meta" / "info.json").read_text())
+    (dataset / "meta" / "info.json").write_text(json.dumps({**info, **fields}))
 
 
 def truncate(file: Path) -> None:
@@ -578,3 +593,18 @@ def test_a_flag_draccus_cannot_place_is_one_line_exit_2_naming_the_fix(tmp_path)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert "needs --<name>.type first, e.g. --env.type=metaworld_state" in result.stderr
     assert not (tmp_path / "e").exists()
+
+
+def test_a_symlinked_output_is_refused_before_any_work_and_the_link_kept(demo_dataset, tmp_path):
+    from lerobot_resample.scripts.mix import MixConfig, MixOutput
+
+    cfg, _ = demo_dataset
+    target = tmp_path / "target"
+    target.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    demos = DatasetRef(cfg.dataset.repo_id, str(cfg.root))
+    mix = MixConfig(demos=demos, recovery=demos, output=MixOutput("local/mix", str(link)))
+    with pytest.raises(Refusal, match=re.escape(f"--output.root={link} is a symbolic link (to {target})")):
+        mix.validate()
+    assert link.is_symlink() and not any(target.iterdir())

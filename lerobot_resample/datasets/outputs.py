@@ -80,6 +80,11 @@ def check_output_root(
             f"{flag}: the folder name {root.name[:40]}... is {len(root.name.encode())} bytes; its staging "
             f"folder beside it needs it at most {MAX_NAME_BYTES} bytes (a name ends at 255). Shorten it."
         )
+    if root.is_symlink():
+        raise Refusal(
+            f"{flag}={root} is a symbolic link (to {root.resolve()}): a finished output replaces the folder "
+            "at its path, which would replace the link. Give the folder it points to."
+        )
     if not root.exists() or (root.is_dir() and not any(root.iterdir())):
         return
     if not is_dataset(root):

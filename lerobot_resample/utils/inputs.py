@@ -105,14 +105,22 @@ def check_dataset_files(root: Path, flag: str) -> None:
             f"{flag}={root} has no meta/stats.json (policies and mixes need the feature statistics): "
             "recompute them with lerobot-edit-dataset's recompute_stats operation."
         )
-    _read_json(root / "meta" / "stats.json", flag, root, fix)
+    check_stats(_read_json(root / "meta" / "stats.json", flag, root, fix), info["features"], flag, root)
+    rows = {}
     for file in sorted((root / "data").rglob("*.parquet")) + sorted((root / "meta").rglob("*.parquet")):
         try:
-            pq.read_metadata(file)
+            rows[file] = pq.read_metadata(file).num_rows
         except Exception as err:  # pyarrow raises several types for a damaged footer
             raise Refusal(
                 f"{flag}={root}: {file.relative_to(root)} is not a readable parquet file ({err}); {fix}."
             ) from None
+    for total, folder in (("total_frames", "data"), ("total_episodes", "meta/episodes")):
+        counted = sum(n for file, n in rows.items() if file.is_relative_to(root / folder))
+        if info.get(total) != counted:
+            raise Refusal(
+                f"{flag}={root}: meta/info.json says {total}={info.get(total)}, the files under {folder}/ "
+                f"hold {counted}; {fix}."
+            )
     check_finite_frames(root, info["features"], flag)
 
 
@@ -145,6 +153,21 @@ def _flat_rows(column: pa.Array) -> np.ndarray:
     ):
         column = column.flatten()
     return column.to_numpy(zero_copy_only=False).astype(np.float64).reshape(rows, -1)
+
+
+def check_stats(stats, features: dict[str, dict], flag: str, root: Path) -> None:
+    """Statistics (mean, std, min, max) for every numeric feature: policies normalise with them."""
+    numeric = [k for k, f in features.items() if f.get("dtype") in ("float16", "float32", "float64")]
+    lacking = [
+        k
+        for k in numeric
+        if not isinstance(stats, dict) or not {"mean", "std", "min", "max"} <= set(stats.get(k) or {})
+    ]
+    if lacking:
+        raise Refusal(
+            f"{flag}={root}: meta/stats.json has no mean/std/min/max for {lacking}: recompute them with "
+            "lerobot-edit-dataset's recompute_stats operation."
+        )
 
 
 def _read_json(file: Path, flag: str, given: str | Path, fix: str):

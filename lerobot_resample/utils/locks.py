@@ -36,7 +36,8 @@ class OutputLock:
 
     def __init__(self, root: str | Path, flag: str):
         self.root = Path(root)
-        self.path = lock_path(self.root)
+        # Keyed on the resolved path: `out`, `./out` and `/abs/out` are one output.
+        self.path = lock_path(self.root.resolve())
         self._fd: int | None = None
         while self._fd is None:
             fd = self._open(flag)
