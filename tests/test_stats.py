@@ -1,4 +1,7 @@
-"""Pure statistics of the experiment: Wilson intervals, MMD, equal budgets, claims."""
+"""Pure statistics of the experiment: Wilson intervals, MMD, equal budgets, claims, pooled comparisons."""
+
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -137,3 +140,24 @@ def test_nearest_distances_match_brute_force_and_skip_the_own_group():
     np.testing.assert_allclose(
         nearest_distances(x, x, exclude=(groups, groups), block=7), self_d.min(1), atol=1e-9
     )
+
+
+def test_pooled_comparisons_keep_each_pair_inside_its_own_file_and_drop_unshared_conditions():
+    from lerobot_resample.experiment.pool import comparisons, outcomes, pool
+
+    results = Path(__file__).parents[1] / "docs" / "results"
+    headline = json.loads((results / "protocol_push10k.json").read_text())
+    alone = pool([outcomes(headline, "protocol_push10k")])
+    row = next(r for r in comparisons(alone, "resample") if r["vs"] == "refine")
+    assert (row["wins"], row["losses"], row["pairs"]) == (15, 5, 400)  # the README's headline
+    # The same runs under another name: the same (training seed, evaluation seed) pairs must not meet
+    # their twins, so every count doubles and nothing pairs across files.
+    twice = pool([outcomes(headline, "a"), outcomes(headline, "b")])
+    row2 = next(r for r in comparisons(twice, "resample") if r["vs"] == "refine")
+    assert (row2["wins"], row2["losses"], row2["pairs"]) == (30, 10, 800)
+    assert row2["p"] < row["p"]
+    # A condition one file lacks is left out of the pool.
+    reduced = json.loads(json.dumps(headline))
+    for run in reduced["runs"]:
+        del run["conditions"]["naive"]
+    assert "naive" not in pool([outcomes(headline, "a"), outcomes(reduced, "b")])

@@ -1,0 +1,79 @@
+"""Paired comparisons pooled over several experiments' results JSONs.
+
+One experiment pairs episodes by (training seed, evaluation seed). A pre-registered confirmation and
+the run it confirms use different training and evaluation seeds, so their episodes never pair across
+files; they can still be pooled, each pair staying inside its own file, task and training seed, over
+the conditions that every file holds. The test is the reports' exact McNemar test.
+
+    python -m lerobot_resample.experiment.pool docs/results/protocol_push10k.json \
+        docs/results/confirm_push10k.json --first=resample
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from .stats import mcnemar_exact, paired_outcomes, wilson_interval
+
+
+def outcomes(results: dict, name: str) -> dict[str, dict[tuple, bool]]:
+    """condition -> {(results name, task, training seed, evaluation seed): success} of one results JSON."""
+    by_condition: dict[str, dict[tuple, bool]] = {}
+    for run in results["runs"]:
+        for condition, entry in run["conditions"].items():
+            pairs = by_condition.setdefault(condition, {})
+            for episode in entry.get("episodes") or []:
+                pairs[(name, run["task"], run["seed"], episode["seed"])] = bool(episode["success"])
+    return by_condition
+
+
+def pool(files: list[dict[str, dict[tuple, bool]]]) -> dict[str, dict[tuple, bool]]:
+    """The conditions every file holds, their pairs joined (keys never collide: each names its file)."""
+    shared = set.intersection(*(set(f) for f in files))
+    return {c: {k: v for f in files for k, v in f[c].items()} for c in sorted(shared)}
+
+
+def comparisons(pooled: dict[str, dict[tuple, bool]], first: str) -> list[dict]:
+    """`first` against every other pooled condition: wins, losses, shared pairs and the p-value."""
+    rows = []
+    for other in pooled:
+        if other == first:
+            continue
+        wins, losses, n = paired_outcomes(pooled[first], pooled[other])
+        rows.append(
+            {"vs": other, "wins": wins, "losses": losses, "pairs": n, "p": mcnemar_exact(wins, losses)}
+        )
+    return rows
+
+
+def summary(pooled: dict[str, dict[tuple, bool]], first: str) -> str:
+    lines = []
+    for condition, pairs in pooled.items():
+        successes = sum(pairs.values())
+        low, high = wilson_interval(successes, len(pairs))
+        lines.append(
+            f"{condition}: {100 * successes / len(pairs):.2f} % [{100 * low:.1f}, {100 * high:.1f}] "
+            f"of {len(pairs)} episodes"
+        )
+    for row in comparisons(pooled, first):
+        lines.append(
+            f"{first} vs {row['vs']}: {row['wins']} / {row['losses']} of {row['pairs']} pairs, "
+            f"McNemar exact p = {row['p']:.3g}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("results", nargs="+", type=Path, help="results JSONs written by `experiment`")
+    parser.add_argument("--first", default="resample", help="the condition compared with every other")
+    args = parser.parse_args(argv)
+    files = [outcomes(json.loads(path.read_text()), path.stem) for path in args.results]
+    pooled = pool(files)
+    if args.first not in pooled:
+        parser.error(f"--first={args.first} is not a condition of every file (shared: {sorted(pooled)})")
+    print(summary(pooled, args.first))
+
+
+if __name__ == "__main__":
+    main()
