@@ -397,6 +397,20 @@ def test_a_run_that_cannot_fit_is_refused_before_any_work(small_disk):
     assert not any(small_disk.iterdir())
 
 
+def test_a_full_disk_is_refused_at_the_lock_and_leaves_no_lock_behind(small_disk):
+    filler = small_disk / "filler"
+    with filler.open("wb", buffering=0) as f, pytest.raises(OSError):
+        while True:
+            f.write(b"\0" * 2**16)
+    out = small_disk / "eval"
+    with pytest.raises(Refusal, match=re.escape(f"--output_dir={out}: cannot record this run's lock in")):
+        OutputLock(out, "--output_dir")
+    assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]
+    filler.unlink()
+    with OutputLock(out, "--output_dir"):  # with room again, the same lock is taken
+        assert lock_path(out).is_file()
+
+
 def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeeds(small_disk):
     root = small_disk / "demos"
     cfg = CollectConfig(
@@ -409,7 +423,7 @@ def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeed
         while not staging_root(root).exists():
             time.sleep(0.005)
         try:
-            with filler.open("wb") as f:
+            with filler.open("wb", buffering=0) as f:
                 while True:
                     f.write(bytes(1 << 16))
         except OSError:

@@ -54,8 +54,15 @@ class OutputLock:
                 self._fd = fd
             else:  # its holder removed it between our open and our lock: take the new one
                 os.close(fd)
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError as err:  # a full disk (ENOSPC) or quota: leave no lock behind
+            self.release()
+            raise Refusal(
+                f"{flag}={self.root}: cannot record this run's lock in {self.path.parent} ({err.strerror}): "
+                "free some space or choose another folder."
+            ) from None
 
     def _open(self, flag: str) -> int:
         try:
