@@ -28,7 +28,7 @@ from lerobot_resample.configs.augment import AugmentConfig, MixOptions
 from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import Refusal
-from lerobot_resample.experiment.config import ExperimentConfig
+from lerobot_resample.experiment.config import ExperimentConfig, Variant
 from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig
 from lerobot_resample.scripts.evaluate import EvalConfig
 from lerobot_resample.scripts.mix import MixConfig, MixOutput
@@ -104,9 +104,7 @@ ANY_VALUE_IS_FINE = {
     "critic_args": "train-critic flags, checked by that command in its stage",
     "augment_args": "augment flags, checked by that command in its stage",
     "finetune_args": "lerobot-train flags, checked by lerobot-train in its stage",
-    "variants": "checked by name (test_experiment: variant names)",
     "critic.sample_cache": "set by train-critic itself",
-    "critic.hidden_dims": "a tuple, not a flag draccus parses from one value",
     "critic.normalization_mapping": "LeRobot's NormalizationMode names, which draccus parses",
 }
 # LeRobot's own fields of the critic's and the env's configs: LeRobot parses and checks them.
@@ -137,6 +135,8 @@ BAD_LISTS = {
     "ratio_sweep_from": [["bogus"]],
     "env.cameras": [["bogus"]],
     "trigger.ee_indices": [[99], [-1, 0, 1]],
+    "critic.hidden_dims": [(), (256, 0)],
+    "variants": [{"../x": Variant()}, {"Upper": Variant()}],
 }
 
 
@@ -262,4 +262,5 @@ def test_every_flag_refuses_its_bad_values_naming_the_flag_and_writing_nothing(c
                 unrefused.append(f"--{flag}={value!r}: accepted")
             assert not out.exists() or not any(out.iterdir()), f"--{flag}={value!r} wrote into {out}"
     assert tree_digest(demos_root) == before
+    print(f"{command}: {cases} bad values refused")
     assert not unrefused, f"{command}: {len(unrefused)} of {cases} cases\n" + "\n".join(unrefused)
