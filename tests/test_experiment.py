@@ -429,3 +429,20 @@ def test_the_preregistered_confirmation_differs_from_the_headline_only_where_it_
     assert differs == {"name", "output_dir", "seeds", "demos_per_seed", "variants", "fair_mixes", "eval_seed"}
     assert confirm.seeds == [2, 3] and confirm.eval_seed == 2_000_000
     assert confirm.variants["nocritic"].augment_args == ["--selection=random"]
+
+
+def test_every_repo_id_the_plan_writes_is_one_the_commands_accept(tmp_path):
+    from lerobot_resample.experiment.config import condition_names
+    from lerobot_resample.utils.names import check_repo_id
+
+    cfg = ExperimentConfig(
+        output_dir=str(tmp_path),
+        ratio_sweep=[0.1, 0.3],
+        ratio_sweep_from=["naive", "resample"],
+        variants={"prev": Variant(), "naive_expert": Variant()},
+    )
+    cfg.validate()
+    names = condition_names(cfg)
+    assert "naive@0.3" in names and "resample_prev" in names  # the sweep's '@' and a variant
+    for what in ["demos", *(f"{kind}_{c}" for c in names for kind in ("recovery", "mix"))]:
+        check_repo_id(Plan.repo("pick-place-v3", what), "--repo_id")

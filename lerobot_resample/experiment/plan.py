@@ -27,7 +27,8 @@ class Plan:
 
     @staticmethod
     def repo(task: str, what: str) -> str:
-        return f"local/{task.replace('-', '_')}_{what}"
+        """A repo id of LeRobot's and the Hub's characters (a sweep's `mix_resample@0.3` -> `..._at_0.3`)."""
+        return f"local/{task.replace('-', '_')}_{what.replace('@', '_at_')}"
 
     def demos(self, task: str, seed: int) -> Path:
         """The demos of training seed `seed`: its own with `demos_per_seed`, else the task's."""
