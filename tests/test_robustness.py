@@ -29,7 +29,7 @@ from lerobot_resample.scripts.evaluate import EvalConfig
 from lerobot_resample.scripts.train_critic import TrainCriticConfig
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
-from .conftest import VENV_BIN, collect_demos, run_cli
+from .conftest import VENV_BIN, collect_demos, edited_checkpoint, run_cli
 from .test_augment import augment_args
 
 COLLECT = ["lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=reach-v3"]
@@ -327,10 +327,19 @@ def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_
     swapped = tmp_path / "swapped"  # whole files, but another model's weights beside the config
     shutil.copytree(tiny_diffusion, swapped)
     shutil.copy(critic / "model.safetensors", swapped / "model.safetensors")
+    reshaped = edited_checkpoint(
+        tiny_diffusion,
+        tmp_path / "reshaped",
+        lambda c: c["input_features"]["observation.state"].update(shape=[8]),
+    )
     for policy, message in [
         (weights, "model.safetensors is "),
         (config, "config.json is not valid JSON"),
         (swapped, "model.safetensors is not the weights of the diffusion model its config.json describes"),
+        (
+            reshaped,
+            "feature shapes are not those --env.type=metaworld_state gives (observation.state: policy [8]",
+        ),
         (critic, "is a coverage critic, not a policy (`augment` takes a critic as --critic.path"),
     ]:
         result = run_cli(

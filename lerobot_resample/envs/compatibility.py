@@ -50,7 +50,8 @@ def _describe(feature) -> str:
 
 
 def check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
-    """The env gives every input the policy reads (as the env's own processor leaves them)."""
+    """The env gives every input the policy reads (as the env's own processor leaves them), in the
+    shapes the policy's config says, and acts in the policy's action size."""
     env_keys = policy_feature_keys(env_cfg)
     missing = sorted(k for k in policy_cfg.input_features if k not in env_keys)
     if missing:
@@ -58,6 +59,31 @@ def check_policy_fits_env(policy_cfg, env_cfg: EnvConfig, path: str) -> None:
             f"--policy.path={path} expects {missing}, which --env.type={env_cfg.type} does not give "
             f"(it gives {sorted(env_keys)}): use a policy trained on this env's observations."
         )
+    wrong = shape_mismatches(policy_cfg, dataset_features_for_env(env_cfg))
+    if wrong:
+        raise Refusal(
+            f"--policy.path={path}: its config.json's feature shapes are not those --env.type={env_cfg.type} "
+            f"gives ({'; '.join(wrong)}): use the policy trained on this env, with its own config."
+        )
+
+
+def shape_mismatches(policy_cfg, features: dict[str, dict]) -> list[str]:
+    """The policy's inputs and action whose shape differs from the recorded `features` (LeRobot keys, as
+    a dataset's `info.json` holds them; an image is compared up to the order of its axes, since the
+    policy sees it channels-first)."""
+    wanted = {
+        **policy_cfg.input_features,
+        **{k: v for k, v in policy_cfg.output_features.items() if k == ACTION},
+    }
+    wrong = []
+    for key, feature in wanted.items():
+        if key not in features:
+            continue
+        have, want = tuple(features[key]["shape"]), tuple(feature.shape)
+        image = features[key]["dtype"] in ("image", "video")
+        if (sorted(have) != sorted(want)) if image else (have != want):
+            wrong.append(f"{key}: policy {list(want)}, data {list(have)}")
+    return wrong
 
 
 def check_critic_fits_env(critic_cfg, env_cfg: EnvConfig, path: str) -> None:

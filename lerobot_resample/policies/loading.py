@@ -17,6 +17,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from safetensors import safe_open
 
+from ..envs.compatibility import shape_mismatches
 from ..errors import Refusal
 
 WEIGHTS = "model.safetensors"
@@ -41,6 +42,12 @@ def check_base_policy(
         raise Refusal(
             f"--policy.path={policy_path} acts in {policy_dim} dimensions, the dataset's `action` has "
             f"{dataset_dim}: use a policy trained on this kind of data."
+        )
+    wrong = shape_mismatches(cfg, ds_meta.features)
+    if wrong:
+        raise Refusal(
+            f"--policy.path={policy_path}: its config.json's feature shapes are not the dataset's "
+            f"({'; '.join(wrong)}): use a policy trained on this kind of data, with its own config."
         )
     return cfg
 
