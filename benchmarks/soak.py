@@ -1,17 +1,24 @@
 """Soak: many writers at once, random `kill -9`s, and afterwards every output absent or whole.
 
-    .venv/bin/python benchmarks/soak.py [--rounds 3] [--writers 8] [--workdir /tmp/soak]
-        [--task reach-v3] [--policy_path CKPT]  # a policy of --task adds `augment --strategy=naive` writers
+    .venv/bin/python benchmarks/soak.py [--rounds 3] [--writers 4] [--workdir /tmp/soak]
+        [--task reach-v3] [--kinds collect,augment,mix,eval] [--policy_path CKPT]
 
-Each round starts `--writers` `collect` runs at once (half on one shared output, half on outputs
-of their own; with `--policy_path`, as many `augment` runs the same way), kills a random half of
-them with SIGKILL at random moments, and waits for the rest. Then every output must be absent or
-load with LeRobot and hold data files byte-identical to one uninterrupted run of the same command;
-the absent ones are run again and must then be identical too. Prints one summary line per round
-and the totals: runs, killed, refused (another writer held the output), outputs checked, identical.
+Every output-writing command is soaked: `collect`, `augment --strategy=naive`, `mix` and `eval`.
+Each round starts `--writers` runs of every kind at once (half on one shared output per kind, half
+on outputs of their own), kills a random share of all of them with SIGKILL at random moments, and
+waits for the rest. Then every output must be absent or whole: a dataset loads with LeRobot and
+holds data files byte-identical to one uninterrupted run of the same command; an evaluation holds
+the same episodes (seeds, outcomes, steps) and the same rollout arrays. The absent ones are run
+again and must then be identical too. Prints one summary line per round and the totals: runs,
+killed, refused (another writer held the output, or had finished it), failed, outputs checked,
+identical, absent, broken.
+
+The policy that `augment` and `eval` run is `--policy_path`, or else one `lerobot-train` trains
+for two steps on the reference demos (its behaviour does not matter, only that runs are repeatable).
 """
 
 import argparse
+import json
 import os
 import random
 import shutil
@@ -19,48 +26,106 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from lerobot.datasets import LeRobotDataset
 
-BIN = Path(sys.executable).parent / "lerobot-resample"
+BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}
 DATA_FILES = ("data", "meta/episodes", "meta/info.json", "meta/tasks.parquet")
+# The one-line refusals a concurrent writer may meet: the output is locked, or already finished.
+REFUSALS = ("is being written by another run", "already holds an evaluation", "exists")
+KINDS = ("collect", "augment", "mix", "eval")
+DEMOS_REPO, RECOVERY_REPO = "local/soak", "local/soak_recovery"
 
 
 def collect_cmd(root: Path, task: str) -> list[str]:
     return [
-        str(BIN),
+        str(BIN / "lerobot-resample"),
         "collect",
         "--env.type=metaworld_state",
         f"--env.task={task}",
-        "--dataset.repo_id=local/soak",
+        f"--dataset.repo_id={DEMOS_REPO}",
         f"--dataset.root={root}",
         "--dataset.num_episodes=3",
     ]
 
 
-def augment_cmd(root: Path, task: str, demos: Path, policy: str) -> list[str]:
+def augment_cmd(root: Path, task: str, demos: Path, policy: Path) -> list[str]:
     return [
-        str(BIN),
+        str(BIN / "lerobot-resample"),
         "augment",
         "--env.type=metaworld_state",
         f"--env.task={task}",
         "--env.episode_length=60",
-        "--dataset.repo_id=local/soak",
+        f"--dataset.repo_id={DEMOS_REPO}",
         f"--dataset.root={demos}",
         f"--policy.path={policy}",
         "--strategy=naive",
         "--n_episodes=3",
         "--require_success=false",
-        "--output.repo_id=local/soak_recovery",
+        f"--output.repo_id={RECOVERY_REPO}",
         f"--output.root={root}",
     ]
 
 
-def data_bytes(root: Path) -> dict[str, bytes]:
-    """The files that hold the dataset's content (stats.json is left out: LeRobot writes its keys in
-    an order that varies from run to run)."""
+def mix_cmd(root: Path, demos: Path, recovery: Path) -> list[str]:
+    return [
+        str(BIN / "lerobot-resample"),
+        "mix",
+        f"--demos.repo_id={DEMOS_REPO}",
+        f"--demos.root={demos}",
+        f"--recovery.repo_id={RECOVERY_REPO}",
+        f"--recovery.root={recovery}",
+        "--output.repo_id=local/soak_mix",
+        f"--output.root={root}",
+        "--ratio=0.3",
+    ]
+
+
+def eval_cmd(root: Path, task: str, policy: Path) -> list[str]:
+    return [
+        str(BIN / "lerobot-resample"),
+        "eval",
+        f"--policy.path={policy}",
+        "--env.type=metaworld_state",
+        f"--env.task={task}",
+        "--env.episode_length=60",
+        "--eval.n_episodes=4",
+        "--eval.batch_size=2",
+        f"--output_dir={root}",
+    ]
+
+
+def train_cmd(out: Path, demos: Path) -> list[str]:
+    return [
+        str(BIN / "lerobot-train"),
+        f"--dataset.repo_id={DEMOS_REPO}",
+        f"--dataset.root={demos}",
+        "--policy.type=diffusion",
+        "--policy.down_dims=[32,64,128]",
+        "--policy.horizon=16",
+        "--policy.n_action_steps=8",
+        "--policy.noise_scheduler_type=DDIM",
+        "--policy.num_inference_steps=3",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        f"--output_dir={out}",
+        "--steps=2",
+        "--batch_size=8",
+        "--save_freq=2",
+        "--num_workers=0",
+        "--wandb.enable=false",
+    ]
+
+
+def dataset_content(root: Path, repo_id: str) -> dict[str, bytes]:
+    """The files that hold a dataset's content, once it loads with LeRobot (stats.json is left out:
+    LeRobot writes its keys in an order that varies from run to run)."""
+    LeRobotDataset(repo_id, root=root)
     files = {}
     for name in DATA_FILES:
         path = root / name
@@ -70,25 +135,67 @@ def data_bytes(root: Path) -> dict[str, bytes]:
     return files
 
 
+def eval_content(root: Path) -> dict[str, bytes]:
+    """An evaluation's episodes (seed, outcome, steps) and rollout arrays; its timings and the zip
+    container's own timestamps are left out."""
+    info = json.loads((root / "eval_info.json").read_text())
+    content = {"per_episode": json.dumps(info["per_episode"], sort_keys=True).encode()}
+    with np.load(root / "rollouts.npz") as rollouts:
+        content |= {f"rollouts/{k}": rollouts[k].tobytes() for k in sorted(rollouts.files)}
+    return content
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One command under soak: how to run it into an output, and what of that output must match."""
+
+    name: str
+    command: Callable[[Path], list[str]]
+    content: Callable[[Path], dict[str, bytes]]
+
+
+def make_kinds(task: str, demos: Path, recovery: Path, policy: Path) -> dict[str, Kind]:
+    return {
+        "collect": Kind("collect", lambda r: collect_cmd(r, task), lambda r: dataset_content(r, DEMOS_REPO)),
+        "augment": Kind(
+            "augment",
+            lambda r: augment_cmd(r, task, demos, policy),
+            lambda r: dataset_content(r, RECOVERY_REPO),
+        ),
+        "mix": Kind(
+            "mix", lambda r: mix_cmd(r, demos, recovery), lambda r: dataset_content(r, "local/soak_mix")
+        ),
+        "eval": Kind("eval", lambda r: eval_cmd(r, task, policy), eval_content),
+    }
+
+
+def run(cmd: list[str]) -> None:
+    result = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
+    if result.returncode != 0:
+        sys.exit(f"{' '.join(cmd[:2])} failed:\n{result.stderr[-3000:]}")
+
+
 def run_round(
-    commands: dict[Path, list[list[str]]], kill_share: float, kill_within: float, rng: random.Random
+    commands: dict[Path, tuple[Kind, int]], kill_share: float, kill_within: float, rng: random.Random
 ) -> dict[str, int]:
     """Start every command at once, SIGKILL a random share at random moments, wait for all."""
     procs = [
-        (root, subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV))
-        for root, cmds in commands.items()
-        for cmd in cmds
+        subprocess.Popen(
+            kind.command(root), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV
+        )
+        for root, (kind, writers) in commands.items()
+        for _ in range(writers)
     ]
     doomed = rng.sample(range(len(procs)), round(kill_share * len(procs)))
-    timers = [threading.Timer(rng.uniform(1, kill_within), procs[i][1].kill) for i in doomed]
+    timers = [threading.Timer(rng.uniform(1, kill_within), procs[i].kill) for i in doomed]
     for timer in timers:
         timer.start()
     counts = {"runs": len(procs), "killed": 0, "refused": 0, "failed": 0}
-    for _, proc in procs:
+    for proc in procs:
         _, err = proc.communicate()
         if proc.returncode == -9:
             counts["killed"] += 1
-        elif proc.returncode == 2 and "is being written by another run" in err:
+        elif proc.returncode == 2 and any(r in err for r in REFUSALS) and "Traceback" not in err:
             counts["refused"] += 1
         elif proc.returncode != 0:
             counts["failed"] += 1
@@ -98,19 +205,20 @@ def run_round(
     return counts
 
 
-def check_outputs(
-    commands: dict[Path, list[list[str]]], reference: dict[str, dict[str, bytes]], repo: dict
-) -> dict:
+def finished(root: Path, kind: Kind) -> bool:
+    """Whether `root` holds a finished output: a dataset's info, an evaluation's `eval_info.json`."""
+    return (root / ("eval_info.json" if kind.name == "eval" else "meta/info.json")).is_file()
+
+
+def check_outputs(commands: dict[Path, tuple[Kind, int]], reference: dict[str, dict[str, bytes]]) -> dict:
     """Every output absent or whole and identical; the absent ones rerun, then identical too."""
     counts = {"checked": 0, "identical": 0, "absent": 0, "broken": 0}
-    for root, cmds in commands.items():
-        kind = "augment" if "augment" in cmds[0] else "collect"
-        if not root.exists():
+    for root, (kind, _) in commands.items():
+        if not finished(root, kind):
             counts["absent"] += 1
-            subprocess.run(cmds[0], capture_output=True, env=ENV, check=True)
+            run(kind.command(root))
         counts["checked"] += 1
-        LeRobotDataset(repo[kind], root=root)  # loads
-        if data_bytes(root) == reference[kind]:
+        if kind.content(root) == reference[kind.name]:
             counts["identical"] += 1
         else:
             counts["broken"] += 1
@@ -123,49 +231,51 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--writers", type=int, default=8, help="collect runs per round (and augment runs)")
+    parser.add_argument("--writers", type=int, default=4, help="runs of each kind per round")
+    parser.add_argument(
+        "--kinds", default=",".join(KINDS), help=f"the commands soaked, of {', '.join(KINDS)}"
+    )
     parser.add_argument("--kill_share", type=float, default=0.5)
     parser.add_argument(
         "--kill_within", type=float, default=40, help="kills fall in the first this many seconds"
     )
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/soak"))
-    parser.add_argument("--task", default="reach-v3", help="the Meta-World task collected (and augmented)")
-    parser.add_argument("--policy_path", default=None, help="a policy of --task: adds augment writers")
+    parser.add_argument(
+        "--task", default="reach-v3", help="the Meta-World task collected, augmented, evaluated"
+    )
+    parser.add_argument(
+        "--policy_path", type=Path, default=None, help="a policy of --task (else one is trained)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    names = args.kinds.split(",")
+    if unknown := set(names) - set(KINDS):
+        parser.error(f"--kinds: unknown {sorted(unknown)}; choose from {', '.join(KINDS)}")
     rng = random.Random(args.seed)
     shutil.rmtree(args.workdir, ignore_errors=True)
-    demos = args.workdir / "reference_collect"
-    subprocess.run(collect_cmd(demos, args.task), capture_output=True, env=ENV, check=True)
-    reference = {"collect": data_bytes(demos)}
-    repo = {"collect": "local/soak", "augment": "local/soak_recovery"}
-    if args.policy_path:
-        ref_aug = args.workdir / "reference_augment"
-        subprocess.run(
-            augment_cmd(ref_aug, args.task, demos, args.policy_path), capture_output=True, env=ENV, check=True
-        )
-        reference["augment"] = data_bytes(ref_aug)
+    demos, recovery = args.workdir / "reference_collect", args.workdir / "reference_augment"
+    run(collect_cmd(demos, args.task))
+    policy = args.policy_path
+    if policy is None:
+        run(train_cmd(args.workdir / "policy", demos))
+        policy = args.workdir / "policy" / "checkpoints" / "last" / "pretrained_model"
+    kinds = make_kinds(args.task, demos, recovery, policy)
+    run(kinds["augment"].command(recovery))
+    reference = {"collect": kinds["collect"].content(demos), "augment": kinds["augment"].content(recovery)}
+    for name in {"mix", "eval"} & set(names):
+        root = args.workdir / f"reference_{name}"
+        run(kinds[name].command(root))
+        reference[name] = kinds[name].content(root)
     totals: dict[str, int] = {}
     for r in range(args.rounds):
         start = time.perf_counter()
-        base = args.workdir / f"round{r}"
-        shared, shared_n = base / "shared_collect", args.writers // 2
-        commands = {shared: [collect_cmd(shared, args.task)] * shared_n}
-        commands |= {
-            base / f"own_collect{i}": [collect_cmd(base / f"own_collect{i}", args.task)]
-            for i in range(args.writers - shared_n)
-        }
-        if args.policy_path:
-            aug = base / "shared_augment"
-            commands[aug] = [augment_cmd(aug, args.task, demos, args.policy_path)] * shared_n
-            commands |= {
-                base / f"own_augment{i}": [
-                    augment_cmd(base / f"own_augment{i}", args.task, demos, args.policy_path)
-                ]
-                for i in range(args.writers - shared_n)
-            }
+        base, shared_n = args.workdir / f"round{r}", args.writers // 2
+        commands = {}
+        for name in names:
+            commands[base / f"shared_{name}"] = (kinds[name], shared_n)
+            commands |= {base / f"own_{name}{i}": (kinds[name], 1) for i in range(args.writers - shared_n)}
         counts = run_round(commands, args.kill_share, args.kill_within, rng) | check_outputs(
-            commands, reference, repo
+            commands, reference
         )
         print(
             f"round {r}: "

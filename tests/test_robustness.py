@@ -23,10 +23,11 @@ from lerobot.datasets import LeRobotDataset
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, DatasetRef, staging_root
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import NothingKept, Refusal
+from lerobot_resample.policies.coverage_critic import CoverageCriticConfig
 from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
 from lerobot_resample.scripts.common import refuse_or_exit
-from lerobot_resample.scripts.evaluate import EvalConfig
-from lerobot_resample.scripts.train_critic import TrainCriticConfig
+from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes, evaluate
+from lerobot_resample.scripts.train_critic import TrainCriticConfig, train_critic
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
 from .conftest import VENV_BIN, collect_demos, edited_checkpoint, run_cli
@@ -447,6 +448,111 @@ def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeed
     filler.unlink()
     assert collect(cfg).kept == 5
     assert LeRobotDataset("local/reach", root=root).meta.total_episodes == 5
+
+
+def fill(disk: Path, leave: int = 0) -> Path:
+    """Fill the file system at `disk` with one file, then give back `leave` bytes of it."""
+    filler = disk / "filler"
+    with filler.open("wb", buffering=0) as f:
+        try:
+            while True:
+                f.write(bytes(1 << 16))
+        except OSError:
+            pass
+    os.truncate(filler, max(0, filler.stat().st_size - leave))
+    return filler
+
+
+def files_in(root: Path) -> list[str]:
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+
+
+def test_an_eval_or_critic_that_cannot_fit_is_refused_before_any_work(
+    small_disk, demo_dataset, untrained_diffusion
+):
+    cfg, _ = demo_dataset
+    fits = re.compile(r"MiB free there, and this run needs about \d+\.\d MiB")
+    env = MetaworldStateEnvConfig(task="pick-place-v3")
+
+    def evaluation(n_episodes):
+        out = small_disk / "eval"
+        return EvalConfig(
+            env=env,
+            eval=EvalEpisodes(n_episodes=n_episodes),
+            output_dir=str(out),
+            policy_path=str(untrained_diffusion),
+        )
+
+    def critic(cache_dir, **critic):
+        return TrainCriticConfig(
+            dataset=DatasetRef(cfg.dataset.repo_id, str(cfg.root)),
+            critic=CoverageCriticConfig(**critic),
+            output_dir=str(small_disk / "critic"),
+            cache_dir=str(cache_dir),
+            base_policy_path=str(untrained_diffusion),
+        )
+
+    with pytest.raises(
+        Refusal,
+        match=f"--output_dir={small_disk / 'eval'}: .*{fits.pattern} \\(the rollouts of 20000 episodes",
+    ):
+        evaluation(20000).validate()
+    with pytest.raises(
+        Refusal, match=f"--output_dir={small_disk / 'critic'}: .*{fits.pattern} \\(a critic of"
+    ):
+        critic(small_disk.parent / "cache", hidden_dims=(2048, 2048)).validate()
+    with pytest.raises(
+        Refusal, match=f"--cache_dir={small_disk / 'cache'}: .*{fits.pattern} \\(\\d+ frames of 20000"
+    ):
+        critic(small_disk / "cache", n_policy_samples=20000).validate()
+    assert files_in(small_disk) == []
+    evaluation(4).validate()  # negative controls: the same runs at their usual sizes fit
+    critic(small_disk / "cache").validate()
+
+
+def test_an_eval_whose_disk_fills_up_while_writing_leaves_nothing_and_a_rerun_succeeds(
+    small_disk, untrained_diffusion
+):
+    out = small_disk / "eval"
+    cfg = EvalConfig(
+        env=MetaworldStateEnvConfig(task="pick-place-v3", episode_length=60),
+        eval=EvalEpisodes(n_episodes=4, batch_size=2),
+        output_dir=str(out),
+        policy_path=str(untrained_diffusion),
+    )
+    policy_cfg = cfg.validate()
+    filler = fill(small_disk, leave=8192)  # room for the lock, not for the rollouts
+    with pytest.raises(Refusal, match=f"--output_dir={out}: the disk filled up while writing it"):
+        evaluate(cfg, policy_cfg)
+    assert files_in(small_disk) == ["filler"]  # no rollouts, no temporary file, no lock
+    filler.unlink()
+    assert evaluate(cfg, cfg.validate())["overall"]["n_episodes"] == 4
+    assert files_in(small_disk) == ["eval/eval_info.json", "eval/rollouts.npz"]
+
+
+def test_a_critic_whose_disk_fills_up_while_training_leaves_nothing_and_a_rerun_succeeds(
+    small_disk, demo_dataset, untrained_diffusion
+):
+    cfg, _ = demo_dataset
+    out = small_disk / "critic"
+    critic_cfg = TrainCriticConfig(
+        dataset=DatasetRef(cfg.dataset.repo_id, str(cfg.root)),
+        critic=CoverageCriticConfig(n_policy_samples=2),
+        output_dir=str(out),
+        cache_dir=str(small_disk.parent / "cache"),
+        base_policy_path=str(untrained_diffusion),
+        steps=4,
+        batch_size=16,
+        holdout_episodes=2,
+    )
+    meta = critic_cfg.validate()
+    filler = fill(small_disk, leave=8192)
+    with pytest.raises(Refusal, match=f"--output_dir={out}: the disk filled up while writing it"):
+        train_critic(critic_cfg, meta)
+    assert files_in(small_disk) == ["filler"] and not out.exists()
+    filler.unlink()
+    checkpoint, report = train_critic(critic_cfg, critic_cfg.validate())
+    assert (checkpoint / "model.safetensors").is_file() and report.finite
 
 
 def test_a_missing_or_broken_config_file_is_refused_without_a_traceback(tmp_path):

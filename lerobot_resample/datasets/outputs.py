@@ -148,11 +148,14 @@ def check_free_space(root: Path, needed: int, flag: str, what: str) -> None:
 @contextmanager
 def removed_if_disk_fills(root: Path, flag: str, *scratch: Path) -> Iterator[None]:
     """Remove the run's scratch folders (staging, parts) when the disk fills up mid-write, so the
-    failed run does not keep the disk full, and say so naming the output's flag."""
+    failed run does not keep the disk full, and say so naming the output's flag. A full disk is an
+    `OSError` with `ENOSPC`, or another library's error carrying the OS's message (safetensors'
+    `SafetensorError` does)."""
     try:
         yield
-    except OSError as err:
-        if err.errno != errno.ENOSPC and "No space left on device" not in str(err):
+    except Exception as err:
+        full = isinstance(err, OSError) and err.errno == errno.ENOSPC
+        if not (full or "No space left on device" in str(err)):
             raise
         for path in scratch:
             shutil.rmtree(path, ignore_errors=True)

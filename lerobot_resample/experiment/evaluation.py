@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from ..algorithm.policy_runner import PolicyRunner, RunnerState
 from ..configs.distributed import RayConfig
-from ..datasets.frames import recorded_observation
+from ..datasets.frames import dataset_features_for_env, recorded_observation
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..policies.loading import load_policy
@@ -81,6 +81,15 @@ def evaluate_policy(
     }
     _write(Path(output_dir), info, _visited_arrays(visited))
     return info
+
+
+def eval_output_bytes(env_cfg: EnvConfig, n_episodes: int) -> int:
+    """An upper bound on what `evaluate_policy` writes: every step's state-like columns and action
+    at 8 bytes a number, an episode index per step, and a line of `eval_info.json` per episode."""
+    vectors = [f for f in dataset_features_for_env(env_cfg).values() if len(f["shape"]) == 1]
+    per_step = 8 * (1 + sum(f["shape"][0] for f in vectors))
+    steps = getattr(env_cfg, "episode_length", None) or 1000
+    return n_episodes * (steps * per_step + 512) + 2**20
 
 
 def _batch_results(args: tuple, firsts: range, ray: RayConfig | None) -> Iterator[tuple[list, dict]]:

@@ -24,7 +24,7 @@ from ..distributed.pool import WorkerFailed
 from ..envs import MetaworldStateEnvConfig
 from ..envs.compatibility import check_policy_fits_env
 from ..errors import Refusal
-from ..experiment.evaluation import EVAL_SEED, INFO, evaluate_policy
+from ..experiment.evaluation import EVAL_SEED, INFO, eval_output_bytes, evaluate_policy
 from ..utils.inputs import check_checkpoint
 from ..utils.locks import OutputLock
 from ..utils.names import check_folder
@@ -101,6 +101,12 @@ class EvalConfig(PathFlags):
                 f"--output_dir={self.output_dir} already holds an evaluation: pass --overwrite=true "
                 "or choose another folder."
             )
+        outputs.check_free_space(
+            Path(self.output_dir),
+            eval_output_bytes(self.env, self.eval.n_episodes),
+            "--output_dir",
+            f"the rollouts of {self.eval.n_episodes} episodes at most",
+        )
         policy_cfg = check_checkpoint(
             self.policy_path, "--policy.path", overrides=self.path_overrides["policy"]
         )
@@ -116,7 +122,8 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
         Refusal: bad settings (naming the flag), or another run is writing `--output_dir`.
     """
     policy_cfg = policy_cfg or cfg.validate()
-    with OutputLock(cfg.output_dir, "--output_dir"):
+    out = Path(cfg.output_dir)
+    with OutputLock(out, "--output_dir"), outputs.removed_if_disk_fills(out, "--output_dir"):
         return evaluate_policy(
             policy_cfg,
             cfg.env,

@@ -21,15 +21,21 @@ from lerobot.configs import FeatureType, parser
 from lerobot.configs.default import DatasetConfig, WandBConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets import LeRobotDatasetMetadata
-from lerobot.utils.constants import HF_LEROBOT_HOME
+from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME
 from lerobot.utils.feature_utils import dataset_to_policy_features
 
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..errors import NothingKept, Refusal
 from ..policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
+from ..policies.coverage_critic.modeling_coverage_critic import mlp_parameter_count
 from ..policies.coverage_critic.report import critic_report, plot_coverage_separation
-from ..policies.coverage_critic.sample_cache import SampleSpec, build_or_load_cache, load_policy_samples
+from ..policies.coverage_critic.sample_cache import (
+    SampleSpec,
+    build_or_load_cache,
+    cache_bytes,
+    load_policy_samples,
+)
 from ..policies.loading import check_base_policy
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.locks import OutputLock
@@ -104,8 +110,35 @@ class TrainCriticConfig(PathFlags):
             raise Refusal(
                 f"--holdout_episodes must be in [0, {meta.total_episodes}) for this dataset, got {self.holdout_episodes}."
             )
+        self._check_free_space(meta)
         check_base_policy(Path(self.base_policy_path), meta, self.device)
         return meta
+
+    def sample_spec(self) -> SampleSpec:
+        return SampleSpec(
+            n_samples=self.critic.n_policy_samples,
+            chunk_length=self.critic.chunk_length,
+            seed=self.seed,
+            deterministic_noise_std=self.deterministic_noise_std,
+        )
+
+    def _check_free_space(self, meta: LeRobotDatasetMetadata) -> None:
+        """The checkpoint fits in --output_dir and the base-policy samples in --cache_dir."""
+        state_dim = sum(f.shape[0] for f in state_features(meta).values())
+        in_dim = state_dim + self.critic.chunk_length * meta.features[ACTION]["shape"][0]
+        params = mlp_parameter_count(in_dim, tuple(self.critic.hidden_dims))
+        outputs.check_free_space(
+            Path(self.output_dir),
+            16 * params + 2**20,
+            "--output_dir",
+            f"a critic of {params} parameters: its weights, target network and Adam's two moments",
+        )
+        outputs.check_free_space(
+            Path(self.cache_dir),
+            cache_bytes(meta, self.sample_spec()),
+            "--cache_dir",
+            f"{meta.total_frames} frames of {self.critic.n_policy_samples} base-policy samples",
+        )
 
     def _validate_numbers(self) -> None:
         """Counts, seeds and noise levels in range, before anything is read or trained."""
@@ -127,14 +160,21 @@ class TrainCriticConfig(PathFlags):
             )
 
 
-def state_input_features(meta: LeRobotDatasetMetadata) -> dict:
+def state_features(meta: LeRobotDatasetMetadata) -> dict:
     """The dataset's observation features the critic reads: state and environment state. It does
     not score images, so a pixel dataset (whose base policy sees images) trains it on the rest."""
     features = dataset_to_policy_features(meta.features)
-    images = sorted(k for k, f in features.items() if f.type is FeatureType.VISUAL)
+    return {k: f for k, f in features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)}
+
+
+def state_input_features(meta: LeRobotDatasetMetadata) -> dict:
+    """`state_features`, saying which image features are left out."""
+    images = sorted(
+        k for k, f in dataset_to_policy_features(meta.features).items() if f.type is FeatureType.VISUAL
+    )
     if images:
         logging.info("coverage_critic scores state observations: leaving out %s", images)
-    return {k: f for k, f in features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)}
+    return state_features(meta)
 
 
 def train_pipeline_config(
@@ -194,22 +234,17 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
     with OutputLock(cfg.output_dir, "--output_dir"):
         if Path(cfg.output_dir).exists():  # again under the lock: another run may have made it since
             raise Refusal(f"--output_dir={cfg.output_dir} exists: choose another folder or remove it.")
-        return _train_critic(cfg, meta)
+        with outputs.removed_if_disk_fills(Path(cfg.output_dir), "--output_dir", Path(cfg.output_dir)):
+            return _train_critic(cfg, meta)
 
 
 def _train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata):
     policy_path = Path(cfg.base_policy_path)
-    spec = SampleSpec(
-        n_samples=cfg.critic.n_policy_samples,
-        chunk_length=cfg.critic.chunk_length,
-        seed=cfg.seed,
-        deterministic_noise_std=cfg.deterministic_noise_std,
-    )
     cache = build_or_load_cache(
         cfg.dataset.repo_id,
         cfg.root,
         policy_path,
-        spec,
+        cfg.sample_spec(),
         Path(cfg.cache_dir),
         cfg.sample_batch_size,
         cfg.device,

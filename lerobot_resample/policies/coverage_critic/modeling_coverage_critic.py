@@ -37,6 +37,15 @@ def _mlp(in_dim: int, hidden_dims: tuple[int, ...]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def mlp_parameter_count(in_dim: int, hidden_dims: tuple[int, ...]) -> int:
+    """Parameters of `_mlp(in_dim, hidden_dims)`: each hidden layer's weights, bias and LayerNorm."""
+    count = 0
+    for width in hidden_dims:
+        count += in_dim * width + 3 * width
+        in_dim = width
+    return count + in_dim + 1
+
+
 class CoverageCriticPolicy(PreTrainedPolicy):
     config_class = CoverageCriticConfig
     name = "coverage_critic"

@@ -48,6 +48,17 @@ class SampleSpec:
     deterministic_noise_std: float = 0.1
 
 
+def cache_bytes(meta: LeRobotDatasetMetadata, spec: SampleSpec) -> int:
+    """An upper bound on the cache file's bytes: M samples of L actions per frame, and every
+    numeric column of the frame, in float32 (images are not stored)."""
+    action_dim = int(np.prod(meta.features[ACTION]["shape"]))
+    numeric = [f for f in meta.features.values() if f["dtype"] not in ("image", "video", "string")]
+    per_frame = spec.n_samples * spec.chunk_length * action_dim + sum(
+        int(np.prod(f["shape"])) for f in numeric
+    )
+    return 4 * meta.total_frames * per_frame + 2**20
+
+
 def _hash_files(paths: list[Path]) -> str:
     digest = hashlib.sha256()
     for path in sorted(paths):
