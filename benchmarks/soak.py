@@ -1,7 +1,7 @@
 """Soak: many writers at once, random `kill -9`s, and afterwards every output absent or whole.
 
     .venv/bin/python benchmarks/soak.py [--rounds 3] [--writers 4] [--workdir /tmp/soak]
-        [--task reach-v3] [--kinds collect,augment,mix,eval] [--policy_path CKPT]
+        [--task reach-v3] [--kinds collect,augment,mix,eval] [--kill_within 150] [--policy_path CKPT]
 
 Every output-writing command is soaked: `collect`, `augment --strategy=naive`, `mix` and `eval`.
 Each round starts `--writers` runs of every kind at once (half on one shared output per kind, half
@@ -9,9 +9,10 @@ on outputs of their own), kills a random share of all of them with SIGKILL at ra
 waits for the rest. Then every output must be absent or whole: a dataset loads with LeRobot and
 holds data files byte-identical to one uninterrupted run of the same command; an evaluation holds
 the same episodes (seeds, outcomes, steps) and the same rollout arrays. The absent ones are run
-again and must then be identical too. Prints one summary line per round and the totals: runs,
-killed, refused (another writer held the output, or had finished it), failed, outputs checked,
-identical, absent, broken.
+again and must then be identical too. Prints one summary line per round and the totals, for all
+kinds and for each: runs, killed, refused (another writer held the output, or had finished it),
+failed, outputs checked, identical, absent, broken. Kills should fall while the runs write, not
+only while they start: `--kill_within` about as long as a round's runs take with everything at once.
 
 The policy that `augment` and `eval` run is `--policy_path`, or else one `lerobot-train` trains
 for two steps on the reference demos (its behaviour does not matter, only that runs are repeatable).
@@ -26,6 +27,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -177,28 +179,32 @@ def run(cmd: list[str]) -> None:
 
 def run_round(
     commands: dict[Path, tuple[Kind, int]], kill_share: float, kill_within: float, rng: random.Random
-) -> dict[str, int]:
+) -> dict[str, Counter]:
     """Start every command at once, SIGKILL a random share at random moments, wait for all."""
     procs = [
-        subprocess.Popen(
-            kind.command(root), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV
+        (
+            kind,
+            subprocess.Popen(
+                kind.command(root), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV
+            ),
         )
         for root, (kind, writers) in commands.items()
         for _ in range(writers)
     ]
     doomed = rng.sample(range(len(procs)), round(kill_share * len(procs)))
-    timers = [threading.Timer(rng.uniform(1, kill_within), procs[i].kill) for i in doomed]
+    timers = [threading.Timer(rng.uniform(1, kill_within), procs[i][1].kill) for i in doomed]
     for timer in timers:
         timer.start()
-    counts = {"runs": len(procs), "killed": 0, "refused": 0, "failed": 0}
-    for proc in procs:
+    counts = {kind.name: Counter(runs=0, killed=0, refused=0, failed=0) for kind, _ in commands.values()}
+    for kind, proc in procs:
         _, err = proc.communicate()
+        counts[kind.name]["runs"] += 1
         if proc.returncode == -9:
-            counts["killed"] += 1
+            counts[kind.name]["killed"] += 1
         elif proc.returncode == 2 and any(r in err for r in REFUSALS) and "Traceback" not in err:
-            counts["refused"] += 1
+            counts[kind.name]["refused"] += 1
         elif proc.returncode != 0:
-            counts["failed"] += 1
+            counts[kind.name]["failed"] += 1
             print(err[-2000:], file=sys.stderr)
     for timer in timers:
         timer.cancel()
@@ -210,20 +216,29 @@ def finished(root: Path, kind: Kind) -> bool:
     return (root / ("eval_info.json" if kind.name == "eval" else "meta/info.json")).is_file()
 
 
-def check_outputs(commands: dict[Path, tuple[Kind, int]], reference: dict[str, dict[str, bytes]]) -> dict:
+def check_outputs(
+    commands: dict[Path, tuple[Kind, int]], reference: dict[str, dict[str, bytes]]
+) -> dict[str, Counter]:
     """Every output absent or whole and identical; the absent ones rerun, then identical too."""
-    counts = {"checked": 0, "identical": 0, "absent": 0, "broken": 0}
+    counts = {kind.name: Counter(checked=0, identical=0, absent=0, broken=0) for kind, _ in commands.values()}
     for root, (kind, _) in commands.items():
         if not finished(root, kind):
-            counts["absent"] += 1
+            counts[kind.name]["absent"] += 1
             run(kind.command(root))
-        counts["checked"] += 1
+        counts[kind.name]["checked"] += 1
         if kind.content(root) == reference[kind.name]:
-            counts["identical"] += 1
+            counts[kind.name]["identical"] += 1
         else:
-            counts["broken"] += 1
+            counts[kind.name]["broken"] += 1
             print(f"DIFFERS: {root}", file=sys.stderr)
     return counts
+
+
+def summary(counts: dict[str, Counter]) -> str:
+    """'all: runs 16, killed 8, ... | collect: runs 4, ...': the totals, then each kind's."""
+    everything = sum(counts.values(), Counter())
+    parts = [("all", everything), *counts.items()]
+    return " | ".join(f"{name}: " + ", ".join(f"{k} {c[k]}" for k in everything) for name, c in parts)
 
 
 def main() -> None:
@@ -266,7 +281,7 @@ def main() -> None:
         root = args.workdir / f"reference_{name}"
         run(kinds[name].command(root))
         reference[name] = kinds[name].content(root)
-    totals: dict[str, int] = {}
+    totals = {name: Counter() for name in names}
     for r in range(args.rounds):
         start = time.perf_counter()
         base, shared_n = args.workdir / f"round{r}", args.writers // 2
@@ -274,17 +289,13 @@ def main() -> None:
         for name in names:
             commands[base / f"shared_{name}"] = (kinds[name], shared_n)
             commands |= {base / f"own_{name}{i}": (kinds[name], 1) for i in range(args.writers - shared_n)}
-        counts = run_round(commands, args.kill_share, args.kill_within, rng) | check_outputs(
-            commands, reference
-        )
-        print(
-            f"round {r}: "
-            + ", ".join(f"{k} {v}" for k, v in counts.items())
-            + f" ({time.perf_counter() - start:.0f} s)"
-        )
-        for k, v in counts.items():
-            totals[k] = totals.get(k, 0) + v
-    print("total: " + ", ".join(f"{k} {v}" for k, v in totals.items()))
+        ran = run_round(commands, args.kill_share, args.kill_within, rng)
+        checked = check_outputs(commands, reference)
+        counts = {name: ran[name] + checked[name] for name in names}
+        print(f"round {r} ({time.perf_counter() - start:.0f} s): {summary(counts)}")
+        for name in names:
+            totals[name].update(counts[name])
+    print(f"total: {summary(totals)}")
 
 
 if __name__ == "__main__":

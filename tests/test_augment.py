@@ -296,14 +296,6 @@ def test_mix_card_is_the_card_lerobot_pushes_and_the_dry_run_lists_the_push(
         for local in {str(tmp_path.parents[1]), str(cfg.root), os.getcwd()}:
             assert local not in text, (rel, local)
 
-    # The first spelling still works for a release, with a warning naming LeRobot's.
-    old = run_cli(
-        *mix_args(cfg, out, tmp_path / "old"), "--push_to_hub=true", f"--repo_id={hub_id}", "--dry_run=true"
-    )
-    assert old.returncode == 0, old.stderr[-3000:]
-    assert "--push_to_hub is deprecated" in old.stderr and "use --output.push_to_hub" in old.stderr
-    assert f"create the dataset repo {hub_id}" in old.stdout
-
 
 def test_recovery_provenance_survives_every_lerobot_edit_dataset_operation(recovery, demo_dataset, tmp_path):
     out, _ = recovery

@@ -76,20 +76,18 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
         "lerobot-resample", "eval", f"--policy.path={tiny_diffusion}", *EVAL, f"--output_dir={tmp_path / 'a'}"
     )
     assert again.returncode == 2 and "--overwrite=true" in again.stderr
-    # The first spelling still works for a release, with a warning that names LeRobot's.
-    old = tmp_path / "old_spelling"
+    # LeRobot's `--policy.<field>` overrides reach the checkpoint's config (here the device).
+    old = tmp_path / "one_episode"
     result = run_cli(
         "lerobot-resample",
         "eval",
         f"--policy.path={tiny_diffusion}",
         *EVAL[:-1],
-        "--n_episodes=1",
-        "--device=cpu",
+        "--eval.n_episodes=1",
+        "--policy.device=cpu",
         f"--output_dir={old}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "--n_episodes is deprecated" in result.stderr and "use --eval.n_episodes" in result.stderr
-    assert "use --policy.device" in result.stderr
     old_info = json.loads((old / INFO).read_text())
     assert old_info["per_episode"] == info["per_episode"][:1]
     # lerobot-eval's layout: per_task / per_group / overall.

@@ -92,11 +92,6 @@ ANY_VALUE_IS_FINE = {
         ],
         "a switch",
     ),
-    # Deprecated spellings, moved onto the flags above them (tested there) in __post_init__.
-    **dict.fromkeys(
-        ["push_to_hub", "repo_id", "private", "n_episodes@eval", "batch_size@eval"], "deprecated"
-    ),
-    "device@eval": "deprecated (moved to --policy.device, which LeRobot's config checks)",
     # Free text: any folder, address or flag list is a valid value of its own.
     "ray.address": "any Ray address; an unreachable one fails at ray.init, after validate",
     "trigger.contact_bodies": "body names, checked when the env is built (branching.contact)",

@@ -724,6 +724,16 @@ def test_a_flag_draccus_cannot_place_is_one_line_exit_2_naming_the_fix(tmp_path)
     assert not (tmp_path / "e").exists()
 
 
+def test_a_value_of_the_wrong_type_is_lerobots_one_line_error_naming_the_flag(tmp_path):
+    """draccus refuses it while parsing, inside LeRobot's `parser.wrap`, which prints one line and
+    exits 1 (as `lerobot-train` does): no traceback, nothing written."""
+    out = tmp_path / "critic"
+    result = run_cli("lerobot-resample", "train-critic", "--steps=many", f"--output_dir={out}")
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "error: `steps`: Couldn't parse 'many' into an int" in result.stderr
+    assert not out.exists()
+
+
 def test_a_symlinked_output_is_refused_before_any_work_and_the_link_kept(demo_dataset, tmp_path):
     from lerobot_resample.scripts.mix import MixConfig, MixOutput
 

@@ -81,3 +81,23 @@ def test_two_runners_reaching_one_stage_run_it_once(tmp_path):
         run.join()
     assert log.read_text() == "ran\n"
     assert markers[0] == markers[1] and markers[0]["key"] == StageRunner(tmp_path / "exp").key(stage)
+
+
+def test_a_stage_key_follows_what_the_command_makes_and_the_version_not_its_spelling(tmp_path, monkeypatch):
+    from lerobot_resample.experiment import stages
+
+    runner = StageRunner(tmp_path / "exp")
+
+    def key(*flags):
+        return runner.key(Stage("t/a", ["lerobot-resample", "eval", *flags], []))
+
+    reference = key("--seed=1", "--eval.n_episodes=5")
+    assert key("--eval.n_episodes=5", "--seed=1") == reference  # flag order
+    assert key("--seed=7", "--eval.n_episodes=5", "--seed=1") == reference  # the last value counts
+    assert key("--seed=2", "--eval.n_episodes=5") != reference  # negative controls: a value,
+    assert (
+        runner.key(Stage("t/a", ["lerobot-resample", "mix", "--seed=1", "--eval.n_episodes=5"], []))
+        != reference
+    )
+    monkeypatch.setattr(stages, "__version__", "0.2.0")  # the command, and the code that runs it
+    assert key("--seed=1", "--eval.n_episodes=5") != reference

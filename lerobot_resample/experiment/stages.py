@@ -1,7 +1,9 @@
 """Cached, resumable experiment stages: each one a real CLI call in its own process.
 
-A stage's key hashes its command line and the keys of the stages it reads from, so changing a
-setting upstream reruns everything downstream and nothing else. A finished stage leaves a marker
+A stage's key hashes its normalised record (the console script, its flags as a sorted mapping in
+which a repeated flag keeps its last value, as draccus reads them), the package version and the keys
+of the stages it reads from: changing a setting upstream, or the code's version, reruns everything
+downstream and nothing else, and the order flags are written in changes nothing. A finished stage leaves a marker
 `stages/<name>.json` (key, command, wall time, peak memory), written only after the command
 exits 0: a stage interrupted mid-way has no marker and is run again, from scratch or, for a
 command that continues its own partial output (`collect`, `augment` with `--resume`), from
@@ -26,6 +28,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import __version__
 from ..utils.files import atomic_write
 
 
@@ -42,6 +45,15 @@ class Stage:
     resumable: bool = False
     # Flags that say how the command runs, not what it makes (`--ray.*`): not part of the key.
     run_flags: list[str] = field(default_factory=list)
+
+
+def stage_record(argv: list[str]) -> dict:
+    """What a stage's command makes, independent of how it is spelled: the console script and its
+    positional words, its `--flag=value`s as a sorted mapping (a repeated flag keeps its last value, as
+    draccus reads it; a bare `--flag` is `true`), and the package version that runs it."""
+    words = [a for a in argv if not a.startswith("--")]
+    flags = dict(a[2:].split("=", 1) if "=" in a else (a[2:], "true") for a in argv if a.startswith("--"))
+    return {"command": words, "flags": dict(sorted(flags.items())), "version": __version__}
 
 
 def bin_dir() -> Path:
@@ -71,7 +83,7 @@ class StageRunner:
             if marker is None:
                 raise StageFailed(f"stage {stage.name} needs {name}, which has not finished")
             upstream.append(marker["key"])
-        blob = json.dumps({"argv": stage.argv, "inputs": upstream}, sort_keys=True)
+        blob = json.dumps({**stage_record(stage.argv), "inputs": upstream}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     def is_current(self, stage: Stage) -> bool:

@@ -3,7 +3,6 @@ refusal (`errors.Refusal`) ends it with one line and exit 2 while anything else 
 
 import logging
 import sys
-import warnings
 
 from ..errors import NothingKept, Refusal
 
@@ -31,21 +30,3 @@ def refuse_or_exit(step, *args):
     except NothingKept as err:
         logging.error(str(err))
         sys.exit(1)
-
-
-def take_deprecated(cfg, renamed: dict[str, str]) -> dict:
-    """The deprecated flags `cfg` was given (`renamed`: old field -> new flag), each warned about
-    once and reset to None, for the config to move to its new place."""
-    given = {}
-    for old, new in renamed.items():
-        value = getattr(cfg, old)
-        if value is None:
-            continue
-        warnings.warn(
-            f"--{old} is deprecated and will be removed in the next release: use --{new}.",
-            FutureWarning,
-            stacklevel=3,
-        )
-        given[old] = value
-        setattr(cfg, old, None)
-    return given

@@ -4,8 +4,8 @@
         --env.task=pick-place-v3 --eval.n_episodes=50 --output_dir=outputs/eval/base
 
 The flags are lerobot-eval's (`--eval.n_episodes`, `--eval.batch_size`, `--policy.device`, any other
-`--policy.<field>` over the checkpoint's config); the first spellings `--n_episodes`, `--batch_size`
-and `--device` still work in this release, with a warning. The episodes, their seeds and the files written are `experiment.evaluation`'s.
+`--policy.<field>` over the checkpoint's config). The episodes, their seeds and the files written are
+`experiment.evaluation`'s.
 """
 
 import logging
@@ -29,7 +29,7 @@ from ..utils.inputs import check_checkpoint
 from ..utils.locks import OutputLock
 from ..utils.names import check_folder
 from ..utils.paths import PathFlags
-from .common import refuse_or_exit, take_deprecated, validate_or_exit
+from .common import refuse_or_exit, validate_or_exit
 
 
 @dataclass
@@ -40,14 +40,6 @@ class EvalEpisodes:
     n_episodes: int = 50
     # Episodes run in lockstep, one batched policy call per step; outcomes do not depend on it.
     batch_size: int = 1
-
-
-# Our first spelling -> LeRobot's; the old one still works for this release, with a warning.
-DEPRECATED_FLAGS = {
-    "n_episodes": "eval.n_episodes",
-    "batch_size": "eval.batch_size",
-    "device": "policy.device",
-}
 
 
 @dataclass
@@ -64,24 +56,10 @@ class EvalConfig(PathFlags):
     overwrite: bool = False
     # Where the episodes run: here (`--ray.num_workers=0`) or in batches on N Ray actors, same outcomes.
     ray: RayConfig = field(default_factory=RayConfig)
-    # Deprecated: use --eval.n_episodes.
-    n_episodes: int | None = None
-    # Deprecated: use --eval.batch_size.
-    batch_size: int | None = None
-    # Deprecated: use --policy.device (any --policy.<field> overrides the checkpoint's config).
-    device: str | None = None
     # Filled from --policy.path.
     policy_path: str | None = None
 
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path"}
-
-    def __post_init__(self):
-        super().__post_init__()
-        for old, value in take_deprecated(self, DEPRECATED_FLAGS).items():
-            if old == "device":
-                self.path_overrides["policy"] = [f"--device={value}", *self.path_overrides["policy"]]
-            else:
-                setattr(self.eval, old, value)
 
     def validate(self) -> PreTrainedConfig:
         self.ray.validate()

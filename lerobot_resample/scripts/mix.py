@@ -42,9 +42,8 @@ from ..datasets.provenance import PROVENANCE, demo_origins, recovery_origin
 from ..errors import Refusal
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.locks import OutputLock
-from ..utils.names import check_repo_id
 from ..utils.paths import PathFlags
-from .common import refuse_or_exit, take_deprecated, validate_or_exit
+from .common import refuse_or_exit, validate_or_exit
 
 CARD = "README.md"
 # Mirrors LeRobotDataset.push_to_hub, which skips the image cache folder.
@@ -54,12 +53,6 @@ CARD_TAGS = ["RESample", "recovery"]
 LOCAL_NAMESPACE = "local/"
 CARD_LICENSE = "apache-2.0"  # LeRobotDataset.push_to_hub's default
 CRITIC_FREE = " (critic-free: the K candidates checked in a seeded random order)"
-# Our first spelling -> LeRobot's; the old one still works for this release, with a warning.
-DEPRECATED_FLAGS = {
-    "push_to_hub": "output.push_to_hub",
-    "private": "output.private",
-    "repo_id": "output.repo_id",
-}
 
 
 @dataclass
@@ -94,24 +87,8 @@ class MixConfig(PathFlags):
     overwrite: bool = False
     # With --output.push_to_hub: write the card, list every file and tag a push creates, send nothing.
     dry_run: bool = False
-    # Deprecated: use --output.push_to_hub.
-    push_to_hub: bool | None = None
-    # Deprecated: use --output.repo_id (the mix's repo id is its Hub id).
-    repo_id: str | None = None
-    # Deprecated: use --output.private.
-    private: bool | None = None
 
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path"}
-
-    def __post_init__(self):
-        super().__post_init__()
-        # The Hub id, which only the deprecated --repo_id sets apart from --output.repo_id.
-        self.hub_repo_id = self.output.repo_id
-        for old, value in take_deprecated(self, DEPRECATED_FLAGS).items():
-            if old == "repo_id":
-                self.hub_repo_id = value
-            else:
-                setattr(self.output, old, value)
 
     def validate(self) -> None:
         if not 0 <= self.ratio < 1:
@@ -128,15 +105,13 @@ class MixConfig(PathFlags):
         if self.policy_path:
             check_checkpoint(self.policy_path, "--policy.path")
         if self.output.push_to_hub and (
-            self.hub_repo_id.count("/") != 1 or self.hub_repo_id.startswith(LOCAL_NAMESPACE)
+            self.output.repo_id.count("/") != 1 or self.output.repo_id.startswith(LOCAL_NAMESPACE)
         ):
             raise Refusal(
                 f"--output.push_to_hub=true uploads the mix as --output.repo_id, which must be the Hub "
-                f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.hub_repo_id!r}."
+                f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.output.repo_id!r}."
             )
         self.output.check("output")
-        if self.hub_repo_id != self.output.repo_id:
-            check_repo_id(self.hub_repo_id, "--repo_id")
         metas = {}
         for flag, ref in (("--demos", self.demos), ("--recovery", self.recovery)):
             ref.check(flag.removeprefix("--"))
@@ -297,7 +272,9 @@ def _mix(cfg: MixConfig) -> MixSummary:
     record = portable(record)
     outputs.write_sidecar(stage, MIX_SIDECAR, record)
     description = dataset_card_text(record)
-    card = dataset_card(LeRobotDatasetMetadata(cfg.output.repo_id, root=stage), cfg.hub_repo_id, description)
+    card = dataset_card(
+        LeRobotDatasetMetadata(cfg.output.repo_id, root=stage), cfg.output.repo_id, description
+    )
     card.save(stage / CARD)
     outputs.commit_staged(stage, root)
     if cfg.output.push_to_hub:
@@ -395,15 +372,15 @@ def push(cfg: MixConfig, root: Path, description: str) -> None:
     private = "the Hub's default" if cfg.output.private is None else cfg.output.private
     if cfg.dry_run:
         print(
-            f"dry run: would create the dataset repo {cfg.hub_repo_id} (private: {private}), upload "
+            f"dry run: would create the dataset repo {cfg.output.repo_id} (private: {private}), upload "
             f"{len(listing)} files, {sum(n for _, n in listing)} bytes, replace {CARD} by the card "
             f"LeRobot makes (the same as {root / CARD}) and tag the revision {CODEBASE_VERSION}:"
         )
         for rel, size in listing:
             print(f"  {rel}  {size}")
         return
-    dataset = LeRobotDataset(cfg.hub_repo_id, root=root)
-    logging.info("Uploading %d files to https://huggingface.co/datasets/%s", len(listing), cfg.hub_repo_id)
+    dataset = LeRobotDataset(cfg.output.repo_id, root=root)
+    logging.info("Uploading %d files to https://huggingface.co/datasets/%s", len(listing), cfg.output.repo_id)
     dataset.push_to_hub(
         private=cfg.output.private, tags=CARD_TAGS, license=CARD_LICENSE, dataset_description=description
     )
