@@ -34,7 +34,7 @@ from lerobot_resample.algorithm.exploration import Explorer
 from lerobot_resample.configs.augment import AugmentConfig  # noqa: E402
 from lerobot_resample.datasets.outputs import DatasetRef  # noqa: E402
 from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
-from lerobot_resample.scripts.augment import load_context
+from lerobot_resample.pipeline.augment import load_context
 from lerobot_resample.utils.timing import Timers  # noqa: E402
 
 

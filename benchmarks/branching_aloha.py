@@ -22,8 +22,9 @@ from lerobot.envs.configs import AlohaEnv, EnvConfig  # noqa: E402
 
 from lerobot_resample.branching import register_branching_backend  # noqa: E402
 from lerobot_resample.branching.aloha import _box_pose  # noqa: E402
+from lerobot_resample.branching.exactness import check_env  # noqa: E402
 from lerobot_resample.branching.plain import wrapper_chain  # noqa: E402
-from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env  # noqa: E402
+from lerobot_resample.configs.check_env import CheckEnvConfig  # noqa: E402
 
 
 @EnvConfig.register_subclass("bench_aloha_deepcopy")

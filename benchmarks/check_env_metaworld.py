@@ -11,8 +11,9 @@ import argparse
 import sys
 import warnings
 
+from lerobot_resample.branching.exactness import check_env
+from lerobot_resample.configs.check_env import CheckEnvConfig
 from lerobot_resample.envs import MetaworldStateEnvConfig
-from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 TASKS = [
     "pick-place-v3",

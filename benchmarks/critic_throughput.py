@@ -27,13 +27,14 @@ import torch  # noqa: E402
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata  # noqa: E402
 from lerobot.datasets.factory import resolve_delta_timestamps  # noqa: E402
 
+from lerobot_resample.configs.train_critic import TrainCriticConfig  # noqa: E402
 from lerobot_resample.datasets.outputs import DatasetRef  # noqa: E402
+from lerobot_resample.pipeline.train_critic import train_pipeline  # noqa: E402
 from lerobot_resample.policies.coverage_critic.sample_cache import (  # noqa: E402
     SampleSpec,
     build_or_load_cache,
 )
 from lerobot_resample.policies.loading import load_base_policy  # noqa: E402
-from lerobot_resample.scripts.train_critic import TrainCriticConfig, train_pipeline  # noqa: E402
 
 
 def plain_inference_seconds(

@@ -20,7 +20,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 from lerobot.configs.policies import PreTrainedConfig  # noqa: E402
 
 from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
-from lerobot_resample.experiment.evaluation import EVAL_SEED, evaluate_policy, load_rollouts  # noqa: E402
+from lerobot_resample.evaluation.rollouts import EVAL_SEED, evaluate_policy, load_rollouts  # noqa: E402
 
 
 def timed_eval(policy: Path, task: str, episodes: int, batch_size: int, out: Path) -> tuple[float, dict]:

@@ -48,11 +48,11 @@ def augment_output(root: Path) -> tuple[dict, list, dict]:
 def startup_seconds(args, n: int) -> float:
     """A local Ray instance and `n` actors with their workers built (env, policy, critic)."""
     from lerobot_resample.configs.augment import AugmentConfig
-    from lerobot_resample.configs.distributed import RayConfig
     from lerobot_resample.datasets.outputs import DatasetRef
+    from lerobot_resample.distributed.config import RayConfig
     from lerobot_resample.distributed.pool import RayPool
     from lerobot_resample.envs import MetaworldStateEnvConfig
-    from lerobot_resample.scripts.augment import load_context, rollout_worker
+    from lerobot_resample.pipeline.augment import load_context, rollout_worker
 
     cfg = AugmentConfig(
         dataset=DatasetRef(args.repo_id, args.dataset_root),

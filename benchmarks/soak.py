@@ -234,11 +234,17 @@ def check_outputs(
     return counts
 
 
+COUNTS = ("runs", "killed", "refused", "failed", "checked", "identical", "absent", "broken")
+
+
 def summary(counts: dict[str, Counter]) -> str:
-    """'all: runs 16, killed 8, ... | collect: runs 4, ...': the totals, then each kind's."""
-    everything = sum(counts.values(), Counter())
+    """'all: runs 16, killed 8, ... | collect: runs 4, ...': the totals, then each kind's (zeros
+    included)."""
+    everything = Counter()
+    for c in counts.values():
+        everything.update(c)
     parts = [("all", everything), *counts.items()]
-    return " | ".join(f"{name}: " + ", ".join(f"{k} {c[k]}" for k in everything) for name, c in parts)
+    return " | ".join(f"{name}: " + ", ".join(f"{k} {c[k]}" for k in COUNTS) for name, c in parts)
 
 
 def main() -> None:
@@ -291,7 +297,7 @@ def main() -> None:
             commands |= {base / f"own_{name}{i}": (kinds[name], 1) for i in range(args.writers - shared_n)}
         ran = run_round(commands, args.kill_share, args.kill_within, rng)
         checked = check_outputs(commands, reference)
-        counts = {name: ran[name] + checked[name] for name in names}
+        counts = {name: Counter({**ran[name], **checked[name]}) for name in names}
         print(f"round {r} ({time.perf_counter() - start:.0f} s): {summary(counts)}")
         for name in names:
             totals[name].update(counts[name])

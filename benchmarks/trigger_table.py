@@ -15,14 +15,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from lerobot_resample.algorithm.trigger_points import along_episodes, calibrate_on, replay_contacts
 from lerobot_resample.algorithm.triggers import InteractionConfig
 from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.branching.contact import contact_cue
+from lerobot_resample.calibration.trigger_points import along_episodes, calibrate_on, replay_contacts
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 from lerobot_resample.envs.experts import make_scripted_expert
 from lerobot_resample.envs.metaworld_state import metaworld_task_names
-from lerobot_resample.scripts.collect import run_expert_episode
+from lerobot_resample.pipeline.collect import run_expert_episode
 
 
 def demo_columns(env, env_cfg, expert, demos: int, noise_std: float) -> tuple[dict, dict[int, int], int]:

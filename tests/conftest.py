@@ -41,8 +41,9 @@ def run_cli(
 
 def collect_demos(root: Path, task: str, repo_id: str, episodes: int):
     """Noisy scripted Meta-World demos written by `collect` (seed 0, noise 0.1): its config and summary."""
+    from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
     from lerobot_resample.envs import MetaworldStateEnvConfig
-    from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
+    from lerobot_resample.pipeline.collect import collect
 
     cfg = CollectConfig(
         env=MetaworldStateEnvConfig(task=task),

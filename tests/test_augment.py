@@ -27,12 +27,13 @@ from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
 from lerobot_resample.configs.augment import MixOptions, min_trainable_frames
+from lerobot_resample.configs.mix import MixConfig, MixOutput
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR, DatasetRef
 from lerobot_resample.datasets.provenance import PROVENANCE, episode_origins
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
-from lerobot_resample.scripts.augment import work_dir
-from lerobot_resample.scripts.mix import MixConfig, MixOutput, mix
+from lerobot_resample.pipeline.augment import work_dir
+from lerobot_resample.pipeline.mix import mix
 
 from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli
 
@@ -586,7 +587,7 @@ def test_augment_refuses_an_env_without_success_signal(demo_dataset, tiny_diffus
     aug = _config(cfg, tiny_diffusion, critic_path, tmp_path / "out", NoSuccessEnvConfig())
     from lerobot_resample.branching import register_branching_backend
     from lerobot_resample.branching.metaworld import MujocoGymBackend
-    from lerobot_resample.scripts.augment import load_context
+    from lerobot_resample.pipeline.augment import load_context
 
     register_branching_backend("test_metaworld_no_success")(MujocoGymBackend)
     meta = aug.validate()  # the flags are fine: the env is found lacking when it is built

@@ -10,11 +10,12 @@ from lerobot_resample.branching import (
     get_branching_backend,
     register_branching_backend,
 )
+from lerobot_resample.branching.exactness import check_env
 from lerobot_resample.branching.metaworld import PHYSICS_STATE
 from lerobot_resample.branching.plain import mujoco_arrays
+from lerobot_resample.configs.check_env import CheckEnvConfig
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
 from lerobot_resample.envs.experts import make_scripted_expert
-from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 from .conftest import run_cli
 

@@ -107,12 +107,12 @@ def message_strings(path: Path) -> list[str]:
 
 
 def command_modules(command: str) -> list[Path]:
-    """The modules that speak for `command` alone: its script and its config module. (The shared
-    refusal helpers take the flags they name as arguments; `test_mix_on_an_existing_output...`
-    checks one of them end to end.)"""
+    """The modules that speak for `command` alone: its script, its config module and its pipeline
+    module. (The shared refusal helpers take the flags they name as arguments;
+    `test_mix_on_an_existing_output...` checks one of them end to end.)"""
     script = COMMANDS[command][0]
-    config = script.replace(".scripts.", ".configs.")
-    return [MODULES[m] for m in (script, config) if m in MODULES]
+    own = [script, *(script.replace(".scripts.", f".{folder}.") for folder in ("configs", "pipeline"))]
+    return [MODULES[m] for m in own if m in MODULES]
 
 
 OTHER_TOOLS = re.compile(r"lerobot-(train|eval|record|edit-dataset)|lerobot-resample [a-z-]+")

@@ -8,9 +8,10 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import AlohaEnv
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
 from lerobot_resample.datasets.outputs import COLLECT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
-from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
+from lerobot_resample.pipeline.collect import collect
 
 from .conftest import run_cli
 

@@ -11,6 +11,7 @@ import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from safetensors.torch import load_file, save_file
 
+from lerobot_resample.configs.train_critic import TrainCriticConfig
 from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
 from lerobot_resample.policies.coverage_critic.sample_cache import (
@@ -20,7 +21,6 @@ from lerobot_resample.policies.coverage_critic.sample_cache import (
     cache_key,
     load_policy_samples,
 )
-from lerobot_resample.scripts.train_critic import TrainCriticConfig
 
 from .conftest import edited_checkpoint, lerobot_train
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from lerobot_resample.experiment.config import ExperimentConfig, Variant
-from lerobot_resample.experiment.evaluation import INFO, load_rollouts
+from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
+from lerobot_resample.configs.experiment import ExperimentConfig, Variant
+from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
 from lerobot_resample.experiment.report import label_disagreement, variant_claims
-from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes
 
 from .conftest import SMALL_DIFFUSION, run_cli
 from .test_robustness import lock_held_elsewhere
@@ -430,7 +430,7 @@ def test_the_preregistered_confirmation_differs_from_the_headline_only_where_it_
 
 
 def test_every_repo_id_the_plan_writes_is_one_the_commands_accept(tmp_path):
-    from lerobot_resample.experiment.config import condition_names
+    from lerobot_resample.configs.experiment import condition_names
     from lerobot_resample.utils.names import check_repo_id
 
     cfg = ExperimentConfig(

@@ -25,15 +25,15 @@ from lerobot.configs import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_resample.configs.augment import AugmentConfig, MixOptions
+from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
+from lerobot_resample.configs.evaluate import EvalConfig
+from lerobot_resample.configs.experiment import ExperimentConfig, Variant
+from lerobot_resample.configs.mix import MixConfig, MixOutput
+from lerobot_resample.configs.train_critic import TrainCriticConfig
+from lerobot_resample.configs.triggers import TriggersConfig
 from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import Refusal
-from lerobot_resample.experiment.config import ExperimentConfig, Variant
-from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig
-from lerobot_resample.scripts.evaluate import EvalConfig
-from lerobot_resample.scripts.mix import MixConfig, MixOutput
-from lerobot_resample.scripts.train_critic import TrainCriticConfig
-from lerobot_resample.scripts.triggers import TriggersConfig
 
 from .test_robustness import tree_digest
 

@@ -16,6 +16,8 @@ import yaml
 from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import LiberoEnv
 
+from lerobot_resample.branching.exactness import check_env
+from lerobot_resample.configs.check_env import CheckEnvConfig
 from lerobot_resample.datasets.frames import dataset_features_for_env, make_frame
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import (
@@ -26,7 +28,6 @@ from lerobot_resample.envs import (
 )
 from lerobot_resample.envs.compatibility import check_policy_fits_env
 from lerobot_resample.envs.libero import apply_offline_fixes, libero_distribution
-from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_policy_and_critic, run_cli
 

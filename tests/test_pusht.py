@@ -7,9 +7,10 @@ import pytest
 from lerobot.envs.configs import EnvConfig, LiberoEnv, PushtEnv
 
 from lerobot_resample.branching import register_branching_backend
+from lerobot_resample.branching.exactness import check_env
 from lerobot_resample.branching.pusht import BODY_FIELDS, PushTBackend, _layers
+from lerobot_resample.configs.check_env import CheckEnvConfig
 from lerobot_resample.envs import SIMULATOR_PACKAGES
-from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
 
 from .conftest import run_cli
 

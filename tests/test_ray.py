@@ -17,14 +17,14 @@ import psutil
 import pytest
 import torch
 
-from lerobot_resample.configs.distributed import RAY_PIP, RayConfig
+from lerobot_resample.configs.experiment import ExperimentConfig
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR
+from lerobot_resample.distributed.config import RAY_PIP, RayConfig
 from lerobot_resample.distributed.pool import WorkerFailed
 from lerobot_resample.envs import MetaworldStateEnvConfig
-from lerobot_resample.experiment.config import ExperimentConfig
-from lerobot_resample.experiment.evaluation import INFO, load_rollouts
+from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
-from lerobot_resample.scripts.augment import augment, load_context, work_dir
+from lerobot_resample.pipeline.augment import augment, load_context, work_dir
 
 from .conftest import VENV_BIN, run_cli
 from .test_augment import _config, augment_args

@@ -12,8 +12,9 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_resample.branching import register_branching_backend
 from lerobot_resample.branching.contact import contact_cue
+from lerobot_resample.branching.exactness import check_env
 from lerobot_resample.branching.robosuite import PHYSICS_STATE, RobosuiteBackend
-from lerobot_resample.scripts.check_env import CheckEnvConfig, check_env
+from lerobot_resample.configs.check_env import CheckEnvConfig
 
 suite = pytest.importorskip("robosuite")
 

@@ -20,14 +20,17 @@ import pyarrow.parquet as pq
 import pytest
 from lerobot.datasets import LeRobotDataset
 
+from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
+from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
+from lerobot_resample.configs.train_critic import TrainCriticConfig
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, DatasetRef, staging_root
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import NothingKept, Refusal
+from lerobot_resample.pipeline.collect import collect
+from lerobot_resample.pipeline.train_critic import train_critic
 from lerobot_resample.policies.coverage_critic import CoverageCriticConfig
-from lerobot_resample.scripts.collect import CollectConfig, CollectDatasetConfig, collect
 from lerobot_resample.scripts.common import refuse_or_exit
-from lerobot_resample.scripts.evaluate import EvalConfig, EvalEpisodes, evaluate
-from lerobot_resample.scripts.train_critic import TrainCriticConfig, train_critic
+from lerobot_resample.scripts.evaluate import evaluate
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
 from .conftest import VENV_BIN, collect_demos, edited_checkpoint, run_cli
@@ -735,7 +738,7 @@ def test_a_value_of_the_wrong_type_is_lerobots_one_line_error_naming_the_flag(tm
 
 
 def test_a_symlinked_output_is_refused_before_any_work_and_the_link_kept(demo_dataset, tmp_path):
-    from lerobot_resample.scripts.mix import MixConfig, MixOutput
+    from lerobot_resample.configs.mix import MixConfig, MixOutput
 
     cfg, _ = demo_dataset
     target = tmp_path / "target"

@@ -6,15 +6,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_resample.experiment.report import claim_text, claims, pooled
-from lerobot_resample.experiment.runner import equal_budget_ratio
-from lerobot_resample.experiment.stats import (
+from lerobot_resample.evaluation.stats import (
     mcnemar_exact,
     median_bandwidth,
     mmd2_unbiased,
     nearest_distances,
     wilson_interval,
 )
+from lerobot_resample.experiment.report import claim_text, claims, pooled
+from lerobot_resample.experiment.runner import equal_budget_ratio
 
 
 def test_wilson_interval_matches_the_closed_form():

@@ -7,10 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lerobot_resample.algorithm.trigger_points import calibrated_threshold, replay_contacts
 from lerobot_resample.algorithm.triggers import InteractionConfig, TriggerSchedule
 from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.branching.contact import body_names, contact_cue
+from lerobot_resample.calibration.trigger_points import calibrated_threshold, replay_contacts
 from lerobot_resample.datasets.outputs import COLLECT_SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.envs.metaworld_state import MetaworldStateEnv, join_obs, scripted_expert
@@ -196,7 +196,7 @@ def test_calibration_lowers_the_threshold_only_as_far_as_the_demos_need():
 
 
 def test_calibration_is_reproducible_and_falls_back_to_speed_alone_without_interaction(button_demos):
-    from lerobot_resample.algorithm.trigger_points import dataset_triggers
+    from lerobot_resample.calibration.trigger_points import dataset_triggers
 
     env_cfg = MetaworldStateEnvConfig(task="button-press-v3")
     env = MetaworldStateEnv("button-press-v3")

@@ -2,7 +2,7 @@
 
 `validate()` reads only files' metadata (the dataset's `info.json`, the checkpoints'
 `config.json`) and has no side effects; loading the env, the policy and the critic is a
-separate step (`scripts/augment.py: load_context`). The knobs are those of docs/method.md:
+separate step (`pipeline/augment.py: load_context`). The knobs are those of docs/method.md:
 K, H_e, H, the score, validity, the trigger and the strategy (resample, or the paper's
 baselines naive and random).
 """
@@ -18,12 +18,13 @@ from lerobot.envs.configs import EnvConfig
 
 from ..algorithm.labellers import check_labeller
 from ..algorithm.scoring import SCORE_MODES
-from ..algorithm.trigger_points import check_replayable
 from ..algorithm.triggers import InteractionConfig
 from ..branching import get_branching_backend
+from ..calibration.trigger_points import check_replayable
 from ..datasets import outputs
 from ..datasets.mixing import dropped_last_frames
 from ..datasets.outputs import DatasetRef
+from ..distributed.config import RayConfig
 from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
 from ..envs.compatibility import (
     check_critic_fits_env,
@@ -34,7 +35,6 @@ from ..envs.compatibility import (
 from ..errors import Refusal
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.paths import PathFlags
-from .distributed import RayConfig
 
 STRATEGIES = ("resample", "naive", "random")
 RANDOM_MODES = ("uniform", "gaussian")

@@ -20,8 +20,8 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from ..configs.distributed import RayConfig
 from ..errors import Refusal
+from .config import RayConfig
 
 # Environment a worker on another node needs as the driver has it (forwarded when joining a cluster;
 # a local instance's workers inherit the driver's environment).

@@ -1,1 +1,2 @@
-"""The paper's ablation as cached stages: config, plan, stage runner, evaluation, report and plots."""
+"""The paper's ablation as cached stages: plan, stage runner, report, pooled statistics and plots
+(the settings are `configs.experiment`, evaluation and its statistics `evaluation/`)."""

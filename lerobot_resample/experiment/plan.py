@@ -6,8 +6,8 @@ Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `aug
 
 from pathlib import Path
 
+from ..configs.experiment import AUGMENT_SEED, DEMO_SEED_STRIDE, ExperimentConfig, variant_strategy
 from ..utils.paths import LAST_CHECKPOINT
-from .config import AUGMENT_SEED, DEMO_SEED_STRIDE, ExperimentConfig, variant_strategy
 from .stages import Stage
 
 

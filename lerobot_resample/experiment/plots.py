@@ -24,11 +24,11 @@ from lerobot.datasets import LeRobotDataset  # noqa: E402
 from lerobot.utils.constants import ACTION  # noqa: E402
 
 from ..algorithm.transitions import chunk_indices  # noqa: E402
+from ..configs.experiment import condition_names, ratio_condition  # noqa: E402
 from ..datasets.frames import read_frame_columns  # noqa: E402
 from ..datasets.outputs import AUGMENT_SIDECAR  # noqa: E402
+from ..evaluation.rollouts import INFO, load_rollouts, overall_metrics  # noqa: E402
 from ..utils.paths import LAST_CHECKPOINT  # noqa: E402
-from .config import condition_names, ratio_condition  # noqa: E402
-from .evaluation import INFO, load_rollouts, overall_metrics  # noqa: E402
 
 MAX_POINTS = 3000
 

@@ -13,7 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .stats import mcnemar_exact, paired_outcomes, wilson_interval
+from ..evaluation.stats import mcnemar_exact, paired_outcomes, wilson_interval
 
 
 def outcomes(results: dict, name: str) -> dict[str, dict[tuple, bool]]:

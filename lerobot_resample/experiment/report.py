@@ -26,15 +26,11 @@ import numpy as np
 from lerobot.datasets import LeRobotDataset
 
 from ..algorithm.scoring import SCORE_MODES, coverage_traces, selection_diagnostics
+from ..configs.experiment import condition_names, variant_strategy
 from ..datasets.frames import read_frame_columns
 from ..datasets.outputs import AUGMENT_SIDECAR
-from ..policies.coverage_critic import CoverageCriticPolicy
-from ..policies.coverage_critic.report import coverage_along_rollouts
-from ..utils.files import atomic_write
-from ..utils.paths import LAST_CHECKPOINT
-from .config import condition_names, variant_strategy
-from .evaluation import INFO, load_rollouts, overall_metrics
-from .stats import (
+from ..evaluation.rollouts import INFO, load_rollouts, overall_metrics
+from ..evaluation.stats import (
     mcnemar_exact,
     median_bandwidth,
     mmd2_unbiased,
@@ -43,6 +39,10 @@ from .stats import (
     subsample,
     wilson_interval,
 )
+from ..policies.coverage_critic import CoverageCriticPolicy
+from ..policies.coverage_critic.report import coverage_along_rollouts
+from ..utils.files import atomic_write
+from ..utils.paths import LAST_CHECKPOINT
 
 MMD_SAMPLES = 1500
 

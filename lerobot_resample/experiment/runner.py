@@ -23,10 +23,10 @@ from pathlib import Path
 from lerobot.datasets import LeRobotDatasetMetadata
 from tqdm import tqdm
 
+from ..configs.experiment import ExperimentConfig, ratio_condition, variant_strategy
 from ..datasets.mixing import dropped_last_frames, trainable_frames
 from ..utils.inputs import check_checkpoint
 from ..utils.paths import LAST_CHECKPOINT
-from .config import ExperimentConfig, ratio_condition, variant_strategy
 from .plan import Plan
 from .report import write_results
 from .stages import Stage, StageFailed, StageRunner

@@ -1,1 +1,2 @@
-"""The `lerobot-resample` commands: thin draccus wrappers over the library, one module each."""
+"""The `lerobot-resample` commands: entry points that parse draccus flags, call one library function
+(`pipeline/`, `evaluation/`, `branching.exactness`, `experiment/`) and print its summary."""

@@ -9,7 +9,7 @@ from contextlib import ExitStack
 
 from lerobot.configs import parser
 
-from ..experiment.config import ExperimentConfig
+from ..configs.experiment import ExperimentConfig
 from ..experiment.plan import Plan
 from ..experiment.plots import make_plots
 from ..experiment.runner import Experiment, where_things_are

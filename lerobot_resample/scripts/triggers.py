@@ -8,55 +8,19 @@ The threshold is calibrated on the same episodes first, as `augment` calibrates 
 unless `--trigger.calibrate=false`.
 """
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from lerobot.configs import parser
-from lerobot.datasets import LeRobotDatasetMetadata
-from lerobot.envs.configs import EnvConfig
 
-from ..algorithm.trigger_points import (
+from ..algorithm.triggers import InteractionConfig, log_trigger_mode
+from ..calibration.trigger_points import (
     EpisodeTriggers,
-    check_replayable,
     dataset_triggers,
     trigger_contact,
     wants_calibration,
 )
-from ..algorithm.triggers import InteractionConfig, log_trigger_mode
-from ..branching import get_branching_backend
-from ..datasets import outputs
-from ..datasets.outputs import DatasetRef
-from ..envs import MetaworldStateEnvConfig, make_single_env, require_simulator
-from ..envs.compatibility import check_dataset_matches_env
-from ..errors import Refusal
+from ..configs.triggers import TriggersConfig
+from ..envs import make_single_env
 from .common import refuse_or_exit, validate_or_exit
-
-
-@dataclass
-class TriggersConfig:
-    # The episodes to replay (recorded by `collect`, or any with the env's features).
-    dataset: DatasetRef = field(default_factory=DatasetRef)
-    # The simulator to replay them in: --env.type, then its own flags.
-    env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
-    # The trigger's cues and threshold (`--trigger.<field>`), as `augment` takes them.
-    trigger: InteractionConfig = field(default_factory=InteractionConfig)
-
-    def validate(self) -> InteractionConfig:
-        """Checks from metadata only; returns the trigger settings resolved for the env type."""
-        require_simulator(self.env)
-        self.dataset.check("dataset", " (the episodes to replay)")
-        root = self.dataset.path
-        if not outputs.is_dataset(root):
-            raise Refusal(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
-        meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
-        check_dataset_matches_env(meta, self.env)
-        self.trigger.validate()
-        trigger = self.trigger.resolved(self.env.type)
-        trigger.check_fits(meta.features)
-        check_replayable(trigger, root, self.env)
-        if trigger.contact_cue:
-            get_branching_backend(self.env.type)
-        return trigger
 
 
 def episode_line(points: EpisodeTriggers) -> str:

@@ -153,7 +153,7 @@ def coverage_along_rollouts(
     ones leave it, well before their end.
 
     Args:
-        rollouts: frames under LeRobot keys with their `episode_index` (`experiment.evaluation.load_rollouts`).
+        rollouts: frames under LeRobot keys with their `episode_index` (`evaluation.rollouts.load_rollouts`).
         succeeded: each rollout's outcome, by episode index.
     """
     episodes = rollouts["episode_index"]

@@ -13,10 +13,10 @@ from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
 
-from ..configs.distributed import RayConfig
+from ..distributed.config import RayConfig
 from ..errors import Refusal
+from ..evaluation.rollouts import EVAL_SEED
 from ..utils.names import check_folder, check_name
-from .evaluation import EVAL_SEED
 
 STRATEGIES = ("naive", "random", "resample")
 # With `demos_per_seed`, training seed s collects its demos from seed DEMO_SEED_STRIDE * s on.

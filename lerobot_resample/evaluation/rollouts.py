@@ -25,8 +25,8 @@ from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
 from ..algorithm.policy_runner import PolicyRunner, RunnerState
-from ..configs.distributed import RayConfig
 from ..datasets.frames import dataset_features_for_env, recorded_observation
+from ..distributed.config import RayConfig
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..policies.loading import load_policy

@@ -24,12 +24,12 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION
 
+from ..algorithm.triggers import InteractionConfig, TriggerSchedule
 from ..branching import get_branching_backend
 from ..branching.contact import ContactCue, contact_cue
 from ..datasets.frames import policy_feature_keys, read_frame_columns, recorded_observation
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from ..errors import Refusal
-from .triggers import InteractionConfig, TriggerSchedule
 
 REPLAY_ATOL = 1e-4
 

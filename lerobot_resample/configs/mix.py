@@ -1,0 +1,117 @@
+"""`mix`'s settings: the demos, the recovery episodes, the ratio and how it is counted, the output and its upload."""
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from lerobot.datasets import LeRobotDatasetMetadata
+
+from ..datasets import outputs
+from ..datasets.mixing import (
+    FRAME_COUNTS,
+    MIX_ORDERS,
+    check_compatible,
+)
+from ..datasets.outputs import DatasetRef
+from ..errors import Refusal
+from ..utils.inputs import check_checkpoint, check_dataset_files
+from ..utils.paths import PathFlags
+
+# The namespace of repo ids that never leave the disk (LeRobot's own examples use it too).
+LOCAL_NAMESPACE = "local/"
+
+
+@dataclass
+class MixOutput(DatasetRef):
+    """`--output.*`: where the mix goes and, as LeRobot's record config spells it, its upload."""
+
+    # Upload the mix with LeRobot's push_to_hub, as the Hub dataset --output.repo_id (<user>/<name>).
+    push_to_hub: bool = False
+    # The Hub repo's visibility; unset: the Hub's default (an organisation's own setting).
+    private: bool | None = None
+
+
+@dataclass
+class MixConfig(PathFlags):
+    # The demonstrations, taken whole.
+    demos: DatasetRef = field(default_factory=DatasetRef)
+    # The recovery episodes `augment` wrote; the best-scored are taken first.
+    recovery: DatasetRef = field(default_factory=DatasetRef)
+    # The mix: --output.repo_id / --output.root, and its upload (--output.push_to_hub, --output.private).
+    output: MixOutput = field(default_factory=lambda: MixOutput("local/mix"))
+    # Fraction of the mix's frames that come from recovery episodes, in [0, 1).
+    ratio: float = 0.2
+    # The order recovery episodes are taken in: `score` (augment's, best first) or `rollout` (the order
+    # their source rollouts ran: the same critic-independent order for every strategy).
+    order: str = "score"
+    # What --ratio counts: stored `frames`, or `trainable` frames (where the fine-tuned policy's
+    # lerobot-train can start a training window; needs --policy.path).
+    count: str = "frames"
+    # Filled from --policy.path: the policy that will be fine-tuned on the mix (its config is read).
+    policy_path: str | None = None
+    # Replace a dataset that --output.root already holds.
+    overwrite: bool = False
+    # With --output.push_to_hub: write the card, list every file and tag a push creates, send nothing.
+    dry_run: bool = False
+
+    PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path"}
+
+    def validate(self) -> None:
+        if not 0 <= self.ratio < 1:
+            raise Refusal(f"--ratio is a fraction of frames in [0, 1), got {self.ratio}.")
+        if self.order not in MIX_ORDERS:
+            raise Refusal(f"--order must be one of {MIX_ORDERS}, got {self.order!r}.")
+        if self.count not in FRAME_COUNTS:
+            raise Refusal(f"--count must be one of {FRAME_COUNTS}, got {self.count!r}.")
+        if self.count == "trainable" and not self.policy_path:
+            raise Refusal(
+                "--count=trainable reads the fine-tuned policy's training window: give --policy.path "
+                "(the checkpoint lerobot-train will fine-tune on the mix), or use --count=frames."
+            )
+        if self.policy_path:
+            check_checkpoint(self.policy_path, "--policy.path")
+        if self.output.push_to_hub and (
+            self.output.repo_id.count("/") != 1 or self.output.repo_id.startswith(LOCAL_NAMESPACE)
+        ):
+            raise Refusal(
+                f"--output.push_to_hub=true uploads the mix as --output.repo_id, which must be the Hub "
+                f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.output.repo_id!r}."
+            )
+        self.output.check("output")
+        metas = {}
+        for flag, ref in (("--demos", self.demos), ("--recovery", self.recovery)):
+            ref.check(flag.removeprefix("--"))
+            if not outputs.is_dataset(ref.path):
+                raise Refusal(
+                    f"{flag}.root={ref.path} holds no LeRobotDataset (set {flag}.repo_id and {flag}.root)."
+                )
+            check_dataset_files(ref.path, f"{flag}.root")
+            metas[flag] = LeRobotDatasetMetadata(ref.repo_id, root=ref.path)
+        check_compatible(metas["--demos"], metas["--recovery"])
+        outputs.check_apart(
+            "--output.root",
+            self.output.path,
+            {
+                "--demos.root": self.demos.path,
+                "--recovery.root": self.recovery.path,
+                "--policy.path": self.policy_path,
+            },
+        )
+        self.check_output()
+
+    def check_output(self) -> None:
+        """What the output folder holds (again under the output's lock), and room for the mix."""
+        outputs.check_output_root(
+            self.output.path, resume=None, overwrite=self.overwrite, flag="--output.root"
+        )
+        inputs = sum(
+            f.stat().st_size
+            for ref in (self.demos, self.recovery)
+            for f in ref.path.rglob("*")
+            if f.is_file()
+        )
+        outputs.check_free_space(
+            self.output.path,
+            2 * inputs,
+            "--output.root",
+            "twice the inputs: the chosen recovery subset, then the mix",
+        )

@@ -1,0 +1,159 @@
+"""`train-critic`'s settings, and the dataset features the critic reads."""
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar
+
+from lerobot.configs import FeatureType
+from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME
+from lerobot.utils.feature_utils import dataset_to_policy_features
+
+from ..datasets import outputs
+from ..datasets.outputs import DatasetRef
+from ..errors import Refusal
+from ..policies.coverage_critic import CoverageCriticConfig
+from ..policies.coverage_critic.modeling_coverage_critic import mlp_parameter_count
+from ..policies.coverage_critic.sample_cache import (
+    SampleSpec,
+    cache_bytes,
+)
+from ..policies.loading import check_base_policy
+from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
+from ..utils.names import check_folder
+from ..utils.paths import PathFlags
+
+
+@dataclass
+class TrainCriticConfig(PathFlags):
+    # The demonstrations the critic learns the support of.
+    dataset: DatasetRef = field(default_factory=DatasetRef)
+    # The critic's settings (`--critic.<field>`: gamma, alpha, bootstrap, ...).
+    critic: CoverageCriticConfig = field(default_factory=CoverageCriticConfig)
+    # Where the checkpoint (checkpoints/last/pretrained_model) and the report go.
+    output_dir: str = "outputs/critic"
+    # Optimiser steps.
+    steps: int = 3000
+    # Demo transitions per optimiser step.
+    batch_size: int = 256
+    # Seed of the hold-out split, the initial weights and the batches.
+    seed: int = 1000
+    # Log the losses every this many steps.
+    log_freq: int = 200
+    # Demo episodes held out of training, for the report's AUROC.
+    holdout_episodes: int = 5
+    # Gaussian noise added to demo actions for the report's "noisy" set.
+    report_noise_std: float = 0.3
+    # Where the base-policy samples are cached, keyed by policy, dataset and settings.
+    cache_dir: str = str(HF_LEROBOT_HOME / "resample_cache")
+    # Frames per base-policy call while the sample cache is built.
+    sample_batch_size: int = 256
+    # Noise (in action stds) that makes a deterministic base policy's samples differ.
+    deterministic_noise_std: float = 0.1
+    # Torch device for the critic and the base policy (cpu, cuda, mps).
+    device: str = "cpu"
+    # Filled from --policy.path (the base policy).
+    base_policy_path: str | None = None
+
+    PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "base_policy_path"}
+
+    @property
+    def root(self) -> Path:
+        return self.dataset.path
+
+    def validate(self) -> LeRobotDatasetMetadata:
+        self._validate_numbers()
+        self.dataset.check("dataset", " (the demonstrations the critic learns)")
+        check_folder(self.output_dir, "--output_dir")
+        check_folder(self.cache_dir, "--cache_dir")
+        if not self.base_policy_path:
+            raise Refusal(
+                "--policy.path=<base policy checkpoint> is required: the critic is trained against its samples."
+            )
+        inputs = {"--dataset.root": self.root, "--policy.path": self.base_policy_path}
+        outputs.check_apart("--output_dir", Path(self.output_dir), inputs)
+        cache = Path(self.cache_dir).resolve()
+        for flag, path in inputs.items():
+            if cache == Path(path).resolve() or Path(path).resolve() in cache.parents:
+                raise Refusal(
+                    f"--cache_dir={self.cache_dir} lies inside the input {flag}={path}: the sample cache "
+                    "would be written into it. Choose a cache folder apart from the inputs."
+                )
+        if not outputs.is_dataset(self.root):
+            raise Refusal(f"--dataset.root={self.root} holds no LeRobotDataset (no meta/info.json).")
+        check_dataset_files(self.root, "--dataset.root")
+        check_checkpoint(self.base_policy_path, "--policy.path")
+        if Path(self.output_dir).exists():
+            raise Refusal(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
+        meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
+        if not 0 <= self.holdout_episodes < meta.total_episodes:
+            raise Refusal(
+                f"--holdout_episodes must be in [0, {meta.total_episodes}) for this dataset, got {self.holdout_episodes}."
+            )
+        self._check_free_space(meta)
+        check_base_policy(Path(self.base_policy_path), meta, self.device)
+        return meta
+
+    def sample_spec(self) -> SampleSpec:
+        return SampleSpec(
+            n_samples=self.critic.n_policy_samples,
+            chunk_length=self.critic.chunk_length,
+            seed=self.seed,
+            deterministic_noise_std=self.deterministic_noise_std,
+        )
+
+    def _check_free_space(self, meta: LeRobotDatasetMetadata) -> None:
+        """The checkpoint fits in --output_dir and the base-policy samples in --cache_dir."""
+        state_dim = sum(f.shape[0] for f in state_features(meta).values())
+        in_dim = state_dim + self.critic.chunk_length * meta.features[ACTION]["shape"][0]
+        params = mlp_parameter_count(in_dim, tuple(self.critic.hidden_dims))
+        outputs.check_free_space(
+            Path(self.output_dir),
+            16 * params + 2**20,
+            "--output_dir",
+            f"a critic of {params} parameters: its weights, target network and Adam's two moments",
+        )
+        outputs.check_free_space(
+            Path(self.cache_dir),
+            cache_bytes(meta, self.sample_spec()),
+            "--cache_dir",
+            f"{meta.total_frames} frames of {self.critic.n_policy_samples} base-policy samples",
+        )
+
+    def _validate_numbers(self) -> None:
+        """Counts, seeds and noise levels in range, before anything is read or trained."""
+        for flag in ("steps", "batch_size", "log_freq", "sample_batch_size"):
+            if getattr(self, flag) < 1:
+                raise Refusal(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
+        if self.seed < 0:
+            raise Refusal(f"--seed must be >= 0, got {self.seed}.")
+        if self.holdout_episodes < 0:
+            raise Refusal(f"--holdout_episodes must be >= 0, got {self.holdout_episodes}.")
+        check_device(self.device, "--device")
+        if not (math.isfinite(self.report_noise_std) and self.report_noise_std > 0):
+            raise Refusal(
+                f"--report_noise_std must be a finite std > 0 (the report's noisy actions), got {self.report_noise_std}."
+            )
+        if not (math.isfinite(self.deterministic_noise_std) and self.deterministic_noise_std >= 0):
+            raise Refusal(
+                f"--deterministic_noise_std must be finite and >= 0, got {self.deterministic_noise_std}."
+            )
+
+
+def state_features(meta: LeRobotDatasetMetadata) -> dict:
+    """The dataset's observation features the critic reads: state and environment state. It does
+    not score images, so a pixel dataset (whose base policy sees images) trains it on the rest."""
+    features = dataset_to_policy_features(meta.features)
+    return {k: f for k, f in features.items() if f.type in (FeatureType.STATE, FeatureType.ENV)}
+
+
+def state_input_features(meta: LeRobotDatasetMetadata) -> dict:
+    """`state_features`, saying which image features are left out."""
+    images = sorted(
+        k for k, f in dataset_to_policy_features(meta.features).items() if f.type is FeatureType.VISUAL
+    )
+    if images:
+        logging.info("coverage_critic scores state observations: leaving out %s", images)
+    return state_features(meta)

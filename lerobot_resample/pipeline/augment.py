@@ -1,0 +1,373 @@
+"""The `augment` command's work: the context (dataset, policy, critic, env, trigger), the source
+rollouts journalled as they finish (here or on Ray), and the kept recovery episodes written as a
+LeRobotDataset in staging, then moved into place."""
+
+import logging
+import time
+from collections.abc import Iterator
+from contextlib import closing
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
+from tqdm import tqdm
+
+from ..algorithm.exploration import AugmentContext, Explorer
+from ..algorithm.policy_runner import PolicyRunner
+from ..algorithm.scoring import coverage_traces, selection_diagnostics
+from ..algorithm.triggers import InteractionConfig, log_trigger_mode
+from ..branching import get_branching_backend
+from ..calibration.trigger_points import dataset_triggers, trigger_contact, wants_calibration
+from ..configs.augment import AugmentConfig
+from ..datasets import outputs
+from ..datasets.journal import RolloutJournal
+from ..datasets.outputs import AUGMENT_SIDECAR
+from ..datasets.provenance import PROVENANCE
+from ..distributed.pool import RayPool
+from ..envs import make_single_env
+from ..errors import NothingKept, Refusal
+from ..policies.loading import load_base_policy
+from ..utils.locks import OutputLock
+from ..utils.timing import Timers
+
+
+def load_context(
+    cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None, trigger: InteractionConfig | None = None
+) -> AugmentContext:
+    """Build the env and load the policy and critic of a validated config.
+
+    Args:
+        cfg: the settings; `cfg.validate()` has passed.
+        meta: the demos' metadata, as `validate()` returned it (read again when None).
+        trigger: the trigger settings another `load_context` resolved for `cfg` (a Ray worker gets
+            the driver's); resolved, and calibrated on the demos if asked, when None.
+
+    Returns:
+        The loaded context.
+
+    Raises:
+        Refusal: the env cannot provide what the settings need (no `is_success` signal while
+            validity requires success, or an env task the dataset does not hold).
+    """
+    meta = meta or LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.path)
+    env = make_single_env(cfg.env)
+    _, info = env.reset(seed=cfg.seed)
+    if cfg.require_success and "is_success" not in info:
+        raise Refusal(
+            f"--env.type={cfg.env.type} reports no `is_success` in its info, and validity requires task "
+            "success: pass --require_success=false (keep branches that stay valid to the time limit)."
+        )
+    backend = get_branching_backend(cfg.env.type) if cfg.strategy != "naive" else None
+    calibrated = trigger is not None
+    trigger = trigger or cfg.trigger.resolved(cfg.env.type)
+    contact = trigger_contact(trigger, env, cfg.env.type) if backend is not None else None
+    if backend is not None and not calibrated and wants_calibration(trigger, cfg.dataset.path, cfg.env):
+        trigger, _, _ = dataset_triggers(
+            trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path, calibrate=True
+        )
+    critic = _load_critic(cfg) if cfg.uses_critic else None
+    policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
+    _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
+    task = _task_string(env, meta)
+    runner = PolicyRunner(
+        policy_cfg,
+        policy,
+        pre,
+        post,
+        cfg.env,
+        task,
+        np.asarray(meta.stats[ACTION]["std"]),
+        cfg.deterministic_noise_std,
+    )
+    return AugmentContext(meta, env, backend, runner, critic, task, trigger, contact)
+
+
+def _load_critic(cfg: AugmentConfig):
+    from ..policies.coverage_critic import CoverageCriticPolicy
+
+    critic = CoverageCriticPolicy.from_pretrained(cfg.critic_path)
+    critic.to(cfg.device)
+    return critic
+
+
+def _task_string(env, meta: LeRobotDatasetMetadata) -> str:
+    task = getattr(env.unwrapped, "task_description", None) or getattr(env.unwrapped, "task", None)
+    tasks = list(meta.tasks.index)
+    if task in tasks:
+        return task
+    if len(tasks) == 1:
+        logging.warning(
+            "The env's task %r is not among the dataset's tasks; recovery episodes use %r.", task, tasks[0]
+        )
+        return tasks[0]
+    raise Refusal(f"The env's task {task!r} is not one of the dataset's tasks {tasks}: check --env.task.")
+
+
+@dataclass
+class AugmentSummary:
+    root: str
+    strategy: str
+    rollouts: int
+    rollout_success: float
+    triggers: int
+    candidates: int
+    kept: int
+    rejected_invalid: int
+    c_exploratory: float | None
+    c_recovery: float | None
+    frames: int
+    budget: int | None
+    env_steps: int
+    seconds: dict
+    rejected_short: int = 0
+    # The shortest episode kept, in stored frames (`--min_episode_frames` or the policy's minimum).
+    min_episode_frames: int | None = None
+    # How this run's scoring chose at its scored triggers (`algorithm.scoring.selection_diagnostics`).
+    selection: dict | None = None
+
+    def table(self) -> str:
+        def fmt(x):
+            return "n/a" if x is None else f"{x:.3f}"
+
+        budget = "none" if self.budget is None else str(self.budget)
+        rows = [
+            ("strategy", self.strategy),
+            ("source rollouts", self.rollouts),
+            ("rollout success", f"{self.rollout_success:.0%}"),
+            ("triggers", self.triggers),
+            ("candidates", self.candidates),
+            ("kept episodes", self.kept),
+            ("rejected by validity", self.rejected_invalid),
+            (f"rejected as too short (< {self.min_episode_frames} frames)", self.rejected_short),
+            ("mean c, exploratory segment", fmt(self.c_exploratory)),
+            ("mean c, recovery segment", fmt(self.c_recovery)),
+            ("top candidate not argmax recovery / deviation", _selection_text(self.selection)),
+            ("frames kept / budget", f"{self.frames} / {budget}"),
+            ("env steps executed", self.env_steps),
+            ("time (s)", ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.seconds.items()))),
+        ]
+        width = max(len(str(name)) for name, _ in rows)
+        return "\n".join(f"  {name:<{width}}  {value}" for name, value in rows)
+
+
+def work_dir(root: Path) -> Path:
+    return root.parent / f".{root.name}.work"
+
+
+def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSummary:
+    """Run the source rollouts and write the recovery dataset at `--output.root`.
+
+    Args:
+        cfg: the settings.
+        ctx: what `load_context` loaded for them; validated and loaded here when None.
+
+    Returns:
+        The run's counts, times and coverage means (also stored in the dataset's sidecar).
+
+    Raises:
+        RuntimeError: no episode was kept (nothing is written).
+        Refusal: `--resume` on an output written with other settings, another run is writing
+            the output, or the disk filled up (the staging folder is removed, the journal kept).
+    """
+    if ctx is None:
+        ctx = load_context(cfg, cfg.validate())
+    root = cfg.output.path
+    with OutputLock(root, "--output.root"):
+        # Checked again under the lock: another run may have finished this output since.
+        outputs.check_output_root(root, resume=cfg.resume, overwrite=cfg.overwrite, flag="--output.root")
+        if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
+            return _completed_run(cfg, root)
+        with outputs.removed_if_disk_fills(root, "--output.root", outputs.staging_root(root)):
+            return _augment(cfg, ctx, root)  # finished rollouts stay in the journal for a rerun
+
+
+def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:
+    start = time.perf_counter()
+    journal = _open_journal(cfg, root)
+    budget = cfg.frame_budget(ctx.meta.total_frames)
+    records = _run_rollouts(cfg, ctx, journal, budget)
+    summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
+    if summary.kept == 0:
+        raise NothingKept(
+            f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
+            "trigger cues (--trigger.*), or relax validity (--require_success=false). Nothing was written."
+        )
+    _write_dataset(cfg, ctx, journal, records, summary)
+    journal.remove()
+    logging.info("augment took %.1f s", time.perf_counter() - start)
+    return summary
+
+
+def _completed_run(cfg: AugmentConfig, root: Path) -> AugmentSummary:
+    """The summary of a finished output written with the same settings (`--resume=true`)."""
+    previous = outputs.read_sidecar(root, AUGMENT_SIDECAR)
+    if previous is None or previous["config"] != cfg.record():
+        raise Refusal(
+            f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
+        )
+    logging.info("%s is complete for these settings: nothing to do.", root)
+    return AugmentSummary(**previous["summary"])
+
+
+def _open_journal(cfg: AugmentConfig, root: Path) -> RolloutJournal:
+    journal = RolloutJournal(work_dir(root))
+    if cfg.overwrite:
+        journal.remove()
+    journal.open(cfg.record())
+    finished = journal.finished()
+    if finished:
+        logging.info(
+            "Continuing an interrupted run: %d source rollouts already on record in %s.",
+            len(finished),
+            journal.dir,
+        )
+    return journal
+
+
+def _run_rollouts(
+    cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal, budget: int | None
+) -> list:
+    """Source rollouts 0, 1, ... until `--n_episodes` or the frame budget; returns their records
+    in order."""
+    log_trigger_mode(ctx.trigger, cfg.env.type)
+    records, frames = [], 0
+    rollouts = _rollout_records(cfg, ctx, journal)
+    with closing(rollouts), tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
+        for i in range(cfg.n_episodes):
+            if budget is not None and frames >= budget:
+                break
+            record = next(rollouts)
+            records.append(record)
+            new = sum(e["length"] for e in record["episodes"])
+            frames += new
+            bar.update(new)
+            bar.set_postfix(
+                rollouts=i + 1,
+                triggers=sum(r["triggers"] for r in records),
+                candidates=sum(r["candidates"] for r in records),
+                kept=sum(len(r["episodes"]) for r in records),
+            )
+    return records
+
+
+def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal) -> Iterator[dict]:
+    """The record of source rollout 0, 1, ...: read back from the journal if it is on record, else
+    run (here, or on the Ray workers, which run ahead of what is asked for) and journaled."""
+    finished = set(journal.finished())
+    if not cfg.ray.enabled:
+        explorer = Explorer(cfg, ctx)
+        for i in range(cfg.n_episodes):
+            if i in finished:
+                yield journal.record(i)
+            else:
+                record, episodes = explorer.rollout(i)
+                journal.write(i, record, episodes)
+                yield record
+        return
+    todo = [i for i in range(cfg.n_episodes) if i not in finished]
+    with RayPool(cfg.ray, rollout_worker, (cfg, ctx.trigger), "rollout", "source rollout") as pool:
+        results = pool.imap(todo, on_result=lambda i, result: journal.write(i, *result))
+        for i in range(cfg.n_episodes):
+            yield journal.record(i) if i in finished else next(results)[1][0]
+
+
+def rollout_worker(cfg: AugmentConfig, trigger: InteractionConfig) -> Explorer:
+    """What a Ray worker runs source rollouts with: the env, policy and critic loaded on it, and
+    the driver's trigger settings (calibrated once, on the driver)."""
+    return Explorer(cfg, load_context(cfg, trigger=trigger))
+
+
+def _selection_text(selection: dict | None) -> str:
+    if not selection or not selection["triggers"]:
+        return "n/a"
+    return (
+        f"{selection['not_argmax_recovery']:.0%} / {selection['not_argmax_deviation']:.0%} "
+        f"of {selection['triggers']} scored triggers"
+    )
+
+
+def _summarise(
+    cfg: AugmentConfig, records: list[dict], budget: int | None, root: Path, min_frames: int
+) -> AugmentSummary:
+    episodes = [e for r in records for e in r["episodes"]]
+    seconds = Timers()
+    for r in records:
+        seconds.add(r["seconds"])
+
+    def mean_of(key):
+        values = [e[key] for e in episodes if e.get(key) is not None]
+        return float(np.mean(values)) if values else None
+
+    return AugmentSummary(
+        root=str(root),
+        strategy=cfg.strategy,
+        rollouts=len(records),
+        rollout_success=float(np.mean([r["rollout_success"] for r in records])) if records else 0.0,
+        triggers=sum(r["triggers"] for r in records),
+        candidates=sum(r["candidates"] for r in records),
+        kept=len(episodes),
+        rejected_invalid=sum(r["rejected_invalid"] for r in records),
+        rejected_short=sum(r.get("rejected_short", 0) for r in records),
+        min_episode_frames=min_frames,
+        c_exploratory=mean_of("c_exploratory"),
+        c_recovery=mean_of("c_recovery"),
+        frames=sum(e["length"] for e in episodes),
+        budget=budget,
+        env_steps=sum(r["env_steps"] for r in records),
+        seconds=dict(seconds.seconds),
+        selection=selection_diagnostics(
+            coverage_traces([t for r in records for t in r.get("scored_triggers", [])]),
+            cfg.exploratory_steps,
+            cfg.score,
+        )
+        if cfg.strategy == "resample"
+        else None,
+    )
+
+
+def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summary: AugmentSummary) -> None:
+    """Build the recovery dataset from the journal in staging; move it into place when final."""
+    root = cfg.output.path
+    stage = outputs.prepare_staging(root)
+    # A mix given as demos carries the origin column; the recovery data's origin is its sidecar.
+    features = {k: v for k, v in ctx.meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
+    dataset = LeRobotDataset.create(
+        cfg.output.repo_id,
+        fps=ctx.meta.fps,
+        features=features,
+        root=stage,
+        robot_type=ctx.meta.robot_type,
+        use_videos=bool(ctx.meta.video_keys),
+    )
+    provenance = []
+    for i, record in enumerate(records):  # record i is source rollout i
+        for episode, prov in zip(journal.episodes(i), record["episodes"], strict=True):
+            for t in range(prov["length"]):
+                dataset.add_frame({**{k: v[t] for k, v in episode.items()}, "task": ctx.task})
+            dataset.save_episode()
+            provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
+    dataset.finalize()
+    outputs.write_sidecar(
+        stage,
+        AUGMENT_SIDECAR,
+        {
+            "config": cfg.record(),
+            # The trigger settings the rollouts used: the preset filled in, the threshold calibrated.
+            "trigger": asdict(ctx.trigger),
+            "summary": asdict(summary),
+            "episodes": provenance,
+            # Every scored trigger's candidates, so other scorings can be compared on them.
+            "scored_triggers": [
+                {"rollout": i, **t} for i, r in enumerate(records) for t in r.get("scored_triggers", [])
+            ],
+            "source": {
+                "repo_id": cfg.dataset.repo_id,
+                "root": str(cfg.dataset.path),
+                "frames": ctx.meta.total_frames,
+            },
+        },
+    )
+    outputs.commit_staged(stage, root)
