@@ -88,7 +88,8 @@ def accepted_flags(command: str) -> tuple[set[str], tuple[str, ...]]:
 
 
 def message_strings(path: Path) -> list[str]:
-    """The string constants of a module (f-strings' literal parts joined), docstrings excluded."""
+    """The string constants of a module (f-strings' literal parts joined), docstrings and the elements
+    of list literals excluded."""
     tree = ast.parse(path.read_text())
     docstrings = {
         id(node.body[0].value)
@@ -97,8 +98,12 @@ def message_strings(path: Path) -> list[str]:
         and node.body
         and isinstance(node.body[0], ast.Expr)
     }
+    # Elements of a list literal are argument lists of other commands (the experiment's stage flags).
+    argument_lists = {id(e) for node in ast.walk(tree) if isinstance(node, ast.List) for e in node.elts}
     strings = []
     for node in ast.walk(tree):
+        if id(node) in argument_lists:
+            continue
         if isinstance(node, ast.JoinedStr):
             strings.append("".join(v.value for v in node.values if isinstance(v, ast.Constant)))
         elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:

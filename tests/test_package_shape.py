@@ -129,3 +129,36 @@ def test_the_checker_finds_a_cycle_negative_control():
     graph = import_graph(module_names_cache)
     graph[f"{PACKAGE}.utils.files"] = graph[f"{PACKAGE}.utils.files"] | {f"{PACKAGE}.datasets.outputs"}
     assert cycles(graph) == [[f"{PACKAGE}.datasets.outputs", f"{PACKAGE}.utils.files"]]
+
+
+# Each role folder imports only from folders before it: the lowest layers know nothing of datasets
+# or envs' users, the algorithm nothing of configs or commands, and only `scripts` knows the CLI.
+LAYERS = [
+    "utils",
+    "datasets",
+    "envs",
+    "branching",
+    "algorithm",
+    "calibration",
+    "policies",
+    "distributed",
+    "evaluation",
+    "configs",
+    "pipeline",
+    "experiment",
+    "scripts",
+]
+
+
+def upward_imports(folders: dict[str, set[str]]) -> list[tuple[str, str]]:
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    return sorted((a, b) for a, targets in folders.items() for b in targets if rank[b] >= rank[a])
+
+
+def test_role_folders_import_only_the_layers_below_them():
+    folders = folder_graph(import_graph(module_names_cache))
+    assert set(folders) == set(LAYERS), "a new role folder: give it its place in LAYERS"
+    assert upward_imports(folders) == []
+    # Negative control: an algorithm module importing a config is caught.
+    folders["algorithm"] = folders["algorithm"] | {"configs"}
+    assert upward_imports(folders) == [("algorithm", "configs")]
