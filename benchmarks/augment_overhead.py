@@ -120,7 +120,7 @@ def main() -> None:
         critic_path=args.critic,
     )
     ctx = load_context(cfg, cfg.validate())
-    explorer = Explorer(cfg, ctx)
+    explorer = Explorer(cfg.exploration(ctx.runner.cfg), ctx)
     seeds = [cfg.seed + i for i in range(args.rollouts)]
 
     plain_s, plain_steps = plain_rollouts(cfg, ctx, seeds)

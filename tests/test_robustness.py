@@ -674,6 +674,39 @@ def test_only_our_refusals_exit_2_and_every_other_error_keeps_its_traceback():
     assert not isinstance(raised.value, Refusal)
 
 
+INJECTED_BUG = """
+import lerobot_resample.algorithm.policy_runner as runner
+
+def predict_for(self, histories, noise=None):
+    raise RuntimeError("injected bug in a rollout")
+
+runner.PolicyRunner.predict_for = predict_for
+"""
+
+
+def test_a_bug_in_a_rollout_exits_1_with_its_traceback_and_writes_no_dataset(
+    demo_dataset, untrained_diffusion, tmp_path
+):
+    """The policy call of every rollout raises (a `sitecustomize` in the command's own process): that
+    is a bug, not bad input, so `augment` ends with its traceback and exit 1, not a one-line refusal."""
+    cfg, _ = demo_dataset
+    (tmp_path / "inject").mkdir()
+    (tmp_path / "inject" / "sitecustomize.py").write_text(INJECTED_BUG)
+    out = tmp_path / "recovery"
+    args = augment_args(cfg, untrained_diffusion, "", out, "--strategy=naive", "--n_episodes=1")
+    args = [a for a in args if not a.startswith("--critic.path")]
+    path = os.pathsep.join(filter(None, [str(tmp_path / "inject"), os.environ.get("PYTHONPATH")]))
+    result = run_cli("lerobot-resample", *args, "--require_success=false", env={"PYTHONPATH": path})
+    assert result.returncode == 1, result.stderr[-3000:]
+    assert "Traceback" in result.stderr and "RuntimeError: injected bug in a rollout" in result.stderr
+    assert not (out / "meta" / "info.json").exists()
+    # Negative control: without the bug the same command runs to the end.
+    args = [a.replace(str(out), str(tmp_path / "again")) for a in args]
+    done = run_cli("lerobot-resample", *args, "--require_success=false")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (tmp_path / "again" / "meta" / "info.json").is_file()
+
+
 def test_outputs_inside_a_checkpoint_are_refused_before_anything_is_written(tmp_path):
     checkpoint = tmp_path / "checkpoint"
     checkpoint.mkdir()

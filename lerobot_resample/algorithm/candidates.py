@@ -89,12 +89,8 @@ class Brancher:
             active = [k for k in range(k_count) if not segments[k].done]
             if not active:
                 break
-            replan = [k for k in active if not runners[k].queue]
-            if replan:
-                with self.timers("policy"):
-                    chunks = self.runner.predict_for([runners[k].history for k in replan])
-                for k, chunk in zip(replan, chunks, strict=True):
-                    runners[k] = RunnerState(runners[k].history, tuple(self.runner.executed(chunk)))
+            with self.timers("policy"):
+                runners = self.runner.replanned(runners, active)
             for k in active:
                 if loaded != k:
                     with self.timers("snapshot/restore"):

@@ -35,17 +35,43 @@ from ..datasets.frames import make_frame
 from ..utils.timing import Timers
 from .candidates import Brancher, Step, branch_coverage
 from .labellers import make_labeller, relabelled
+from .noise import DeterministicNoise
 from .policy_runner import PolicyRunner
 from .scoring import actions_valid, candidate_scores, critic_free_order, selection_order
 from .triggers import InteractionConfig, TriggerSchedule
+
+
+@dataclass(frozen=True)
+class ExplorationSettings:
+    """What the exploration loop reads of a run's settings (`configs.augment.AugmentConfig.
+    exploration()` builds it), in the paper's terms where it has them."""
+
+    strategy: str  # "resample", "naive" or "random" (Table III)
+    selection: str  # "critic" (eqs. 4-6) or "random" (the critic-free arm)
+    num_candidates: int  # K
+    exploratory_steps: int  # H_e
+    horizon: int  # H: exploratory plus recovery steps scored per candidate
+    score: str  # how J_dev and J_rec combine (`scoring.candidate_scores`)
+    validity_checks: int  # candidates continued to the time limit, best first, until one is valid
+    require_success: bool  # a kept branch must reach task success
+    first_kept_step: int  # index, within a branch from the trigger, of its first stored frame
+    min_frames: int  # the fewest frames a kept episode may hold (the policy's training window)
+    prefix_steps: int  # main-rollout steps before the trigger stored with the branch
+    random_mode: str  # the `random` baseline's actions: "uniform" or the policy's chunk plus noise
+    random_noise_std: float
+    relabel: str  # "none" or "expert": the actions stored for kept frames
+    recovery_driver: str  # "policy" or "expert": who drives the branch after its exploratory segment
+    seed: int  # source rollout i resets with seed + i
+    env: object  # the run's `EnvConfig`, for frames and the scripted expert
 
 
 @dataclass
 class AugmentContext:
     """What a run needs loaded: the demos' metadata, the env, its branching backend, the base
     policy as a branchable runner, the critic, the task string of the recovery episodes and, with
-    the contact trigger cue on, the env's contact test (`branching.contact.ContactCue`), and the
-    trigger settings resolved for the env type (and calibrated on the demos if asked)."""
+    the contact trigger cue on, the env's contact test (`branching.contact.ContactCue`), the
+    trigger settings resolved for the env type (and calibrated on the demos if asked), and the
+    noise that makes a deterministic policy's K candidate chunks differ."""
 
     meta: LeRobotDatasetMetadata
     env: object
@@ -54,21 +80,20 @@ class AugmentContext:
     critic: object
     task: str
     trigger: InteractionConfig
+    spread: DeterministicNoise
     contact: Callable[[], bool] | None = None
 
 
 class Explorer:
     """Runs source rollouts and returns, per rollout, its kept episodes and counters."""
 
-    def __init__(self, cfg, ctx: AugmentContext):
-        """`cfg` is the run's `configs.augment.AugmentConfig` (not imported: configs build on
-        this package)."""
+    def __init__(self, cfg: ExplorationSettings, ctx: AugmentContext):
         self.cfg, self.ctx = cfg, ctx
         self.brancher = Brancher(ctx.env, ctx.backend, ctx.runner, Timers())
         space = ctx.env.action_space
         self.low, self.high = space.low, space.high
         self.trigger_cfg = ctx.trigger
-        self.min_frames = cfg.episode_min_frames(ctx.runner.cfg)
+        self.min_frames = cfg.min_frames
         self.relabeller = make_labeller(cfg.relabel, cfg.env, self.low, self.high)
         self.driver = make_labeller(cfg.recovery_driver, cfg.env, self.low, self.high)
 
@@ -270,7 +295,7 @@ class Explorer:
         shape = (cfg.num_candidates, cfg.exploratory_steps, len(self.low))
         if cfg.strategy == "resample":
             with self.timers("policy"):
-                chunks = self.ctx.runner.sample_chunks(cfg.num_candidates, rng)
+                chunks = self._candidate_chunks(rng)
             return chunks[:, : cfg.exploratory_steps]
         if cfg.random_mode == "uniform":
             return rng.uniform(self.low, self.high, shape).astype(np.float32)
@@ -279,6 +304,12 @@ class Explorer:
         return np.clip(chunk + rng.normal(0, cfg.random_noise_std, shape), self.low, self.high).astype(
             np.float32
         )
+
+    def _candidate_chunks(self, rng: np.random.Generator) -> np.ndarray:
+        """K policy chunks at the current state from one batched call, spread by Gaussian noise if
+        the policy gives K identical ones (deterministic at eval)."""
+        chunks = self.ctx.runner.predict(self.cfg.num_candidates)
+        return self.ctx.spread(chunks, 0, lambda shape: rng.normal(0.0, 1.0, shape))
 
     def _episode_arrays(self, steps: list[Step]) -> dict[str, np.ndarray]:
         frames = [

@@ -8,10 +8,11 @@ through the policy's own pre/post processors and the env's processors, as lerobo
 
 Stochastic policies (diffusion, SmolVLA, pi0, ...) sample their own noise per batch row when
 `predict_action_chunk` gets no `noise=`, so one call on K copies of an observation gives K
-independent chunks. A deterministic policy (ACT at eval) gives K identical chunks: the runner
-warns once and adds Gaussian noise of `deterministic_noise_std` action stds.
+independent chunks. A deterministic policy (ACT at eval) gives K identical chunks; the exploration
+loop spreads them (`noise.DeterministicNoise`), the runner itself adds no noise.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,6 @@ from lerobot.envs.utils import preprocess_observation
 from lerobot.utils.constants import ACTION
 
 from ..datasets.frames import batched
-from .noise import DeterministicNoise
 
 
 @dataclass(frozen=True)
@@ -39,8 +39,6 @@ class PolicyRunner:
         postprocessor,
         env_cfg,
         task: str,
-        action_std: np.ndarray,
-        deterministic_noise_std: float = 0.1,
     ):
         self.cfg = policy_cfg
         self.policy = policy
@@ -50,9 +48,6 @@ class PolicyRunner:
         self.n_obs_steps = len(policy_cfg.observation_delta_indices or [0])
         self.n_action_steps = getattr(policy_cfg, "n_action_steps", None)
         self.input_keys = [k for k in policy_cfg.input_features if k.startswith("observation.")]
-        self.spread = DeterministicNoise(
-            deterministic_noise_std, np.asarray(action_std, np.float32), policy_cfg.type
-        )
         self.history: list[dict] = []
         self.queue: list[np.ndarray] = []
 
@@ -96,6 +91,25 @@ class PolicyRunner:
 
     # ---- sampling --------------------------------------------------------------------
 
+    def replanned(
+        self,
+        states: list[RunnerState],
+        rows: list[int],
+        noise: Callable[[list[int]], torch.Tensor | None] = None,
+    ) -> list[RunnerState]:
+        """The lockstep step that candidate branches and batched evaluation share: every row of
+        `rows` whose queue is empty gets the executed part of a fresh chunk, all from ONE batched
+        policy call (`noise(rows needing one)` gives a sampling policy its initial noise)."""
+        replan = [j for j in rows if not states[j].queue]
+        if not replan:
+            return states
+        extra = noise(replan) if noise is not None else None
+        chunks = self.predict_for([states[j].history for j in replan], noise=extra)
+        states = list(states)
+        for j, chunk in zip(replan, chunks, strict=True):
+            states[j] = RunnerState(states[j].history, tuple(self.executed(chunk)))
+        return states
+
     def predict(self, k: int) -> np.ndarray:
         """(k, T, A) raw action chunks for the current history, from one batched call."""
         return self.predict_for([tuple(self.history)] * k)
@@ -117,7 +131,3 @@ class PolicyRunner:
         chunk = self.post(self.policy.predict_action_chunk(self.pre(batch), **extra))
         chunk = self.env_post({ACTION: chunk})[ACTION]
         return chunk.detach().cpu().float().numpy()
-
-    def sample_chunks(self, k: int, generator: np.random.Generator) -> np.ndarray:
-        """K candidate chunks at the current state; noise is added if the policy is deterministic."""
-        return self.spread(self.predict(k), 0, lambda shape: generator.normal(0.0, 1.0, shape))

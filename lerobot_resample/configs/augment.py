@@ -16,6 +16,7 @@ from typing import ClassVar
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 
+from ..algorithm.exploration import ExplorationSettings
 from ..algorithm.labellers import check_labeller
 from ..algorithm.scoring import SCORE_MODES
 from ..algorithm.triggers import InteractionConfig
@@ -289,6 +290,28 @@ class AugmentConfig(PathFlags):
             )
         cfg = check_checkpoint(self.critic_path, "--critic.path", critic=True)
         check_critic_fits_env(cfg, self.env, self.critic_path)
+
+    def exploration(self, policy_cfg) -> ExplorationSettings:
+        """The settings the exploration loop reads, for the base policy of config `policy_cfg`."""
+        return ExplorationSettings(
+            strategy=self.strategy,
+            selection=self.selection,
+            num_candidates=self.num_candidates,
+            exploratory_steps=self.exploratory_steps,
+            horizon=self.horizon,
+            score=self.score,
+            validity_checks=self.validity_checks,
+            require_success=self.require_success,
+            first_kept_step=self.first_kept_step,
+            min_frames=self.episode_min_frames(policy_cfg),
+            prefix_steps=self.prefix_steps,
+            random_mode=self.random_mode,
+            random_noise_std=self.random_noise_std,
+            relabel=self.relabel,
+            recovery_driver=self.recovery_driver,
+            seed=self.seed,
+            env=self.env,
+        )
 
     def episode_min_frames(self, policy_cfg) -> int:
         """`--min_episode_frames`, or the policy's `min_trainable_frames` when unset."""

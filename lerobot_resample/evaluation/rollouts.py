@@ -112,9 +112,7 @@ class EvalBatches:
         policy, pre, post = load_policy(policy_cfg, "--policy.path", env_cfg=env_cfg)
         self.envs = [make_single_env(env_cfg) for _ in range(batch_size)]
         task = getattr(self.envs[0].unwrapped, "task_description", None) or env_cfg.task or ""
-        self.runner = PolicyRunner(
-            policy_cfg, policy, pre, post, env_cfg, task, np.ones(self.envs[0].action_space.shape[0])
-        )
+        self.runner = PolicyRunner(policy_cfg, policy, pre, post, env_cfg, task)
         self.noise = EpisodeNoise.for_policy(policy_cfg, batch_size)
         self.env_cfg, self.n_episodes, self.seed = env_cfg, n_episodes, seed
 
@@ -229,12 +227,7 @@ def _run_lockstep(
         )
     active = list(range(len(indices)))
     while active:
-        replan = [j for j in active if not states[j].queue]
-        if replan:
-            histories = [states[j].history for j in replan]
-            chunks = runner.predict_for(histories, noise=noise.draw([seeds[j] for j in replan]))
-            for j, chunk in zip(replan, chunks, strict=True):
-                states[j] = RunnerState(states[j].history, tuple(runner.executed(chunk)))
+        states = runner.replanned(states, active, lambda rows: noise.draw([seeds[j] for j in rows]))
         for j in list(active):
             action = np.asarray(states[j].queue[0], dtype=np.float32)
             _record(visited[indices[j]], env_cfg, raw[j], action)

@@ -16,6 +16,7 @@ from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 from tqdm import tqdm
 
 from ..algorithm.exploration import AugmentContext, Explorer
+from ..algorithm.noise import DeterministicNoise
 from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
 from ..algorithm.triggers import InteractionConfig, log_trigger_mode
@@ -72,17 +73,10 @@ def load_context(
     policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
     _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
     task = _task_string(env, meta)
-    runner = PolicyRunner(
-        policy_cfg,
-        policy,
-        pre,
-        post,
-        cfg.env,
-        task,
-        np.asarray(meta.stats[ACTION]["std"]),
-        cfg.deterministic_noise_std,
-    )
-    return AugmentContext(meta, env, backend, runner, critic, task, trigger, contact)
+    runner = PolicyRunner(policy_cfg, policy, pre, post, cfg.env, task)
+    action_std = np.asarray(meta.stats[ACTION]["std"], np.float32)
+    spread = DeterministicNoise(cfg.deterministic_noise_std, action_std, policy_cfg.type)
+    return AugmentContext(meta, env, backend, runner, critic, task, trigger, spread, contact)
 
 
 def _load_critic(cfg: AugmentConfig):
@@ -258,7 +252,7 @@ def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJo
     run (here, or on the Ray workers, which run ahead of what is asked for) and journaled."""
     finished = set(journal.finished())
     if not cfg.ray.enabled:
-        explorer = Explorer(cfg, ctx)
+        explorer = Explorer(cfg.exploration(ctx.runner.cfg), ctx)
         for i in range(cfg.n_episodes):
             if i in finished:
                 yield journal.record(i)
@@ -277,7 +271,8 @@ def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJo
 def rollout_worker(cfg: AugmentConfig, trigger: InteractionConfig) -> Explorer:
     """What a Ray worker runs source rollouts with: the env, policy and critic loaded on it, and
     the driver's trigger settings (calibrated once, on the driver)."""
-    return Explorer(cfg, load_context(cfg, trigger=trigger))
+    ctx = load_context(cfg, trigger=trigger)
+    return Explorer(cfg.exploration(ctx.runner.cfg), ctx)
 
 
 def _selection_text(selection: dict | None) -> str:
