@@ -1,7 +1,11 @@
+import contextlib
+import io
 import json
+import logging
 import os
 import subprocess
 import sys
+import traceback
 from pathlib import Path
 
 # Nothing in the suite may reach the Hub; LeRobot reads these at import time.
@@ -25,10 +29,18 @@ def pytest_collection_modifyitems(items):
 
 
 def run_cli(
-    *args: str, cwd: Path | None = None, timeout: float = 600, env: dict | None = None
+    *args: str, cwd: Path | None = None, timeout: float = 600, env: dict | None = None, process: bool = False
 ) -> subprocess.CompletedProcess:
-    """Run an installed console script (`lerobot-resample`, `lerobot-train`, ...) for real, with
-    `env` added to the environment."""
+    """Run a console script for real and return what a subprocess would: exit code, stdout, stderr.
+
+    `lerobot-resample` commands run in this process (`cli.main` with `sys.argv` set, as the console
+    script calls it), which saves each call LeRobot's start-up; an error that is not a refusal ends
+    the call with its traceback on stderr and exit code 1, as Python would. Where the process
+    boundary is the behaviour (`process=True`, an `env` for the process, or another console
+    script: `lerobot-train`, `lerobot-edit-dataset`), it runs as a subprocess with `env` added to the
+    environment."""
+    if args[0] == "lerobot-resample" and not process and env is None:
+        return run_in_process(*args[1:], cwd=cwd)
     return subprocess.run(
         [str(VENV_BIN / args[0]), *args[1:]],
         capture_output=True,
@@ -37,6 +49,37 @@ def run_cli(
         timeout=timeout,
         env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", **(env or {})},
     )
+
+
+def run_in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """`lerobot-resample <args>` through its entry point in this process; the process state it
+    changes (argv, working directory, the root logger LeRobot's `init_logging` resets) is restored."""
+    from lerobot_resample.scripts import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    root = logging.getLogger()
+    saved = (list(sys.argv), os.getcwd(), list(root.handlers), root.level)
+    code = 0
+    try:
+        sys.argv = ["lerobot-resample", *args]
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                cli.main()
+            except SystemExit as ended:
+                if isinstance(ended.code, str):
+                    print(ended.code, file=sys.stderr)
+                code = ended.code if isinstance(ended.code, int) else int(ended.code is not None)
+            except Exception:
+                traceback.print_exc()
+                code = 1
+    finally:
+        sys.argv, cwd_before, handlers, level = saved
+        os.chdir(cwd_before)
+        root.handlers[:] = handlers
+        root.setLevel(level)
+    return subprocess.CompletedProcess(["lerobot-resample", *args], code, out.getvalue(), err.getvalue())
 
 
 def collect_demos(root: Path, task: str, repo_id: str, episodes: int):

@@ -71,7 +71,7 @@ def test_ray_augment_writes_the_in_process_data_byte_for_byte(
     demo_dataset, tiny_diffusion, in_process, tmp_path
 ):
     out = tmp_path / "ray"
-    result = run_cli("lerobot-resample", *ray_augment_args(demo_dataset, tiny_diffusion, in_process, out))
+    result = run_cli("lerobot-resample", *ray_augment_args(demo_dataset, tiny_diffusion, in_process, out), process=True)
     assert result.returncode == 0, result.stderr[-3000:]
     assert_same_dataset(out, in_process[0])
 
@@ -130,7 +130,7 @@ def test_kill_9_of_the_ray_driver_then_rerun_continues_from_the_journal(
     # The driver's local Ray instance goes with it: no worker is left running rollouts.
     _wait_for(lambda: not _pool_workers_running(), "the orphaned workers to exit", timeout=60)
 
-    result = run_cli("lerobot-resample", *args)
+    result = run_cli("lerobot-resample", *args, process=True)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Continuing an interrupted run" in result.stderr
     assert_same_dataset(out, in_process[0])
@@ -255,6 +255,7 @@ def test_more_gpus_than_the_cluster_has_are_refused_before_any_episode(tiny_diff
         "--ray.num_workers=1",
         "--ray.gpus_per_worker=1",
         f"--output_dir={tmp_path / 'eval'}",
+        process=True,  # it asks a real Ray cluster
     )
     assert result.returncode == 2, result.stderr[-2000:]
     assert "--ray.gpus_per_worker=1 needs 1 GPUs; the Ray cluster has 0" in result.stderr
