@@ -144,10 +144,21 @@ def micro_experiment(tmp_path_factory):
     return root / "out", config, result
 
 
-def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_experiment):
-    out, _, result = micro_experiment
+def micro_run(out: Path) -> tuple[dict, dict]:
+    """The micro experiment's results JSON and its one (task, seed) run."""
     results = json.loads((out / "micro.json").read_text())
     (run,) = results["runs"]
+    return results, run
+
+
+def micro_argv(out: Path, stage: str) -> list[str]:
+    """The command line a micro-experiment stage ran."""
+    return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
+
+
+def test_experiment_runs_every_condition_on_the_shared_evaluation_seeds(micro_experiment):
+    out, _, _ = micro_experiment
+    _, run = micro_run(out)
     assert set(run["conditions"]) == {
         "base",
         "refine",
@@ -165,12 +176,22 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         # Every condition lists its episodes on the shared evaluation seeds, for paired tests.
         assert [e["seed"] for e in entry["episodes"]] == [1_000_000, 1_000_001]
         assert sum(e["success"] for e in entry["episodes"]) == entry["successes"]
+
+
+def test_resample_reports_every_selection_mode_and_the_paired_claims(micro_experiment):
+    out, _, _ = micro_experiment
+    results, run = micro_run(out)
     modes = run["conditions"]["resample"]["selection"]
     assert set(modes) == {"affine", "zscore", "rank", "log", "raw"}
     assert all(m["triggers"] == modes["affine"]["triggers"] > 0 for m in modes.values())
     assert "selection" not in run["conditions"]["naive"]
     paired = results["tasks"]["pick-place-v3"]["claims"]["resample > naive"]
     assert paired["pairs"] == 2 and 0 <= paired["p_mcnemar"] <= 1
+
+
+def test_the_critic_along_the_base_rollouts_and_the_data_mmd_are_reported(micro_experiment):
+    out, _, _ = micro_experiment
+    _, run = micro_run(out)
     # The critic's c along the base policy's evaluation rollouts, by outcome (5 progress bins).
     along = run["critic_along_base_rollouts"]
     for outcome in ("succeeded", "failed"):
@@ -178,6 +199,11 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         assert (along[outcome] is not None) == has and (not has or len(along[outcome]) == 5)
     # The demos-only conditions train on the demos: their data MMD is the same number.
     assert run["conditions"]["base"]["mmd_data"] == run["conditions"]["refine"]["mmd_data"]
+
+
+def test_every_stage_records_its_cost_and_every_strategy_gets_the_same_frame_budget(micro_experiment):
+    out, _, _ = micro_experiment
+    _, run = micro_run(out)
     for stage in (
         "demos",
         "base",
@@ -191,26 +217,25 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
         assert run["stages"][stage]["seconds"] > 0 and run["stages"][stage]["max_rss_mb"] > 100
     # Every strategy got the same frame budget.
     ratios = {
-        s: next(
-            a
-            for a in json.loads((out / "stages" / f"pick-place-v3__seed0__mix_{s}.json").read_text())["argv"]
-            if a.startswith("--ratio=")
-        )
+        s: next(a for a in micro_argv(out, f"mix_{s}") if a.startswith("--ratio="))
         for s in ("naive", "random", "resample")
     }
     assert len(set(ratios.values())) == 1
 
-    # The variant: its augment flags added last, and it branches with its own critic.
-    def argv(stage):
-        return json.loads((out / "stages" / f"pick-place-v3__seed0__{stage}.json").read_text())["argv"]
 
-    assert argv("augment_resample_k2alpha0")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
+def test_variants_and_sweep_points_run_with_their_own_flags_data_and_critic(micro_experiment):
+    out, _, _ = micro_experiment
+    ratios = {
+        s: next(a for a in micro_argv(out, f"mix_{s}") if a.startswith("--ratio="))
+        for s in ("naive", "resample")
+    }
+    assert micro_argv(out, "augment_resample_k2alpha0")[-2:] == ["--num_candidates=2", "--validity_checks=2"]
     # Every fine-tune, the demos-only control included, gets the same extra training flags.
     assert all(
-        "--policy.optimizer_lr=5e-5" in argv(f"finetune_{c}")
+        "--policy.optimizer_lr=5e-5" in micro_argv(out, f"finetune_{c}")
         for c in ("refine", "naive", "resample_k2alpha0")
     )
-    assert "--policy.optimizer_lr=5e-5" not in argv("base")
+    assert "--policy.optimizer_lr=5e-5" not in micro_argv(out, "base")
     k2 = json.loads(
         (
             out / "pick-place-v3" / "seed0" / "recovery_resample_k2alpha0" / "meta" / "resample_augment.json"
@@ -218,17 +243,23 @@ def test_experiment_runs_every_condition_and_reports_success_mmd_and_cost(micro_
     )
     assert k2["config"]["num_candidates"] == 2  # the variant's flag wins over augment_args'
     # A sweep point mixes its own source's recovery data: here a baseline's (dose control).
-    assert any(a.endswith("/recovery_naive") for a in argv("mix_naive@0.3"))
-    assert argv("mix_naive@0.3")[-1] == "--ratio=0.300000"
-    assert "--critic.alpha=0" in argv("critic_resample_k2alpha0") and "--critic.alpha=0" not in argv("critic")
+    assert any(a.endswith("/recovery_naive") for a in micro_argv(out, "mix_naive@0.3"))
+    assert micro_argv(out, "mix_naive@0.3")[-1] == "--ratio=0.300000"
+    assert "--critic.alpha=0" in micro_argv(
+        out, "critic_resample_k2alpha0"
+    ) and "--critic.alpha=0" not in micro_argv(out, "critic")
     critic_of = {
-        s: next(a for a in argv(f"augment_{s}") if a.startswith("--critic.path="))
+        s: next(a for a in micro_argv(out, f"augment_{s}") if a.startswith("--critic.path="))
         for s in ("resample", "resample_k2alpha0")
     }
     assert (
         "/critic/" in critic_of["resample"] and "/critic_resample_k2alpha0/" in critic_of["resample_k2alpha0"]
     )
-    assert argv("mix_resample_k2alpha0")[-1] == ratios["resample"]
+    assert micro_argv(out, "mix_resample_k2alpha0")[-1] == ratios["resample"]
+
+
+def test_the_report_table_and_plots_are_written(micro_experiment):
+    out, _, result = micro_experiment
     assert "resample_k2alpha0 > resample" in (out / "micro.md").read_text()
     table = (out / "micro.md").read_text()
     assert "| resample |" in table and "resample > naive" in table

@@ -71,7 +71,9 @@ def test_ray_augment_writes_the_in_process_data_byte_for_byte(
     demo_dataset, tiny_diffusion, in_process, tmp_path
 ):
     out = tmp_path / "ray"
-    result = run_cli("lerobot-resample", *ray_augment_args(demo_dataset, tiny_diffusion, in_process, out), process=True)
+    result = run_cli(
+        "lerobot-resample", *ray_augment_args(demo_dataset, tiny_diffusion, in_process, out), process=True
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert_same_dataset(out, in_process[0])
 
