@@ -6,6 +6,7 @@ episodes at 60 steps and trigger on every allowed step (`--trigger.threshold=-1`
 """
 
 import dataclasses
+import itertools
 import json
 import os
 import re
@@ -21,14 +22,15 @@ import pandas as pd
 import pytest
 from huggingface_hub import DatasetCard, HfApi
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset
+from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.act.configuration_act import ACTConfig
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
 from lerobot_resample.configs.augment import MixOptions, min_trainable_frames
-from lerobot_resample.configs.mix import MixConfig, MixOutput
-from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR, DatasetRef
+from lerobot_resample.configs.mix import MixConfig
+from lerobot_resample.datasets.hub import dataset_card, recovery_card_text
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR, DatasetRef, OutputRef
 from lerobot_resample.datasets.provenance import PROVENANCE, episode_origins
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
@@ -266,7 +268,7 @@ def test_mix_card_is_the_card_lerobot_pushes_and_the_dry_run_lists_the_push(
     mix_cfg = MixConfig(
         demos=DatasetRef(cfg.dataset.repo_id, str(cfg.root)),
         recovery=DatasetRef("local/recovery", str(out)),
-        output=MixOutput(hub_id, str(pushed), push_to_hub=True),
+        output=OutputRef(hub_id, str(pushed), push_to_hub=True),
     )
     mix(mix_cfg)
     assert sent["repo"]["repo_id"] == hub_id and sent["repo"]["private"] is None
@@ -296,6 +298,53 @@ def test_mix_card_is_the_card_lerobot_pushes_and_the_dry_run_lists_the_push(
         text = (dry / rel).read_bytes().decode("latin-1")
         for local in {str(tmp_path.parents[1]), str(cfg.root), os.getcwd()}:
             assert local not in text, (rel, local)
+
+
+def test_a_recovery_dataset_is_a_pushable_lerobot_dataset_with_no_local_path(
+    demo_dataset, untrained_diffusion, tmp_path, monkeypatch
+):
+    cfg, _ = demo_dataset
+    hub_id = "someone/pick_place_recovery"
+    out = tmp_path / "recovery"
+    args = [
+        a
+        for a in augment_args(cfg, untrained_diffusion, "", out, "--strategy=naive", "--n_episodes=1")
+        if not a.startswith("--critic.path")
+    ]
+    args[args.index("--output.repo_id=local/recovery")] = f"--output.repo_id={hub_id}"
+    refused = run_cli(
+        "lerobot-resample",
+        *[a.replace(hub_id, "local/recovery") for a in args],
+        "--output.push_to_hub=true",
+        "--dry_run=true",
+    )
+    assert refused.returncode == 2 and "(not the offline local/...), got 'local/recovery'" in refused.stderr
+    assert not out.exists()
+    result = run_cli("lerobot-resample", *args, "--output.push_to_hub=true", "--dry_run=true")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert f"create the dataset repo {hub_id} (private: the Hub's default)" in result.stdout
+    after_dry_run = result.stdout.split("dry run: ")[1].splitlines()[1:]
+    listing = itertools.takewhile(lambda line: line.startswith("  "), after_dry_run)
+    listed = {line.split()[0] for line in listing}
+    files = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert listed == files and {"README.md", f"meta/{SIDECAR}"} <= listed
+    # The card is LeRobot's, with how augment found the episodes as its description.
+    sidecar = json.loads((out / "meta" / SIDECAR).read_text())
+    card = dataset_card(LeRobotDatasetMetadata(hub_id, root=out), hub_id, recovery_card_text(sidecar))
+    assert (out / "README.md").read_text() == str(card)
+    assert "strategy: naive" in str(card) and f"`{cfg.dataset.repo_id}`" in str(card)
+    # No local path in any file: the sidecar's paths are relative to the output, and lead there.
+    for rel in files:
+        text = (out / rel).read_bytes().decode("latin-1")
+        for local in {str(tmp_path), str(cfg.root), os.getcwd(), str(untrained_diffusion)}:
+            assert local not in text, (rel, local)
+    assert (out / sidecar["config"]["policy_path"]).resolve() == untrained_diffusion.resolve()
+    assert (out / sidecar["config"]["dataset"]["root"]).resolve() == cfg.root.resolve()
+    # The same run resumed from another working directory is the same run, and pushes again.
+    monkeypatch.chdir(tmp_path)
+    again = run_cli("lerobot-resample", *args, "--resume=true", "--output.push_to_hub=true", "--dry_run=true")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "is complete for these settings" in again.stderr and f"repo {hub_id}" in again.stdout
 
 
 def test_recovery_provenance_survives_every_lerobot_edit_dataset_operation(recovery, demo_dataset, tmp_path):

@@ -28,10 +28,10 @@ from lerobot_resample.configs.augment import AugmentConfig, MixOptions
 from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
 from lerobot_resample.configs.evaluate import EvalConfig
 from lerobot_resample.configs.experiment import ExperimentConfig, Variant
-from lerobot_resample.configs.mix import MixConfig, MixOutput
+from lerobot_resample.configs.mix import MixConfig
 from lerobot_resample.configs.train_critic import TrainCriticConfig
 from lerobot_resample.configs.triggers import TriggersConfig
-from lerobot_resample.datasets.outputs import DatasetRef
+from lerobot_resample.datasets.outputs import DatasetRef, OutputRef
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import Refusal
 
@@ -195,7 +195,7 @@ def commands(demo_dataset, tmp_path_factory):
             mix=MixOptions(ratio=0.2, root=str(tmp / "out_mix")),
             policy_path=no_policy,
         ),
-        "mix": MixConfig(demos=demos, recovery=demos, output=MixOutput("local/mix", str(out))),
+        "mix": MixConfig(demos=demos, recovery=demos, output=OutputRef("local/mix", str(out))),
         "collect": CollectConfig(
             env=MetaworldStateEnvConfig(task="reach-v3"),
             dataset=CollectDatasetConfig(repo_id="local/x", root=str(out), num_episodes=1),

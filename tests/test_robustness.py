@@ -771,7 +771,8 @@ def test_a_value_of_the_wrong_type_is_lerobots_one_line_error_naming_the_flag(tm
 
 
 def test_a_symlinked_output_is_refused_before_any_work_and_the_link_kept(demo_dataset, tmp_path):
-    from lerobot_resample.configs.mix import MixConfig, MixOutput
+    from lerobot_resample.configs.mix import MixConfig
+    from lerobot_resample.datasets.outputs import OutputRef
 
     cfg, _ = demo_dataset
     target = tmp_path / "target"
@@ -779,7 +780,7 @@ def test_a_symlinked_output_is_refused_before_any_work_and_the_link_kept(demo_da
     link = tmp_path / "link"
     link.symlink_to(target)
     demos = DatasetRef(cfg.dataset.repo_id, str(cfg.root))
-    mix = MixConfig(demos=demos, recovery=demos, output=MixOutput("local/mix", str(link)))
+    mix = MixConfig(demos=demos, recovery=demos, output=OutputRef("local/mix", str(link)))
     with pytest.raises(Refusal, match=re.escape(f"--output.root={link} is a symbolic link (to {target})")):
         mix.validate()
     assert link.is_symlink() and not any(target.iterdir())

@@ -24,7 +24,7 @@ from ..branching import get_branching_backend
 from ..calibration.trigger_points import check_replayable
 from ..datasets import outputs
 from ..datasets.mixing import dropped_last_frames
-from ..datasets.outputs import DatasetRef
+from ..datasets.outputs import DatasetRef, OutputRef, relative_path
 from ..distributed.config import RayConfig
 from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
 from ..envs.compatibility import (
@@ -65,8 +65,8 @@ class AugmentConfig(PathFlags):
     dataset: DatasetRef = field(default_factory=DatasetRef)
     # The simulator to roll out and branch in: --env.type, then its own flags.
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
-    # Where the recovery episodes go.
-    output: DatasetRef = field(default_factory=lambda: DatasetRef("local/recovery"))
+    # Where the recovery episodes go, and their upload (--output.push_to_hub, --output.private).
+    output: OutputRef = field(default_factory=lambda: OutputRef("local/recovery"))
     # resample (K candidates scored by the critic), naive (plain rollouts) or random (a random branch).
     strategy: str = "resample"
     # Source rollouts to run at most (rollout i resets with seed + i).
@@ -123,6 +123,8 @@ class AugmentConfig(PathFlags):
     resume: bool = False
     # Replace the datasets --output.root (and --mix.root) already hold.
     overwrite: bool = False
+    # With --output.push_to_hub: write the card, list every file and tag a push creates, send nothing.
+    dry_run: bool = False
     # Also mix the result with the demos (`--mix.ratio`), as the `mix` command does.
     mix: MixOptions = field(default_factory=MixOptions)
     # Where the source rollouts run: here (`--ray.num_workers=0`) or on N Ray actors, same result.
@@ -135,7 +137,15 @@ class AugmentConfig(PathFlags):
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path", "critic": "critic_path"}
     # Fields that say where the result goes or how the run is driven, not what it contains: a
     # resumed run may change them. Every other field is part of `record()`.
-    RUN_ONLY_FIELDS: ClassVar[tuple[str, ...]] = ("output", "device", "resume", "overwrite", "mix", "ray")
+    RUN_ONLY_FIELDS: ClassVar[tuple[str, ...]] = (
+        "output",
+        "device",
+        "resume",
+        "overwrite",
+        "dry_run",
+        "mix",
+        "ray",
+    )
 
     def validate(self) -> LeRobotDatasetMetadata:
         """Every check that needs no rollout and loads no model; returns the demos' metadata.
@@ -199,6 +209,7 @@ class AugmentConfig(PathFlags):
         self.ray.validate()
         self.dataset.check("dataset", " (the demonstrations the recovery data extends)")
         self.output.check("output")
+        self.output.check_push()
         if self.mix.ratio is not None:
             self.mix_ref.check("mix")
         if self.strategy not in STRATEGIES:
@@ -339,7 +350,9 @@ class AugmentConfig(PathFlags):
         return None
 
     def record(self) -> dict:
-        """What decides the result: a rerun with another record cannot continue this one."""
+        """What decides the result: a rerun with another record cannot continue this one. Its paths
+        (the demos, the policy, the critic) are relative to --output.root, so no file the run writes
+        names an absolute local path."""
         record = {}
         for f in dataclasses.fields(self):
             if f.name in self.RUN_ONLY_FIELDS:
@@ -350,4 +363,8 @@ class AugmentConfig(PathFlags):
             elif dataclasses.is_dataclass(value):
                 value = asdict(value)
             record[f.name] = value
+        out = self.output.path
+        record["dataset"]["root"] = relative_path(self.dataset.path, out)
+        record["policy_path"] = relative_path(self.policy_path, out)
+        record["critic_path"] = relative_path(self.critic_path, out)
         return record

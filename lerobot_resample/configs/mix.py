@@ -11,23 +11,10 @@ from ..datasets.mixing import (
     MIX_ORDERS,
     check_compatible,
 )
-from ..datasets.outputs import DatasetRef
+from ..datasets.outputs import DatasetRef, OutputRef
 from ..errors import Refusal
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.paths import PathFlags
-
-# The namespace of repo ids that never leave the disk (LeRobot's own examples use it too).
-LOCAL_NAMESPACE = "local/"
-
-
-@dataclass
-class MixOutput(DatasetRef):
-    """`--output.*`: where the mix goes and, as LeRobot's record config spells it, its upload."""
-
-    # Upload the mix with LeRobot's push_to_hub, as the Hub dataset --output.repo_id (<user>/<name>).
-    push_to_hub: bool = False
-    # The Hub repo's visibility; unset: the Hub's default (an organisation's own setting).
-    private: bool | None = None
 
 
 @dataclass
@@ -37,7 +24,7 @@ class MixConfig(PathFlags):
     # The recovery episodes `augment` wrote; the best-scored are taken first.
     recovery: DatasetRef = field(default_factory=DatasetRef)
     # The mix: --output.repo_id / --output.root, and its upload (--output.push_to_hub, --output.private).
-    output: MixOutput = field(default_factory=lambda: MixOutput("local/mix"))
+    output: OutputRef = field(default_factory=lambda: OutputRef("local/mix"))
     # Fraction of the mix's frames that come from recovery episodes, in [0, 1).
     ratio: float = 0.2
     # The order recovery episodes are taken in: `score` (augment's, best first) or `rollout` (the order
@@ -69,13 +56,7 @@ class MixConfig(PathFlags):
             )
         if self.policy_path:
             check_checkpoint(self.policy_path, "--policy.path")
-        if self.output.push_to_hub and (
-            self.output.repo_id.count("/") != 1 or self.output.repo_id.startswith(LOCAL_NAMESPACE)
-        ):
-            raise Refusal(
-                f"--output.push_to_hub=true uploads the mix as --output.repo_id, which must be the Hub "
-                f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.output.repo_id!r}."
-            )
+        self.output.check_push()
         self.output.check("output")
         metas = {}
         for flag, ref in (("--demos", self.demos), ("--recovery", self.recovery)):

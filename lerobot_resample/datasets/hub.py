@@ -1,5 +1,5 @@
-"""The mix on the Hub: its card (LeRobot's card function, our provenance as its description, no local
-paths), the files a push uploads, and the upload by LeRobot's `push_to_hub`."""
+"""Recovery datasets and mixes on the Hub: their card (LeRobot's card function, our provenance as its
+description, no local paths), the files a push uploads, and the upload by LeRobot's `push_to_hub`."""
 
 import logging
 import os
@@ -9,7 +9,7 @@ from huggingface_hub import DatasetCard
 from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.utils import create_lerobot_dataset_card
 
-from ..datasets.outputs import MIX_SIDECAR
+from ..datasets.outputs import AUGMENT_SIDECAR, MIX_SIDECAR
 from ..datasets.provenance import PROVENANCE
 
 CARD = "README.md"
@@ -28,8 +28,22 @@ CARD_LICENSE = "apache-2.0"  # LeRobotDataset.push_to_hub's default
 CRITIC_FREE = " (critic-free: the K candidates checked in a seeded random order)"
 
 
+def augment_lines(aug: dict) -> list[str]:
+    """How `augment` made recovery episodes (its recorded config), as card lines."""
+    return [
+        f"- base policy: `{aug.get('policy_path')}`",
+        f"- coverage critic: `{aug.get('critic_path')}`",
+        f"- strategy: {aug.get('strategy')}{CRITIC_FREE if aug.get('selection') == 'random' else ''}, "
+        f"K={aug.get('num_candidates')}, H_e={aug.get('exploratory_steps')}, "
+        f"H={aug.get('horizon')}, score={aug.get('score')}, exploratory frames "
+        f"{aug.get('exploratory_frames', 'keep')}",
+        f"- env: {aug.get('env', {}).get('type')} / {aug.get('env', {}).get('task')}, source rollout seeds "
+        f"from {aug.get('seed')}",
+    ]
+
+
 def dataset_card_text(record: dict) -> str:
-    """The card's description: where the mix came from, in numbers."""
+    """The mix card's description: where the mix came from, in numbers."""
     s, aug = record["summary"], record.get("augment") or {}
     lines = [
         "Demonstrations mixed with recovery episodes found by RESample exploratory sampling "
@@ -41,21 +55,31 @@ def dataset_card_text(record: dict) -> str:
         f"- recovery frame ratio: {s['achieved_ratio']:.3f} (target {s['target_ratio']:.3f})",
     ]
     if aug:
-        lines += [
-            f"- base policy: `{aug.get('policy_path')}`",
-            f"- coverage critic: `{aug.get('critic_path')}`",
-            f"- strategy: {aug.get('strategy')}{CRITIC_FREE if aug.get('selection') == 'random' else ''}, "
-            f"K={aug.get('num_candidates')}, H_e={aug.get('exploratory_steps')}, "
-            f"H={aug.get('horizon')}, score={aug.get('score')}, exploratory frames "
-            f"{aug.get('exploratory_frames', 'keep')}",
-            f"- env: {aug.get('env', {}).get('type')} / {aug.get('env', {}).get('task')}, source rollout seeds "
-            f"from {aug.get('seed')}",
-        ]
+        lines += augment_lines(aug)
     lines += [
         "",
         f"Per-episode provenance is in `meta/{MIX_SIDECAR}`; every frame also carries it in the "
         f"`{PROVENANCE}` column (strategy, source rollout seed, trigger step, source episode), which "
         "LeRobot's dataset tools keep.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def recovery_card_text(record: dict) -> str:
+    """The recovery dataset card's description: how `augment` found its episodes, in numbers."""
+    s, source = record["summary"], record["source"]
+    lines = [
+        "Recovery episodes found by RESample exploratory sampling (lerobot-resample): branches in which "
+        "the base policy is pushed off the demonstrated path and comes back, for fine-tuning it on its "
+        "own mistakes (mixed with the demonstrations by `lerobot-resample mix`).",
+        "",
+        f"- demonstrations: `{source['repo_id']}`, {source['frames']} frames",
+        f"- recovery episodes: {s['kept']} from {s['rollouts']} source rollouts ({s['triggers']} triggers, "
+        f"{s['candidates']} candidates), {s['frames']} frames",
+        *augment_lines(record["config"]),
+        "",
+        f"Per-episode provenance (source rollout seed, trigger step, candidate scores) is in "
+        f"`meta/{AUGMENT_SIDECAR}`.",
     ]
     return "\n".join(lines) + "\n"
 

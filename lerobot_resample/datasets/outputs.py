@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import json
 import logging
+import os
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -50,6 +51,37 @@ class DatasetRef:
         check_repo_id(self.repo_id, f"--{name}.repo_id")
         if self.root is not None:
             check_folder(self.root, f"--{name}.root")
+
+
+# The namespace of repo ids that never leave the disk (LeRobot's own examples use it too).
+LOCAL_NAMESPACE = "local/"
+
+
+@dataclass
+class OutputRef(DatasetRef):
+    """`--output.*` of a command that writes a dataset: where it goes and, as LeRobot's record config
+    spells it, its upload."""
+
+    # Upload the dataset with LeRobot's push_to_hub, as the Hub dataset --output.repo_id (<user>/<name>).
+    push_to_hub: bool = False
+    # The Hub repo's visibility; unset: the Hub's default (an organisation's own setting).
+    private: bool | None = None
+
+    def check_push(self) -> None:
+        """A push goes to a Hub dataset id, not to the offline `local/` namespace."""
+        if self.push_to_hub and (self.repo_id.count("/") != 1 or self.repo_id.startswith(LOCAL_NAMESPACE)):
+            raise Refusal(
+                f"--output.push_to_hub=true uploads the dataset as --output.repo_id, which must be the Hub "
+                f"dataset <user>/<name> (not the offline {LOCAL_NAMESPACE}...), got {self.repo_id!r}."
+            )
+
+
+def relative_path(path: str | Path | None, base: Path) -> str | None:
+    """`path` relative to the folder `base` (a dataset's root): what a file inside `base` can record
+    of another place without naming the machine's absolute paths."""
+    if path is None:
+        return None
+    return os.path.relpath(Path(path).resolve(), base.resolve())
 
 
 def is_dataset(root: Path) -> bool:

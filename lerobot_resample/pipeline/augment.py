@@ -24,6 +24,7 @@ from ..branching import get_branching_backend
 from ..calibration.trigger_points import dataset_triggers, trigger_contact, wants_calibration
 from ..configs.augment import AugmentConfig
 from ..datasets import outputs
+from ..datasets.hub import CARD, dataset_card, push, recovery_card_text
 from ..datasets.journal import RolloutJournal
 from ..datasets.outputs import AUGMENT_SIDECAR
 from ..datasets.provenance import PROVENANCE
@@ -203,7 +204,9 @@ def _completed_run(cfg: AugmentConfig, root: Path) -> AugmentSummary:
             f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
         )
     logging.info("%s is complete for these settings: nothing to do.", root)
-    return AugmentSummary(**previous["summary"])
+    if cfg.output.push_to_hub:
+        push(root, cfg.output.repo_id, cfg.output.private, recovery_card_text(previous), cfg.dry_run)
+    return AugmentSummary(**{**previous["summary"], "root": str(root)})
 
 
 def _open_journal(cfg: AugmentConfig, root: Path) -> RolloutJournal:
@@ -345,24 +348,26 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
             dataset.save_episode()
             provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
     dataset.finalize()
-    outputs.write_sidecar(
-        stage,
-        AUGMENT_SIDECAR,
-        {
-            "config": cfg.record(),
-            # The trigger settings the rollouts used: the preset filled in, the threshold calibrated.
-            "trigger": asdict(ctx.trigger),
-            "summary": asdict(summary),
-            "episodes": provenance,
-            # Every scored trigger's candidates, so other scorings can be compared on them.
-            "scored_triggers": [
-                {"rollout": i, **t} for i, r in enumerate(records) for t in r.get("scored_triggers", [])
-            ],
-            "source": {
-                "repo_id": cfg.dataset.repo_id,
-                "root": str(cfg.dataset.path),
-                "frames": ctx.meta.total_frames,
-            },
+    record = {
+        "config": cfg.record(),
+        # The trigger settings the rollouts used: the preset filled in, the threshold calibrated.
+        "trigger": asdict(ctx.trigger),
+        "summary": {k: v for k, v in asdict(summary).items() if k != "root"},
+        "episodes": provenance,
+        # Every scored trigger's candidates, so other scorings can be compared on them.
+        "scored_triggers": [
+            {"rollout": i, **t} for i, r in enumerate(records) for t in r.get("scored_triggers", [])
+        ],
+        "source": {
+            "repo_id": cfg.dataset.repo_id,
+            "root": outputs.relative_path(cfg.dataset.path, root),
+            "frames": ctx.meta.total_frames,
         },
-    )
+    }
+    outputs.write_sidecar(stage, AUGMENT_SIDECAR, record)
+    description = recovery_card_text(record)
+    meta = LeRobotDatasetMetadata(cfg.output.repo_id, root=stage)
+    dataset_card(meta, cfg.output.repo_id, description).save(stage / CARD)
     outputs.commit_staged(stage, root)
+    if cfg.output.push_to_hub:
+        push(root, cfg.output.repo_id, cfg.output.private, description, cfg.dry_run)

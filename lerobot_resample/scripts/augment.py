@@ -16,7 +16,8 @@ the recovery dataset from the journal in staging. The rollouts run in this proce
 from lerobot.configs import parser
 
 from ..configs.augment import AugmentConfig
-from ..configs.mix import MixConfig, MixOutput
+from ..configs.mix import MixConfig
+from ..datasets.outputs import OutputRef
 from ..pipeline.augment import AugmentSummary, augment, load_context
 from ..pipeline.mix import mix
 from .common import refuse_or_exit, validate_or_exit
@@ -33,7 +34,7 @@ def augment_main(cfg: AugmentConfig) -> AugmentSummary:
         mix_cfg = MixConfig(
             demos=cfg.dataset,
             recovery=cfg.output,
-            output=MixOutput(cfg.mix_ref.repo_id, cfg.mix_ref.root),
+            output=OutputRef(cfg.mix_ref.repo_id, cfg.mix_ref.root),
             ratio=cfg.mix.ratio,
             overwrite=cfg.overwrite,
         )
