@@ -125,6 +125,29 @@ def test_check_env_branches_libero_spatial_exactly(task_id):
     assert report.exact, report.mismatches[:3]
 
 
+def initial_state(env, seed: int | None) -> np.ndarray:
+    """The robot's and the objects' state right after `reset(seed=seed)`."""
+    obs, _ = env.reset(seed=seed)
+    return np.concatenate([obs["robot_state"]["eef"]["pos"], env.unwrapped._env.sim.data.qpos.copy()])
+
+
+@pytest.mark.slow  # seven LIBERO resets
+def test_a_libero_reset_seed_names_its_initial_state_whatever_reset_came_before():
+    env = make_single_env(
+        LiberoEnv(task="libero_spatial", task_ids=[0], observation_height=32, observation_width=32)
+    )
+    n = len(env.unwrapped._init_states)
+    first = initial_state(env, 5)
+    others = [initial_state(env, seed) for seed in (3, 4)]  # other episodes in between
+    np.testing.assert_array_equal(initial_state(env, 5), first)
+    np.testing.assert_array_equal(initial_state(env, 5 + n), first)  # seed s starts from init state s % n
+    # Negative controls: other seeds start elsewhere, and without a seed LeRobot's counter decides.
+    assert all(not np.allclose(other, first) for other in others)
+    np.testing.assert_array_equal(initial_state(env, 3), others[0])
+    np.testing.assert_array_equal(initial_state(env, None), others[1])  # the counter: the one after 3
+    env.close()
+
+
 # ---- LIBERO on pixels, end to end ------------------------------------------------------------
 
 LIBERO_PIXELS = {

@@ -8,6 +8,7 @@ from lerobot.envs.configs import EnvConfig
 from ..errors import Refusal
 from .libero import (
     LIBERO_ASSETS_REPO,
+    SeededInitState,
     apply_offline_fixes,
     libero_assets_dir,
     libero_assets_problem,
@@ -63,7 +64,7 @@ def make_single_env(env_cfg: EnvConfig) -> gym.Env:
         # `_max_episode_steps` (`--env.episode_length`, else the suite's length). Rollouts and
         # branches here run the env itself, so the limit becomes a TimeLimit, whose step counter
         # the branching backend keeps with the other wrappers' attributes.
-        env = gym.wrappers.TimeLimit(env, max_episode_steps=env.unwrapped._max_episode_steps)
+        env = gym.wrappers.TimeLimit(SeededInitState(env), max_episode_steps=env.unwrapped._max_episode_steps)
     return env
 
 

@@ -16,6 +16,10 @@ LeRobot's `libero` env imports `libero.libero`, which two distributions provide:
 3. on MuJoCo >= 3.4 it replaces robosuite's `Controller.update` by one that calls
    `mj_fullM(model, data, M)`, a signature MuJoCo's binding rejects (it is `mj_fullM(m, dst, qM)`),
    so the first `reset()` raises a `TypeError`.
+
+Besides, LeRobot's `LiberoEnv` picks an episode's initial state by how many resets the env has had,
+not from the reset seed; `SeededInitState` makes the seed name it, so that an evaluation seed is the
+same start in every condition and at every batch size (paired statistics need that).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import importlib.util
 import os
 from pathlib import Path
 
+import gymnasium as gym
 import yaml
 
 LIBERO_ASSETS_REPO = "lerobot/libero-assets"
@@ -141,3 +146,16 @@ def apply_offline_fixes() -> None:
         )
     if not isinstance(compat.mujoco, _MjFullMTakingData):
         compat.mujoco = _MjFullMTakingData(compat.mujoco)
+
+
+class SeededInitState(gym.Wrapper):
+    """`reset(seed=s)` starts from the task's init state `s % n` (n init states: 50 per LIBERO task),
+    whatever resets came before; `reset()` without a seed keeps LeRobot's reset counter. LeRobot's
+    `LiberoEnv` tells episodes apart by the counter alone, so two evaluations whose episodes reach the
+    env slots in different orders would start "seed N" from different states."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        libero = self.env.unwrapped
+        if seed is not None and libero.init_states and libero._init_states is not None:
+            libero.init_state_id = seed % len(libero._init_states)
+        return self.env.reset(seed=seed, options=options)
