@@ -32,7 +32,7 @@ from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
 
 from lerobot_resample.algorithm.exploration import Explorer
 from lerobot_resample.configs.augment import AugmentConfig  # noqa: E402
-from lerobot_resample.datasets.outputs import DatasetRef  # noqa: E402
+from lerobot_resample.datasets.outputs import DatasetRef, OutputRef  # noqa: E402
 from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
 from lerobot_resample.pipeline.augment import load_context
 from lerobot_resample.utils.timing import Timers  # noqa: E402
@@ -115,7 +115,7 @@ def main() -> None:
     cfg = AugmentConfig(
         dataset=DatasetRef(args.repo_id, args.dataset_root),
         env=env_cfg,
-        output=DatasetRef("local/benchmark", "/nonexistent/benchmark"),
+        output=OutputRef("local/benchmark", "/nonexistent/benchmark"),
         policy_path=args.policy,
         critic_path=args.critic,
     )

@@ -605,7 +605,7 @@ def _config(demo_cfg, policy, critic, out, env):
     return AugmentConfig(
         dataset=DatasetRef(demo_cfg.dataset.repo_id, str(demo_cfg.root)),
         env=env,
-        output=DatasetRef("local/recovery", str(out)),
+        output=OutputRef("local/recovery", str(out)),
         policy_path=str(policy),
         critic_path=str(critic),
     )
@@ -668,7 +668,11 @@ def test_augment_with_a_deterministic_act_policy_warns_and_adds_noise(demo_datas
     assert trained.returncode == 0, trained.stderr[-3000:]
     act = tmp_path / "act" / "checkpoints" / "last" / "pretrained_model"
     out = tmp_path / "recovery"
-    result = run_cli("lerobot-resample", *augment_args(cfg, act, critic_path, out, "--n_episodes=2"))
+    args = augment_args(cfg, act, critic_path, out, "--n_episodes=2")
+    refused = run_cli("lerobot-resample", *args)  # the critic was trained against the diffusion policy
+    assert refused.returncode == 2 and "was trained against another base policy" in refused.stderr
+    assert "--any_critic_base=true" in refused.stderr and not out.exists()
+    result = run_cli("lerobot-resample", *args, "--any_critic_base=true")
     assert result.returncode == 0, result.stderr[-3000:]
     assert "act gives identical chunks for one observation" in result.stderr
     episodes = json.loads((out / "meta" / SIDECAR).read_text())["episodes"]

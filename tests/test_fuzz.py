@@ -84,6 +84,7 @@ ANY_VALUE_IS_FINE = {
             "output.push_to_hub",
             "output.private",
             "dry_run",
+            "any_critic_base",
             "demos_per_seed",
             "fair_mixes",
             "critic_after",
@@ -100,6 +101,7 @@ ANY_VALUE_IS_FINE = {
     "augment_args": "augment flags, checked by that command in its stage",
     "finetune_args": "lerobot-train flags, checked by lerobot-train in its stage",
     "critic.sample_cache": "set by train-critic itself",
+    "critic.base_policy": "set by train-critic itself (the base policy checkpoint's fingerprint)",
     "critic.normalization_mapping": "LeRobot's NormalizationMode names, which draccus parses",
 }
 # LeRobot's own fields of the critic's and the env's configs: LeRobot parses and checks them.
@@ -191,7 +193,7 @@ def commands(demo_dataset, tmp_path_factory):
         "augment": AugmentConfig(
             dataset=demos,
             env=env,
-            output=DatasetRef("local/out", str(out)),
+            output=OutputRef("local/out", str(out)),
             mix=MixOptions(ratio=0.2, root=str(tmp / "out_mix")),
             policy_path=no_policy,
         ),

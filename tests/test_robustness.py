@@ -23,7 +23,7 @@ from lerobot.datasets import LeRobotDataset
 from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
 from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
 from lerobot_resample.configs.train_critic import TrainCriticConfig
-from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, DatasetRef, staging_root
+from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, DatasetRef, OutputRef, staging_root
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import NothingKept, Refusal
 from lerobot_resample.pipeline.collect import collect
@@ -316,6 +316,64 @@ def test_inputs_of_another_task_are_refused_naming_both_sides(demo_dataset, tmp_
     )
     assert augmented.returncode == 2 and "Traceback" not in augmented.stderr, augmented.stderr
     assert "was collected with --env.task=pick-place-v3, not --env.task=reach-v3" in augmented.stderr
+
+
+def test_demos_of_another_task_without_our_sidecar_are_refused_by_their_task_string(
+    demo_dataset, untrained_diffusion, tmp_path
+):
+    """A plain LeRobot dataset (no `collect` record): its task strings tell the task apart."""
+    cfg, _ = demo_dataset
+    plain = tmp_path / "plain"
+    shutil.copytree(cfg.root, plain)
+    (plain / "meta" / "resample_collect.json").unlink()
+    args = [
+        "augment",
+        "--env.type=metaworld_state",
+        "--env.episode_length=60",
+        "--dataset.repo_id=local/pick_place",
+        f"--dataset.root={plain}",
+        f"--policy.path={untrained_diffusion}",
+        "--strategy=naive",
+        "--n_episodes=1",
+        "--require_success=false",
+        "--output.repo_id=local/recovery",
+    ]
+    reach = run_cli("lerobot-resample", *args, "--env.task=reach-v3", f"--output.root={tmp_path / 'reach'}")
+    assert reach.returncode == 2 and "Traceback" not in reach.stderr, reach.stderr[-3000:]
+    assert "The env's task 'Reach a goal position' is not among the demos' tasks" in reach.stderr
+    assert not (tmp_path / "reach").exists()
+    same = run_cli(
+        "lerobot-resample", *args, "--env.task=pick-place-v3", f"--output.root={tmp_path / 'same'}"
+    )
+    assert same.returncode == 0, same.stderr[-3000:]  # negative control: the demos' own task
+
+
+def test_a_critic_remembers_its_base_policy_and_is_refused_beside_another(
+    demo_dataset, tiny_diffusion, tiny_critic, untrained_diffusion, tmp_path
+):
+    from lerobot_resample.configs.augment import AugmentConfig
+    from lerobot_resample.policies.coverage_critic.sample_cache import policy_fingerprint
+
+    cfg, _ = demo_dataset
+    critic = tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads((critic / "config.json").read_text())["base_policy"] == policy_fingerprint(
+        tiny_diffusion
+    )
+
+    def augment_cfg(policy, **flags):
+        return AugmentConfig(
+            dataset=DatasetRef(cfg.dataset.repo_id, str(cfg.root)),
+            env=MetaworldStateEnvConfig(task="pick-place-v3", episode_length=60),
+            output=OutputRef("local/recovery", str(tmp_path / "recovery")),
+            policy_path=str(policy),
+            critic_path=str(critic),
+            **flags,
+        )
+
+    with pytest.raises(Refusal, match="was trained against another base policy than --policy.path="):
+        augment_cfg(untrained_diffusion).validate()
+    augment_cfg(untrained_diffusion, any_critic_base=True).validate()  # the override
+    augment_cfg(tiny_diffusion).validate()  # negative control: its own base policy
 
 
 def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_file(

@@ -34,6 +34,7 @@ from ..envs.compatibility import (
     check_policy_fits_env,
 )
 from ..errors import Refusal
+from ..policies.coverage_critic.sample_cache import policy_fingerprint
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.paths import PathFlags
 
@@ -129,6 +130,8 @@ class AugmentConfig(PathFlags):
     mix: MixOptions = field(default_factory=MixOptions)
     # Where the source rollouts run: here (`--ray.num_workers=0`) or on N Ray actors, same result.
     ray: RayConfig = field(default_factory=RayConfig)
+    # Accept a critic trained against another base policy than --policy.path (its config records which).
+    any_critic_base: bool = False
     # Filled from --policy.path and --critic.path.
     policy_path: str | None = None
     # Filled from --critic.path: the coverage critic that --strategy=resample scores with.
@@ -143,6 +146,7 @@ class AugmentConfig(PathFlags):
         "resume",
         "overwrite",
         "dry_run",
+        "any_critic_base",
         "mix",
         "ray",
     )
@@ -301,6 +305,14 @@ class AugmentConfig(PathFlags):
             )
         cfg = check_checkpoint(self.critic_path, "--critic.path", critic=True)
         check_critic_fits_env(cfg, self.env, self.critic_path)
+        other_base = cfg.base_policy and cfg.base_policy != policy_fingerprint(Path(self.policy_path))
+        if other_base and not self.any_critic_base:
+            raise Refusal(
+                f"--critic.path={self.critic_path} was trained against another base policy than "
+                f"--policy.path={self.policy_path}: its coverage scores that policy's actions. Train one "
+                f"against this policy (`lerobot-resample train-critic --policy.path={self.policy_path}`), "
+                "or pass --any_critic_base=true to use it anyway."
+            )
 
     def exploration(self, policy_cfg) -> ExplorationSettings:
         """The settings the exploration loop reads, for the base policy of config `policy_cfg`."""

@@ -93,12 +93,10 @@ def _task_string(env, meta: LeRobotDatasetMetadata) -> str:
     tasks = list(meta.tasks.index)
     if task in tasks:
         return task
-    if len(tasks) == 1:
-        logging.warning(
-            "The env's task %r is not among the dataset's tasks; recovery episodes use %r.", task, tasks[0]
-        )
-        return tasks[0]
-    raise Refusal(f"The env's task {task!r} is not one of the dataset's tasks {tasks}: check --env.task.")
+    raise Refusal(
+        f"The env's task {task!r} is not among the demos' tasks {tasks}: the demos are of another task. "
+        "Set --env.task to the demos' task, or give the demos of this one (--dataset.root)."
+    )
 
 
 @dataclass

@@ -18,6 +18,7 @@ from ..policies.coverage_critic.report import critic_report, plot_coverage_separ
 from ..policies.coverage_critic.sample_cache import (
     build_or_load_cache,
     load_policy_samples,
+    policy_fingerprint,
 )
 from ..utils.locks import OutputLock
 from ..utils.paths import LAST_CHECKPOINT
@@ -28,6 +29,7 @@ def train_pipeline_config(
 ) -> TrainPipelineConfig:
     """lerobot-train's config for the critic on the first `n_train` episodes."""
     cfg.critic.sample_cache = str(cache)
+    cfg.critic.base_policy = policy_fingerprint(Path(cfg.base_policy_path))
     cfg.critic.device = cfg.device
     if not cfg.critic.input_features and meta is not None:
         cfg.critic.input_features = state_input_features(meta)

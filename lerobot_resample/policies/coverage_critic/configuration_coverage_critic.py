@@ -55,6 +55,9 @@ class CoverageCriticConfig(PreTrainedConfig):
     hidden_dims: tuple[int, ...] = (256, 256)
     # Safetensors file of base-policy samples (frames, M, chunk_length, action_dim) for training.
     sample_cache: str | None = None
+    # Fingerprint of the base policy checkpoint the samples came from (`train-critic` fills it in);
+    # `augment` refuses the critic beside another base policy.
+    base_policy: str | None = None
 
     # Adam learning rate.
     optimizer_lr: float = 1e-4
