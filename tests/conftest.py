@@ -224,25 +224,15 @@ def tiny_critic(demo_dataset, tiny_diffusion, tmp_path_factory):
     return out, result
 
 
-def save_untrained_diffusion(repo_id: str, root: Path, out: Path) -> Path:
-    """A diffusion checkpoint laid out as lerobot-train lays it out (config, weights, processors with
-    the dataset's stats) but never trained: `make_policy` + `save_pretrained`, for tests where a policy
-    need only load and run, so they stay in the fast tier."""
+def save_untrained_policy(cfg, repo_id: str, root: Path, out: Path) -> Path:
+    """A checkpoint of the policy config `cfg` laid out as lerobot-train lays it out (config, weights,
+    processors with the dataset's stats) but never trained: `make_policy` + `save_pretrained`, for
+    tests where a policy need only load and run, so they stay in the fast tier."""
     import torch
     from lerobot.datasets import LeRobotDatasetMetadata
-    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    cfg = DiffusionConfig(
-        down_dims=(32, 64, 128),
-        horizon=16,
-        n_action_steps=8,
-        noise_scheduler_type="DDIM",
-        num_inference_steps=3,
-        device="cpu",
-        push_to_hub=False,
-    )
     torch.manual_seed(0)
     policy = make_policy(cfg, ds_meta=meta)
     preprocessor, postprocessor = make_pre_post_processors(cfg, dataset_stats=meta.stats)
@@ -253,11 +243,21 @@ def save_untrained_diffusion(repo_id: str, root: Path, out: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def untrained_diffusion(demo_dataset, tmp_path_factory):
-    """An untrained diffusion checkpoint of the demo dataset's features (`save_untrained_diffusion`)."""
-    cfg, _ = demo_dataset
-    return save_untrained_diffusion(
-        cfg.dataset.repo_id, cfg.root, tmp_path_factory.mktemp("untrained") / "policy"
+    """An untrained small diffusion checkpoint of the demo dataset's features (`save_untrained_policy`)."""
+    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+    policy = DiffusionConfig(
+        down_dims=(32, 64, 128),
+        horizon=16,
+        n_action_steps=8,
+        noise_scheduler_type="DDIM",
+        num_inference_steps=3,
+        device="cpu",
+        push_to_hub=False,
     )
+    cfg, _ = demo_dataset
+    out = tmp_path_factory.mktemp("untrained") / "policy"
+    return save_untrained_policy(policy, cfg.dataset.repo_id, cfg.root, out)
 
 
 def edited_checkpoint(src: Path, dst: Path, edit) -> Path:

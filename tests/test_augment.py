@@ -37,7 +37,7 @@ from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
 from lerobot_resample.pipeline.augment import work_dir
 from lerobot_resample.pipeline.mix import mix
 
-from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli
+from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli, save_untrained_policy
 
 FAST = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60", *FAST_AUGMENT]
 
@@ -679,6 +679,25 @@ def test_augment_with_a_deterministic_act_policy_warns_and_adds_noise(demo_datas
     assert episodes and all(e["strategy"] == "resample" for e in episodes)
     # With noise the K candidates differ, so their exploratory coverage does too (distinct ranks).
     assert all(len({round(x, 9) for x in e["candidate_j_dev"]}) == 3 for e in episodes)
+
+
+def test_a_policy_that_reads_its_own_queues_branches_like_any_other(demo_dataset, tmp_path):
+    """TDMPC's `predict_action_chunk` stacks its own observation queues (which `select_action` fills)
+    and takes one observation, though its training window spans its horizon: the runner fills the
+    queues from its own history, so K candidates are drawn at every trigger."""
+    from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig
+
+    cfg, _ = demo_dataset
+    policy = TDMPCConfig(use_mpc=False, device="cpu", push_to_hub=False)  # MPC's planner is slow on a CPU
+    tdmpc = save_untrained_policy(policy, cfg.dataset.repo_id, cfg.root, tmp_path / "tdmpc")
+    out = tmp_path / "recovery"
+    extra = ("--strategy=resample", "--selection=random", "--exploratory_steps=1", "--n_episodes=1")
+    args = [a for a in augment_args(cfg, tdmpc, "", out, *extra) if not a.startswith("--critic.path")]
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((out / "meta" / SIDECAR).read_text())["summary"]
+    assert summary["triggers"] > 0 and summary["candidates"] == 3 * summary["triggers"]
+    assert LeRobotDataset("local/recovery", root=out).meta.total_episodes == summary["kept"] > 0
 
 
 @pytest.mark.parametrize("strategy", ["naive", "random"])

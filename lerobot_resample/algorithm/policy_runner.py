@@ -19,9 +19,13 @@ import numpy as np
 import torch
 from lerobot.envs.factory import make_env_pre_post_processors
 from lerobot.envs.utils import preprocess_observation
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES
 
 from ..datasets.frames import batched
+
+# Policy types whose `predict_action_chunk` stacks the policy's own observation queues (which
+# `select_action` fills) and ignores the observations in its batch.
+QUEUE_READERS = ("vqbet", "tdmpc")
 
 
 @dataclass(frozen=True)
@@ -45,7 +49,11 @@ class PolicyRunner:
         self.pre, self.post = preprocessor, postprocessor
         self.env_pre, self.env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
         self.task = task
-        self.n_obs_steps = len(policy_cfg.observation_delta_indices or [0])
+        # The observations one prediction reads (`n_obs_steps`); `observation_delta_indices` is the
+        # training window, which for TDMPC also holds future steps.
+        self.n_obs_steps = getattr(policy_cfg, "n_obs_steps", None) or len(
+            policy_cfg.observation_delta_indices or [0]
+        )
         self.n_action_steps = getattr(policy_cfg, "n_action_steps", None)
         self.input_keys = [k for k in policy_cfg.input_features if k.startswith("observation.")]
         self.history: list[dict] = []
@@ -79,7 +87,11 @@ class PolicyRunner:
         return self.queue.pop(0)
 
     def executed(self, chunk: np.ndarray) -> list[np.ndarray]:
-        """The part of a predicted chunk the policy executes before re-planning."""
+        """The part of a predicted chunk the policy executes before re-planning (TDMPC repeats its
+        first action `n_action_repeats` times, as its `select_action` does)."""
+        repeats = getattr(self.cfg, "n_action_repeats", 1)
+        if self.cfg.type == "tdmpc" and repeats > 1:
+            return [chunk[0]] * repeats
         return list(chunk[: self.n_action_steps or len(chunk)])
 
     def state(self) -> RunnerState:
@@ -88,6 +100,30 @@ class PolicyRunner:
     def set_state(self, state: RunnerState) -> None:
         self.history = list(state.history)
         self.queue = list(state.queue)
+
+    def _chunk_from_queues(self, batch: dict) -> torch.Tensor:
+        """`predict_action_chunk` of a policy that reads its own observation queues instead of the
+        batch (VQBeT, TDMPC: `select_action` fills them), as (B, T, A). The batch's history goes into
+        the queues one entry per step, under the keys `select_action` gives them (VQBeT's stacked
+        cameras, TDMPC's one image); the policy's `reset()` before every call empties them again, so
+        nothing carries over from one call to the next."""
+        steps = {
+            k: list(v.unbind(1)) if self.n_obs_steps > 1 else [v]
+            for k, v in batch.items()
+            if k in self.input_keys
+        }
+        image_keys = list(self.cfg.image_features)
+        if image_keys and self.cfg.type == "vqbet":
+            frames = zip(*(steps[k] for k in image_keys), strict=True)
+            steps[OBS_IMAGES] = [torch.stack(frame, dim=-4) for frame in frames]
+        if image_keys and self.cfg.type == "tdmpc":
+            steps[OBS_IMAGE] = steps[image_keys[0]]
+        queued = {k: q for k, q in self.policy._queues.items() if k in steps}
+        for key, queue in queued.items():
+            queue.clear()
+            queue.extend(steps[key])
+        chunk = self.policy.predict_action_chunk({k: steps[k][-1] for k in queued})
+        return chunk.transpose(0, 1) if self.cfg.type == "tdmpc" else chunk  # TDMPC plans time-first
 
     # ---- sampling --------------------------------------------------------------------
 
@@ -128,6 +164,10 @@ class PolicyRunner:
         batch["task"] = [self.task] * len(histories)
         self.policy.reset()  # queues filled by a `select_action` elsewhere would override the batch
         extra = {} if noise is None else {"noise": noise.to(self.cfg.device)}
-        chunk = self.post(self.policy.predict_action_chunk(self.pre(batch), **extra))
+        batch = self.pre(batch)
+        if self.cfg.type in QUEUE_READERS:
+            chunk = self.post(self._chunk_from_queues(batch))
+        else:
+            chunk = self.post(self.policy.predict_action_chunk(batch, **extra))
         chunk = self.env_post({ACTION: chunk})[ACTION]
         return chunk.detach().cpu().float().numpy()

@@ -14,4 +14,5 @@ augment_episodes: 6
 ratio: 0.2
 finetune_steps: 100
 eval_episodes: 10
+eval_batch_size: 10  # the 10 episodes of a condition side by side, one batched policy call per step
 critic_after: false
