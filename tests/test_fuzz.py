@@ -28,10 +28,10 @@ from lerobot_resample.configs.augment import AugmentConfig, MixOptions
 from lerobot_resample.configs.collect import CollectConfig, CollectDatasetConfig
 from lerobot_resample.configs.evaluate import EvalConfig
 from lerobot_resample.configs.experiment import ExperimentConfig, Variant
-from lerobot_resample.configs.mix import MixConfig, MixOutput
+from lerobot_resample.configs.mix import MixConfig
 from lerobot_resample.configs.train_critic import TrainCriticConfig
 from lerobot_resample.configs.triggers import TriggersConfig
-from lerobot_resample.datasets.outputs import DatasetRef
+from lerobot_resample.datasets.outputs import DatasetRef, OutputRef
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import Refusal
 
@@ -84,6 +84,7 @@ ANY_VALUE_IS_FINE = {
             "output.push_to_hub",
             "output.private",
             "dry_run",
+            "any_critic_base",
             "demos_per_seed",
             "fair_mixes",
             "critic_after",
@@ -100,6 +101,7 @@ ANY_VALUE_IS_FINE = {
     "augment_args": "augment flags, checked by that command in its stage",
     "finetune_args": "lerobot-train flags, checked by lerobot-train in its stage",
     "critic.sample_cache": "set by train-critic itself",
+    "critic.base_policy": "set by train-critic itself (the base policy checkpoint's fingerprint)",
     "critic.normalization_mapping": "LeRobot's NormalizationMode names, which draccus parses",
 }
 # LeRobot's own fields of the critic's and the env's configs: LeRobot parses and checks them.
@@ -191,11 +193,11 @@ def commands(demo_dataset, tmp_path_factory):
         "augment": AugmentConfig(
             dataset=demos,
             env=env,
-            output=DatasetRef("local/out", str(out)),
+            output=OutputRef("local/out", str(out)),
             mix=MixOptions(ratio=0.2, root=str(tmp / "out_mix")),
             policy_path=no_policy,
         ),
-        "mix": MixConfig(demos=demos, recovery=demos, output=MixOutput("local/mix", str(out))),
+        "mix": MixConfig(demos=demos, recovery=demos, output=OutputRef("local/mix", str(out))),
         "collect": CollectConfig(
             env=MetaworldStateEnvConfig(task="reach-v3"),
             dataset=CollectDatasetConfig(repo_id="local/x", root=str(out), num_episodes=1),
