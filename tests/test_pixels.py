@@ -66,7 +66,8 @@ def test_unknown_camera_is_refused_with_the_list():
 
 @pytest.fixture(scope="module")
 def pixel_chain(tmp_path_factory):
-    """Image demos -> image diffusion policy -> critic -> augment: each a real command."""
+    """Camera demos stored as video (LeRobot's default for recorded data) -> image diffusion policy
+    -> critic -> augment (-> mix): each a real command."""
     root = tmp_path_factory.mktemp("pixels")
     demos = root / "demos"
     result = run_cli(
@@ -76,6 +77,7 @@ def pixel_chain(tmp_path_factory):
         "--dataset.repo_id=local/pixel_demos",
         f"--dataset.root={demos}",
         "--dataset.num_episodes=3",
+        "--dataset.video=true",
     )
     assert result.returncode == 0, result.stderr[-3000:]
     policy, critic = image_policy_and_critic(root, "local/pixel_demos", demos)
@@ -102,7 +104,12 @@ def test_augment_on_pixels_records_the_camera_like_the_source(pixel_chain):
     _, demos, _, recovery = pixel_chain
     source = LeRobotDataset("local/pixel_demos", root=demos)
     rec = LeRobotDataset("local/pixel_recovery", root=recovery)
-    assert rec.meta.features[IMAGE] == source.meta.features[IMAGE]
+    assert source.meta.video_keys == [IMAGE]  # the demos' camera is video,
+    assert rec.meta.features[IMAGE] == source.meta.features[IMAGE] and rec.meta.video_keys == [
+        IMAGE
+    ]  # so is theirs
+    mix = LeRobotDataset("local/pixel_recovery_mix", root=recovery.parent / f"{recovery.name}_mix")
+    assert mix.meta.video_keys == [IMAGE] and mix[mix.meta.total_frames - 1][IMAGE].shape == (3, 64, 64)
     episodes = json.loads((recovery / "meta" / SIDECAR).read_text())["episodes"]
     assert episodes and rec.meta.total_frames == sum(e["length"] for e in episodes)
     first, last = rec[0][IMAGE], rec[rec.meta.total_frames - 1][IMAGE]

@@ -22,6 +22,8 @@ class CollectDatasetConfig(DatasetRef):
     root: str | None = None
     # Successful episodes to keep (failed attempts are dropped).
     num_episodes: int = 50
+    # Store camera frames as video (LeRobot's default for recorded datasets) rather than as images.
+    video: bool = False
 
 
 @dataclass

@@ -14,15 +14,23 @@ from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from ..datasets.provenance import PROVENANCE
 from ..errors import Refusal
 
+# How a camera is stored does not change what it records: frames as images or as video.
+CAMERA_DTYPES = ("image", "video")
+
+
+def _stored_as(feature: dict) -> str:
+    return "camera" if feature["dtype"] in CAMERA_DTYPES else feature["dtype"]
+
 
 def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
-    """The dataset holds exactly the features the env records (so new episodes can join it)."""
+    """The dataset holds exactly the features the env records (so new episodes can join it), its
+    cameras stored as images or as video."""
     expected = dataset_features_for_env(env_cfg)
     have = {k: v for k, v in meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     diff = []
     for key in sorted(set(expected) | set(have)):
         a, b = expected.get(key), have.get(key)
-        if a is None or b is None or a["dtype"] != b["dtype"] or tuple(a["shape"]) != tuple(b["shape"]):
+        if a is None or b is None or _stored_as(a) != _stored_as(b) or tuple(a["shape"]) != tuple(b["shape"]):
             diff.append(f"{key}: env {_describe(a)} vs dataset {_describe(b)}")
     if diff:
         raise Refusal(

@@ -132,10 +132,10 @@ def _open_dataset(cfg: CollectConfig, stage: Path, resuming: bool) -> tuple[LeRo
     dataset = LeRobotDataset.create(
         cfg.dataset.repo_id,
         fps=cfg.env.fps,
-        features=dataset_features_for_env(cfg.env),
+        features=dataset_features_for_env(cfg.env, use_videos=cfg.dataset.video),
         root=stage,
         robot_type=getattr(cfg.env, "robot_type", cfg.env.type),
-        use_videos=False,
+        use_videos=cfg.dataset.video,
     )
     record = {
         "env": env_record(cfg.env),
