@@ -85,6 +85,7 @@ ANY_VALUE_IS_FINE = {
             "output.private",
             "dry_run",
             "any_critic_base",
+            "dataset.video",
             "demos_per_seed",
             "fair_mixes",
             "critic_after",
