@@ -120,7 +120,7 @@ def test_augment_on_pixels_records_the_camera_like_the_source(pixel_chain):
 def test_lerobot_train_fine_tunes_on_the_pixel_mix(pixel_chain):
     root, _, policy, recovery = pixel_chain
     mix = recovery.parent / f"{recovery.name}_mix"
-    assert LeRobotDataset("local/pixel_recovery_mix", root=mix).meta.video_keys == []
+    assert LeRobotDataset("local/pixel_recovery_mix", root=mix).meta.video_keys == [IMAGE]
     result = run_cli(
         "lerobot-train",
         "--dataset.repo_id=local/pixel_recovery_mix",
