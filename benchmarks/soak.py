@@ -35,6 +35,8 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets import LeRobotDataset
 
+from lerobot_resample.configs.experiment import SMALL_DIFFUSION
+
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}
 DATA_FILES = ("data", "meta/episodes", "meta/info.json", "meta/tasks.parquet")
@@ -107,12 +109,7 @@ def train_cmd(out: Path, demos: Path) -> list[str]:
         str(BIN / "lerobot-train"),
         f"--dataset.repo_id={DEMOS_REPO}",
         f"--dataset.root={demos}",
-        "--policy.type=diffusion",
-        "--policy.down_dims=[32,64,128]",
-        "--policy.horizon=16",
-        "--policy.n_action_steps=8",
-        "--policy.noise_scheduler_type=DDIM",
-        "--policy.num_inference_steps=3",
+        *SMALL_DIFFUSION,  # the experiment's base policy, trained for two steps
         "--policy.device=cpu",
         "--policy.push_to_hub=false",
         f"--output_dir={out}",
