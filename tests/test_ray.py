@@ -62,6 +62,24 @@ def in_process(demo_dataset, tiny_diffusion, tiny_critic, tmp_path_factory):
     return out, critic
 
 
+# No frame budget: every rollout is needed, so the one a killed worker was running must be rerun.
+ALL_ROLLOUTS = ["--n_episodes=3"]
+
+
+@pytest.fixture(scope="module")
+def in_process_unbudgeted(demo_dataset, tiny_diffusion, in_process, tmp_path_factory):
+    """The reference for a run that needs all its rollouts: `augment` in one process, no budget."""
+    cfg, _ = demo_dataset
+    out = tmp_path_factory.mktemp("ray") / "in_process_all"
+    result = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS),
+        env=ONE_THREAD,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out
+
+
 def ray_augment_args(demo_dataset, tiny_diffusion, in_process, out, *extra):
     cfg, _ = demo_dataset
     return augment_args(cfg, tiny_diffusion, in_process[1], out, *ROLLOUTS, *RAY2, *extra)
@@ -106,17 +124,20 @@ def _wait_for(condition, what, timeout=300):
 
 
 def test_a_worker_killed_mid_rollout_has_it_rerun_and_loses_or_duplicates_nothing(
-    demo_dataset, tiny_diffusion, in_process, tmp_path
+    demo_dataset, tiny_diffusion, in_process, in_process_unbudgeted, tmp_path
 ):
+    """Without a frame budget, so that the killed worker's rollout is one the run needs (with one,
+    the driver may already hold the rollouts it needs and drop the one the kill hit)."""
+    cfg, _ = demo_dataset
     out = tmp_path / "ray_killed"
-    proc = _popen(ray_augment_args(demo_dataset, tiny_diffusion, in_process, out))
+    proc = _popen(augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS, *RAY2))
     _wait_for(lambda: list(work_dir(out).glob("rollout_*.npz")), "a first finished rollout")
     victim = _wait_for(_pool_workers_running, "a worker in a rollout")[0]
     os.kill(victim, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr[-3000:]
     assert f"Ray worker (pid {victim}) died during source rollout" in stderr
-    assert_same_dataset(out, in_process[0])
+    assert_same_dataset(out, in_process_unbudgeted)
 
 
 def test_kill_9_of_the_ray_driver_then_rerun_continues_from_the_journal(
