@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/eval_batched.py --policy <checkpoint> [--task pick-place-v3] \
         [--episodes 16] [--batch-size 16]
 
-Both runs evaluate the same episodes (seeds 1 000 000 + i) with `experiment.evaluation`, the code
+Both runs evaluate the same episodes (seeds 1 000 000 + i) with `evaluation.rollouts`, the code
 behind `lerobot-resample eval`; the first is B = 1, the second B episodes in lockstep with one
 batched policy call per step. It prints episodes/s of each, the speed-up, how many episodes kept
 their outcome and length, and the largest difference of the actions taken.

@@ -120,7 +120,6 @@ class PolicyRunner:
             steps[OBS_IMAGE] = steps[image_keys[0]]
         queued = {k: q for k, q in self.policy._queues.items() if k in steps}
         for key, queue in queued.items():
-            queue.clear()
             queue.extend(steps[key])
         chunk = self.policy.predict_action_chunk({k: steps[k][-1] for k in queued})
         return chunk.transpose(0, 1) if self.cfg.type == "tdmpc" else chunk  # TDMPC plans time-first
@@ -131,7 +130,7 @@ class PolicyRunner:
         self,
         states: list[RunnerState],
         rows: list[int],
-        noise: Callable[[list[int]], torch.Tensor | None] = None,
+        noise: Callable[[list[int]], torch.Tensor | None] | None = None,
     ) -> list[RunnerState]:
         """The lockstep step that candidate branches and batched evaluation share: every row of
         `rows` whose queue is empty gets the executed part of a fresh chunk, all from ONE batched

@@ -31,8 +31,6 @@ class ExactnessCheck(Protocol):
 
 
 CONTAMINATION_STEPS = 20
-
-
 OTHER_SEED_OFFSET = 100_003
 
 

@@ -16,10 +16,7 @@ from ..datasets.outputs import DatasetRef
 from ..errors import Refusal
 from ..policies.coverage_critic import CoverageCriticConfig
 from ..policies.coverage_critic.modeling_coverage_critic import mlp_parameter_count
-from ..policies.coverage_critic.sample_cache import (
-    SampleSpec,
-    cache_bytes,
-)
+from ..policies.coverage_critic.sample_cache import SampleSpec, cache_bytes
 from ..policies.loading import check_base_policy
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.names import check_folder

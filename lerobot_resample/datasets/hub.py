@@ -9,22 +9,14 @@ from huggingface_hub import DatasetCard
 from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.utils import create_lerobot_dataset_card
 
-from ..datasets.outputs import AUGMENT_SIDECAR, MIX_SIDECAR
-from ..datasets.provenance import PROVENANCE
+from .outputs import AUGMENT_SIDECAR, MIX_SIDECAR
+from .provenance import PROVENANCE
 
 CARD = "README.md"
-
-
 # Mirrors LeRobotDataset.push_to_hub, which skips the image cache folder.
 UPLOAD_IGNORED = ("images/",)
-
-
 CARD_TAGS = ["RESample", "recovery"]
-
-
 CARD_LICENSE = "apache-2.0"  # LeRobotDataset.push_to_hub's default
-
-
 CRITIC_FREE = " (critic-free: the K candidates checked in a seeded random order)"
 
 
@@ -42,7 +34,7 @@ def augment_lines(aug: dict) -> list[str]:
     ]
 
 
-def dataset_card_text(record: dict) -> str:
+def mix_card_text(record: dict) -> str:
     """The mix card's description: where the mix came from, in numbers."""
     s, aug = record["summary"], record.get("augment") or {}
     lines = [

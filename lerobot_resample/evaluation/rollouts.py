@@ -226,8 +226,12 @@ def _run_lockstep(
             }
         )
     active = list(range(len(indices)))
+
+    def rows_noise(rows: list[int]) -> torch.Tensor | None:
+        return noise.draw([seeds[j] for j in rows])
+
     while active:
-        states = runner.replanned(states, active, lambda rows: noise.draw([seeds[j] for j in rows]))
+        states = runner.replanned(states, active, rows_noise)
         for j in list(active):
             action = np.asarray(states[j].queue[0], dtype=np.float32)
             _record(visited[indices[j]], env_cfg, raw[j], action)

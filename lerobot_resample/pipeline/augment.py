@@ -172,9 +172,14 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
         # Checked again under the lock: another run may have finished this output since.
         outputs.check_output_root(root, resume=cfg.resume, overwrite=cfg.overwrite, flag="--output.root")
         if outputs.is_dataset(root) and cfg.resume and not cfg.overwrite:
-            return _completed_run(cfg, root)
-        with outputs.removed_if_disk_fills(root, "--output.root", outputs.staging_root(root)):
-            return _augment(cfg, ctx, root)  # finished rollouts stay in the journal for a rerun
+            summary = _completed_run(cfg, root)
+        else:
+            with outputs.removed_if_disk_fills(root, "--output.root", outputs.staging_root(root)):
+                summary = _augment(cfg, ctx, root)  # finished rollouts stay in the journal for a rerun
+        if cfg.output.push_to_hub:
+            description = recovery_card_text(outputs.read_sidecar(root, AUGMENT_SIDECAR))
+            push(root, cfg.output.repo_id, cfg.output.private, description, cfg.dry_run)
+        return summary
 
 
 def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:
@@ -202,8 +207,6 @@ def _completed_run(cfg: AugmentConfig, root: Path) -> AugmentSummary:
             f"--resume: {root} was written with other settings; use the same flags or --overwrite=true."
         )
     logging.info("%s is complete for these settings: nothing to do.", root)
-    if cfg.output.push_to_hub:
-        push(root, cfg.output.repo_id, cfg.output.private, recovery_card_text(previous), cfg.dry_run)
     return AugmentSummary(**{**previous["summary"], "root": str(root)})
 
 
@@ -363,9 +366,6 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
         },
     }
     outputs.write_sidecar(stage, AUGMENT_SIDECAR, record)
-    description = recovery_card_text(record)
     meta = LeRobotDatasetMetadata(cfg.output.repo_id, root=stage)
-    dataset_card(meta, cfg.output.repo_id, description).save(stage / CARD)
+    dataset_card(meta, cfg.output.repo_id, recovery_card_text(record)).save(stage / CARD)
     outputs.commit_staged(stage, root)
-    if cfg.output.push_to_hub:
-        push(root, cfg.output.repo_id, cfg.output.private, description, cfg.dry_run)

@@ -9,7 +9,7 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
 from ..configs.mix import MixConfig
 from ..datasets import outputs
-from ..datasets.hub import CARD, dataset_card, dataset_card_text, portable, push
+from ..datasets.hub import CARD, dataset_card, mix_card_text, portable, push
 from ..datasets.mixing import (
     dropped_last_frames,
     mix_datasets,
@@ -142,7 +142,7 @@ def _mix(cfg: MixConfig) -> MixSummary:
     }
     record = portable(record)
     outputs.write_sidecar(stage, MIX_SIDECAR, record)
-    description = dataset_card_text(record)
+    description = mix_card_text(record)
     card = dataset_card(
         LeRobotDatasetMetadata(cfg.output.repo_id, root=stage), cfg.output.repo_id, description
     )

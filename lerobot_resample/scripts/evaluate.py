@@ -5,7 +5,7 @@
 
 The flags are lerobot-eval's (`--eval.n_episodes`, `--eval.batch_size`, `--policy.device`, any other
 `--policy.<field>` over the checkpoint's config). The episodes, their seeds and the files written are
-`experiment.evaluation`'s.
+`evaluation.rollouts`'s.
 """
 
 import logging
@@ -37,7 +37,7 @@ def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dic
             cfg.env,
             cfg.eval.n_episodes,
             cfg.seed,
-            Path(cfg.output_dir),
+            out,
             cfg.eval.batch_size,
             cfg.ray,
         )
