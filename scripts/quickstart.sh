@@ -9,4 +9,4 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export HF_HUB_OFFLINE=1 WANDB_MODE=disabled
 .venv/bin/lerobot-resample check-env --env.type=metaworld_state --env.task=drawer-close-v3 --n_branch_points=5
-.venv/bin/lerobot-resample experiment --config_path=examples/metaworld/experiments/quick.yaml "$@"
+.venv/bin/lerobot-resample experiment --config_path=quick "$@"

@@ -27,3 +27,42 @@ def test_distribution_name_carries_a_lerobot_plugin_prefix():
 
     name = distribution("lerobot_policy_resample").metadata["Name"]
     assert name == "lerobot_policy_resample"  # imported verbatim by LeRobot: no hyphens
+
+
+def test_the_wheel_ships_the_experiment_configs_the_docs_run_by_name(tmp_path):
+    """`--config_path=quick` must work from a pip install, not only from a checkout."""
+    import zipfile
+    from pathlib import Path
+
+    from lerobot_resample.configs.experiment import shipped_config_names
+
+    root = Path(__file__).resolve().parent.parent
+    files = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"], cwd=root, capture_output=True, text=True, check=True
+    ).stdout.split()
+    source = tmp_path / "source"  # the build writes build/ and *.egg-info beside the sources
+    for name in files:
+        if (root / name).is_file():
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            (source / name).write_bytes((root / name).read_bytes())
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(source),
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "wheel"),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    (wheel,) = (tmp_path / "wheel").glob("*.whl")
+    shipped = {Path(n).stem for n in zipfile.ZipFile(wheel).namelist() if n.endswith(".yaml")}
+    assert shipped == set(shipped_config_names()) >= {"quick", "ablation", "protocol_push10k"}
+    assert "lerobot_resample/py.typed" in zipfile.ZipFile(wheel).namelist()

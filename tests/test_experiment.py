@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
-from lerobot_resample.configs.experiment import ExperimentConfig, Variant
+from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant
 from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
 from lerobot_resample.experiment.report import label_disagreement, variant_claims
@@ -17,7 +17,7 @@ from lerobot_resample.experiment.report import label_disagreement, variant_claim
 from .conftest import SMALL_DIFFUSION, run_cli
 from .test_robustness import lock_held_elsewhere
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "metaworld" / "experiments"
+EXAMPLES = SHIPPED_CONFIGS
 
 EVAL = [
     "--env.type=metaworld_state",

@@ -842,3 +842,16 @@ def test_a_symlinked_output_is_refused_before_any_work_and_the_link_kept(demo_da
     with pytest.raises(Refusal, match=re.escape(f"--output.root={link} is a symbolic link (to {target})")):
         mix.validate()
     assert link.is_symlink() and not any(target.iterdir())
+
+
+def test_a_shipped_experiment_config_is_found_by_name_from_any_directory(tmp_path):
+    result = run_cli(
+        "lerobot-resample", "experiment", "--config_path=quick", "--tasks=[no-such-v3]", cwd=tmp_path
+    )
+    assert result.returncode == 2 and "no such file" not in result.stderr, result.stderr
+    assert "no-such-v3" in result.stderr  # the shipped file was read; its task list was overridden
+    (tmp_path / "quick").write_text("- not a mapping\n")  # a file of that name here wins
+    result = run_cli("lerobot-resample", "experiment", "--config_path", "quick", cwd=tmp_path)
+    assert result.returncode == 2 and "holds no settings" in result.stderr, result.stderr
+    result = run_cli("lerobot-resample", "experiment", "--config_path=quik", cwd=tmp_path)
+    assert result.returncode == 2 and "no such file (the package ships ablation," in result.stderr

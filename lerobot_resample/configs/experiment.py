@@ -25,6 +25,9 @@ DEMO_SEED_STRIDE = 1000
 AUGMENT_SEED = 100_000
 CONDITIONS = ("base", "refine", *STRATEGIES)
 
+# The experiment configs the package ships (`--config_path=quick` names one of them).
+SHIPPED_CONFIGS = Path(__file__).resolve().parent / "experiments"
+
 SMALL_DIFFUSION = [
     "--policy.type=diffusion",
     "--policy.down_dims=[64,128,256]",
@@ -264,3 +267,13 @@ def condition_names(cfg) -> list[str]:
     names = list(cfg.conditions) + cfg.variant_conditions
     names += [ratio_condition(source, r) for source in cfg.ratio_sweep_from for r in cfg.ratio_sweep]
     return names
+
+
+def shipped_config(name: str) -> Path | None:
+    """The shipped experiment config `name` names (`quick`, `protocol_push10k`, ...), if it names one."""
+    path = SHIPPED_CONFIGS / f"{name}.yaml"
+    return path if "/" not in name and path.is_file() else None
+
+
+def shipped_config_names() -> list[str]:
+    return sorted(p.stem for p in SHIPPED_CONFIGS.glob("*.yaml"))

@@ -1,7 +1,7 @@
 """`lerobot-resample experiment --config_path=<file>.yaml`: the paper's ablation, end to end.
 
-See `experiment/runner.py` for the stages and docs/experiments.md for the configs under
-`examples/metaworld/experiments/`.
+See `experiment/runner.py` for the stages and docs/experiments.md for the configs the package ships
+(`configs/experiments/`, `--config_path=<name>` runs one).
 """
 
 import sys
