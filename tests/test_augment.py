@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 from huggingface_hub import DatasetCard, HfApi
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import CODEBASE_VERSION, LeRobotDataset, LeRobotDatasetMetadata
@@ -36,6 +37,7 @@ from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
 from lerobot_resample.pipeline.augment import work_dir
 from lerobot_resample.pipeline.mix import mix
+from lerobot_resample.policies.coverage_critic.sample_cache import SampleSpec, draw_policy_samples
 
 from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli, save_untrained_policy
 
@@ -698,6 +700,10 @@ def test_a_policy_that_reads_its_own_queues_branches_like_any_other(demo_dataset
     summary = json.loads((out / "meta" / SIDECAR).read_text())["summary"]
     assert summary["triggers"] > 0 and summary["candidates"] == 3 * summary["triggers"]
     assert LeRobotDataset("local/recovery", root=out).meta.total_episodes == summary["kept"] > 0
+    # train-critic's samples come through the same path: its queues filled, one observation read
+    # (TDMPC's training window, 6 steps with future ones, is not the history a prediction reads).
+    samples, columns = draw_policy_samples(cfg.dataset.repo_id, cfg.root, tdmpc, SampleSpec(2, 1))
+    assert samples.shape == (len(columns["action"]), 2, 1, 4) and torch.isfinite(samples).all()
 
 
 @pytest.mark.parametrize("strategy", ["naive", "random"])

@@ -267,14 +267,21 @@ def test_lerobot_train_trains_the_critic_from_a_cache(sample_cache, tmp_path):
         cfg.dataset,
         out,
         "--policy.type=coverage_critic",
-        f"--policy.sample_cache={path}",
-        "--policy.n_policy_samples=4",
+        f"--policy.sample_cache={path}",  # M and the chunk length are read from it, not repeated
         "--policy.device=cpu",
         steps=4,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
     assert critic.config.sample_cache == str(path)
+    assert (
+        (critic.config.n_policy_samples, critic.config.chunk_length)
+        == (spec.n_samples, spec.chunk_length)
+        != (
+            CoverageCriticConfig().n_policy_samples,
+            CoverageCriticConfig().chunk_length,
+        )
+    )
     obs = {"observation.state": torch.zeros(2, 4), "observation.environment_state": torch.zeros(2, 35)}
     c = critic.coverage(obs, torch.zeros(2, 4))
     assert c.shape == (2,) and ((c >= 0) & (c <= 1)).all()

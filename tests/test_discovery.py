@@ -29,7 +29,7 @@ def test_distribution_name_carries_a_lerobot_plugin_prefix():
     assert name == "lerobot_policy_resample"  # imported verbatim by LeRobot: no hyphens
 
 
-def test_the_wheel_ships_the_experiment_configs_the_docs_run_by_name(tmp_path):
+def test_the_wheel_ships_the_experiment_configs_the_docs_run_by_name_its_license_and_types(tmp_path):
     """`--config_path=quick` must work from a pip install, not only from a checkout."""
     import zipfile
     from pathlib import Path
@@ -65,4 +65,6 @@ def test_the_wheel_ships_the_experiment_configs_the_docs_run_by_name(tmp_path):
     (wheel,) = (tmp_path / "wheel").glob("*.whl")
     shipped = {Path(n).stem for n in zipfile.ZipFile(wheel).namelist() if n.endswith(".yaml")}
     assert shipped == set(shipped_config_names()) >= {"quick", "ablation", "protocol_push10k"}
-    assert "lerobot_resample/py.typed" in zipfile.ZipFile(wheel).namelist()
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "lerobot_resample/py.typed" in names
+    assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)

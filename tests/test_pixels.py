@@ -10,8 +10,10 @@ from lerobot.datasets import LeRobotDataset
 from lerobot_resample.branching import get_branching_backend
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
 from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env
+from lerobot_resample.policies.support import POLICY_SUPPORT
 
 from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_policy_and_critic, run_cli
+from .tiny_policies import keep_actions_small, tiny_policy_flags
 
 PIXEL_ENV = [
     "--env.type=metaworld_state",
@@ -148,3 +150,77 @@ def test_lerobot_eval_runs_the_image_policy_on_the_rendered_env(pixel_chain, tmp
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads((eval_dir / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+
+
+@pytest.mark.parametrize("policy_type", ["vqbet", "smolvla"])
+def test_a_policy_type_the_table_says_runs_trains_branches_mixes_and_fine_tunes(
+    pixel_chain, tmp_path, policy_type
+):
+    """VQBeT reads its own queues; SmolVLA is a language-conditioned VLA built offline from a local
+    tiny SmolVLM. Each: `lerobot-train`, `train-critic` (its samples), `augment` with K = 3 and a
+    mix, `lerobot-train` fine-tuning on the mix."""
+    assert POLICY_SUPPORT[policy_type].runs
+    _, demos, _, _ = pixel_chain
+    dataset = ["--dataset.repo_id=local/pixel_demos", f"--dataset.root={demos}"]
+    train = [
+        "--batch_size=8",
+        "--log_freq=10",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        "--env_eval_freq=0",
+    ]
+    result = run_cli(
+        "lerobot-train",
+        *dataset,
+        *tiny_policy_flags(policy_type, tmp_path),
+        *train,
+        f"--output_dir={tmp_path / 'base'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    policy = tmp_path / "base" / "checkpoints" / "last" / "pretrained_model"
+    keep_actions_small(policy)
+    result = run_cli(
+        "lerobot-resample",
+        "train-critic",
+        *dataset,
+        f"--policy.path={policy}",
+        f"--output_dir={tmp_path / 'critic'}",
+        "--steps=4",
+        "--batch_size=32",
+        "--holdout_episodes=1",
+        "--critic.n_policy_samples=2",
+        f"--cache_dir={tmp_path / 'cache'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    recovery = tmp_path / "recovery"
+    result = run_cli(
+        "lerobot-resample",
+        "augment",
+        *dataset,
+        f"--policy.path={policy}",
+        f"--critic.path={tmp_path / 'critic' / 'checkpoints' / 'last' / 'pretrained_model'}",
+        *PIXEL_ENV,
+        "--output.repo_id=local/recovery",
+        f"--output.root={recovery}",
+        "--n_episodes=1",
+        *FAST_AUGMENT,
+        "--mix.ratio=0.3",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    kept = json.loads((recovery / "meta" / SIDECAR).read_text())["episodes"]
+    assert kept and all(len(e["candidate_scores"]) == 3 and e["selection"] == "critic" for e in kept), kept
+    rec = LeRobotDataset("local/recovery", root=recovery)
+    assert set(rec.meta.tasks.index) == set(LeRobotDataset("local/pixel_demos", root=demos).meta.tasks.index)
+    mix = recovery.parent / "recovery_mix"
+    result = run_cli(
+        "lerobot-train",
+        "--dataset.repo_id=local/recovery_mix",
+        f"--dataset.root={mix}",
+        f"--policy.path={policy}",
+        *TWO_TRAINING_STEPS,
+        f"--output_dir={tmp_path / 'finetune'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert (
+        tmp_path / "finetune" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
+    ).is_file()

@@ -49,11 +49,7 @@ class PolicyRunner:
         self.pre, self.post = preprocessor, postprocessor
         self.env_pre, self.env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
         self.task = task
-        # The observations one prediction reads (`n_obs_steps`); `observation_delta_indices` is the
-        # training window, which for TDMPC also holds future steps.
-        self.n_obs_steps = getattr(policy_cfg, "n_obs_steps", None) or len(
-            policy_cfg.observation_delta_indices or [0]
-        )
+        self.n_obs_steps = history_length(policy_cfg)
         self.n_action_steps = getattr(policy_cfg, "n_action_steps", None)
         self.input_keys = [k for k in policy_cfg.input_features if k.startswith("observation.")]
         self.history: list[dict] = []
@@ -101,29 +97,6 @@ class PolicyRunner:
         self.history = list(state.history)
         self.queue = list(state.queue)
 
-    def _chunk_from_queues(self, batch: dict) -> torch.Tensor:
-        """`predict_action_chunk` of a policy that reads its own observation queues instead of the
-        batch (VQBeT, TDMPC: `select_action` fills them), as (B, T, A). The batch's history goes into
-        the queues one entry per step, under the keys `select_action` gives them (VQBeT's stacked
-        cameras, TDMPC's one image); the policy's `reset()` before every call empties them again, so
-        nothing carries over from one call to the next."""
-        steps = {
-            k: list(v.unbind(1)) if self.n_obs_steps > 1 else [v]
-            for k, v in batch.items()
-            if k in self.input_keys
-        }
-        image_keys = list(self.cfg.image_features)
-        if image_keys and self.cfg.type == "vqbet":
-            frames = zip(*(steps[k] for k in image_keys), strict=True)
-            steps[OBS_IMAGES] = [torch.stack(frame, dim=-4) for frame in frames]
-        if image_keys and self.cfg.type == "tdmpc":
-            steps[OBS_IMAGE] = steps[image_keys[0]]
-        queued = {k: q for k, q in self.policy._queues.items() if k in steps}
-        for key, queue in queued.items():
-            queue.extend(steps[key])
-        chunk = self.policy.predict_action_chunk({k: steps[k][-1] for k in queued})
-        return chunk.transpose(0, 1) if self.cfg.type == "tdmpc" else chunk  # TDMPC plans time-first
-
     # ---- sampling --------------------------------------------------------------------
 
     def replanned(
@@ -161,12 +134,53 @@ class PolicyRunner:
             ]
             batch[key] = torch.stack(per_row)
         batch["task"] = [self.task] * len(histories)
-        self.policy.reset()  # queues filled by a `select_action` elsewhere would override the batch
-        extra = {} if noise is None else {"noise": noise.to(self.cfg.device)}
-        batch = self.pre(batch)
-        if self.cfg.type in QUEUE_READERS:
-            chunk = self.post(self._chunk_from_queues(batch))
-        else:
-            chunk = self.post(self.policy.predict_action_chunk(batch, **extra))
+        chunk = predict_chunks(self.cfg, self.policy, self.pre, self.post, batch, noise)
         chunk = self.env_post({ACTION: chunk})[ACTION]
         return chunk.detach().cpu().float().numpy()
+
+
+def history_length(policy_cfg) -> int:
+    """The observations one prediction reads (`n_obs_steps`); `observation_delta_indices` is the
+    training window, which for TDMPC also holds future steps."""
+    return getattr(policy_cfg, "n_obs_steps", None) or len(policy_cfg.observation_delta_indices or [0])
+
+
+@torch.inference_mode()
+def predict_chunks(
+    policy_cfg, policy, pre, post, batch: dict, noise: torch.Tensor | None = None
+) -> torch.Tensor:
+    """(B, T, A) action chunks, through the policy's processors, for a batch of LeRobot-keyed
+    observations (`(B, n_obs_steps, ...)` with a history, `(B, ...)` without) and its `task` list:
+    what `augment`'s branches, `eval` and `train-critic`'s sample cache all draw from.
+    `noise` is passed on to a policy that samples from it (diffusion's initial noise)."""
+    policy.reset()  # queues filled by a `select_action` elsewhere would override the batch
+    batch = pre(batch)
+    if policy_cfg.type in QUEUE_READERS:
+        return post(_chunk_from_queues(policy_cfg, policy, batch))
+    extra = {} if noise is None else {"noise": noise.to(policy_cfg.device)}
+    return post(policy.predict_action_chunk(batch, **extra))
+
+
+def _chunk_from_queues(policy_cfg, policy, batch: dict) -> torch.Tensor:
+    """`predict_action_chunk` of a policy that reads its own observation queues instead of the
+    batch (VQBeT, TDMPC: `select_action` fills them), as (B, T, A). The batch's history goes into
+    the queues one entry per step, under the keys `select_action` gives them (VQBeT's stacked
+    cameras, TDMPC's one image); the policy's `reset()` before every call empties them again, so
+    nothing carries over from one call to the next."""
+    history = history_length(policy_cfg) > 1
+    steps = {
+        k: list(v.unbind(1)) if history else [v]
+        for k, v in batch.items()
+        if k.startswith("observation.") and k in policy_cfg.input_features
+    }
+    image_keys = list(policy_cfg.image_features)
+    if image_keys and policy_cfg.type == "vqbet":
+        frames = zip(*(steps[k] for k in image_keys), strict=True)
+        steps[OBS_IMAGES] = [torch.stack(frame, dim=-4) for frame in frames]
+    if image_keys and policy_cfg.type == "tdmpc":
+        steps[OBS_IMAGE] = steps[image_keys[0]]
+    queued = {k: q for k, q in policy._queues.items() if k in steps}
+    for key, queue in queued.items():
+        queue.extend(steps[key])
+    chunk = policy.predict_action_chunk({k: steps[k][-1] for k in queued})
+    return chunk.transpose(0, 1) if policy_cfg.type == "tdmpc" else chunk  # TDMPC plans time-first

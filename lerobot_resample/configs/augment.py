@@ -35,6 +35,7 @@ from ..envs.compatibility import (
 )
 from ..errors import Refusal
 from ..policies.coverage_critic.sample_cache import policy_fingerprint
+from ..policies.support import check_rollout_support
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.paths import PathFlags
 
@@ -281,6 +282,7 @@ class AugmentConfig(PathFlags):
         return self.trigger.resolved(self.env.type)
 
     def _validate_policy(self) -> None:
+        check_rollout_support(self.policy_path, "--policy.path")
         policy_cfg = check_checkpoint(self.policy_path, "--policy.path")
         check_policy_fits_env(policy_cfg, self.env, self.policy_path)
         trainable = min_trainable_frames(policy_cfg)

@@ -13,6 +13,7 @@ from ..envs import MetaworldStateEnvConfig
 from ..envs.compatibility import check_policy_fits_env
 from ..errors import Refusal
 from ..evaluation.rollouts import EVAL_SEED, INFO, eval_output_bytes
+from ..policies.support import check_rollout_support
 from ..utils.inputs import check_checkpoint
 from ..utils.names import check_folder
 from ..utils.paths import PathFlags
@@ -71,6 +72,7 @@ class EvalConfig(PathFlags):
             "--output_dir",
             f"the rollouts of {self.eval.n_episodes} episodes at most",
         )
+        check_rollout_support(self.policy_path, "--policy.path")
         policy_cfg = check_checkpoint(
             self.policy_path, "--policy.path", overrides=self.path_overrides["policy"]
         )

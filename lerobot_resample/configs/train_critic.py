@@ -18,6 +18,7 @@ from ..policies.coverage_critic import CoverageCriticConfig
 from ..policies.coverage_critic.modeling_coverage_critic import mlp_parameter_count
 from ..policies.coverage_critic.sample_cache import SampleSpec, cache_bytes
 from ..policies.loading import check_base_policy
+from ..policies.support import check_rollout_support
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.names import check_folder
 from ..utils.paths import PathFlags
@@ -81,6 +82,7 @@ class TrainCriticConfig(PathFlags):
         if not outputs.is_dataset(self.root):
             raise Refusal(f"--dataset.root={self.root} holds no LeRobotDataset (no meta/info.json).")
         check_dataset_files(self.root, "--dataset.root")
+        check_rollout_support(self.base_policy_path, "--policy.path")
         check_checkpoint(self.base_policy_path, "--policy.path")
         if Path(self.output_dir).exists():
             raise Refusal(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")

@@ -20,6 +20,7 @@ demos vs base-policy rollouts, so values within a run compare):
 
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -456,7 +457,7 @@ def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
         }
     results = {
         "name": cfg.name,
-        "config": json.loads((cfg.report_root / f"{cfg.name}.config.json").read_text()),
+        "config": json.loads(json.dumps(asdict(cfg))),  # this invocation's, whatever a concurrent one wrote
         "tasks": tasks,
         "runs": runs,
         "failures": failures,

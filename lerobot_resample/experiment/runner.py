@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from ..configs.experiment import ExperimentConfig, ratio_condition, variant_strategy
 from ..datasets.mixing import dropped_last_frames, trainable_frames
+from ..utils.files import atomic_write
 from ..utils.inputs import check_checkpoint
 from ..utils.paths import LAST_CHECKPOINT
 from .plan import Plan
@@ -60,7 +61,8 @@ class Experiment:
         cfg, plan = self.cfg, self.plan
         plan.root.mkdir(parents=True, exist_ok=True)
         cfg.report_root.mkdir(parents=True, exist_ok=True)
-        (cfg.report_root / f"{cfg.name}.config.json").write_text(json.dumps(asdict(cfg), indent=2))
+        # Atomic: experiments on other tasks or seeds of this config may write it at the same time.
+        atomic_write(cfg.report_root / f"{cfg.name}.config.json", json.dumps(asdict(cfg), indent=2))
         start = time.perf_counter()
         runs = [(task, seed) for task in cfg.tasks for seed in cfg.seeds]
         for task, seed in tqdm(runs, desc=f"experiment {cfg.name}", unit="run"):

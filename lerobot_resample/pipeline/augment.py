@@ -190,8 +190,10 @@ def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSumm
     summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
     if summary.kept == 0:
         raise NothingKept(
-            f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers): check the "
-            "trigger cues (--trigger.*), or relax validity (--require_success=false). Nothing was written."
+            f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers, "
+            f"{summary.candidates} candidates; {summary.rejected_invalid} branches rejected by validity, "
+            f"{summary.rejected_short} as too short): check the trigger cues (--trigger.*), or relax validity "
+            "(--require_success=false; actions must stay within the env's action space). Nothing was written."
         )
     _write_dataset(cfg, ctx, journal, records, summary)
     journal.remove()

@@ -1,15 +1,22 @@
 """Configuration of the conservative coverage function C(s, a) (RESample, paper eq. 3)."""
 
+import logging
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
+from safetensors import safe_open
 
 from ...errors import Refusal
 
 TERMINAL_VALUES = ("absorbing", "zero")
 BOOTSTRAPS = ("policy", "dataset")
+
+
+# The cache's tensor of base-policy samples, (frames, M, chunk_length, action_dim).
+SAMPLES_KEY = "policy_samples"
 
 
 @PreTrainedConfig.register_subclass("coverage_critic")
@@ -98,6 +105,21 @@ class CoverageCriticConfig(PreTrainedConfig):
             )
         if self.bootstrap not in BOOTSTRAPS:
             raise Refusal(f"--policy.bootstrap must be one of {BOOTSTRAPS}, got {self.bootstrap!r}.")
+        if self.sample_cache is not None and Path(self.sample_cache).is_file():
+            self._take_sample_shape_from_cache()
+
+    def _take_sample_shape_from_cache(self) -> None:
+        """M and the chunk length are the cache's (`lerobot-train --policy.type=coverage_critic
+        --policy.sample_cache=PATH` needs no flag repeated to match the cache it trains from)."""
+        with safe_open(str(self.sample_cache), "pt") as f:
+            _, samples, length, _ = f.get_slice(SAMPLES_KEY).get_shape()
+        if (samples, length) != (self.n_policy_samples, self.chunk_length):
+            logging.info(
+                "coverage_critic: n_policy_samples=%d and chunk_length=%d, as in --policy.sample_cache.",
+                samples,
+                length,
+            )
+        self.n_policy_samples, self.chunk_length = samples, length
         if not self.hidden_dims or min(self.hidden_dims) < 1:
             raise Refusal(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
         for name, lowest, value in (

@@ -21,19 +21,19 @@ from pathlib import Path
 import numpy as np
 import torch
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
-from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.utils.constants import ACTION
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
 from ...algorithm.noise import DeterministicNoise
+from ...algorithm.policy_runner import history_length, predict_chunks
 from ...datasets.frames import read_frame_columns
 from ...errors import Refusal
 from ...utils.files import atomic_path
 from ..loading import load_base_policy
+from .configuration_coverage_critic import SAMPLES_KEY
 
-SAMPLES_KEY = "policy_samples"
 # Demo columns are stored as f"{DEMO_PREFIX}{column}".
 DEMO_PREFIX = "demo."
 
@@ -131,9 +131,7 @@ def draw_policy_samples(
     """
     ds_meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
     cfg, policy, pre, post = load_base_policy(policy_path, ds_meta, device)
-    delta = resolve_delta_timestamps(cfg, ds_meta) or {}
-    delta = {k: v for k, v in delta.items() if k.startswith("observation.")}
-    dataset = LeRobotDataset(repo_id, root=dataset_root, delta_timestamps=delta or None)
+    dataset = LeRobotDataset(repo_id, root=dataset_root, delta_timestamps=observation_window(cfg, ds_meta))
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
     action_std = np.asarray(ds_meta.stats[ACTION]["std"], dtype=np.float32)
     samples = torch.empty(ds_meta.total_frames, spec.n_samples, spec.chunk_length, action_std.size)
@@ -153,9 +151,7 @@ def draw_policy_samples(
             if k.startswith("observation.") and not k.endswith("_is_pad")
         }
         observation["task"] = [t for t in batch["task"] for _ in range(spec.n_samples)]
-        policy.reset()
-        with torch.inference_mode():
-            chunk = post(policy.predict_action_chunk(pre(observation))).cpu().float()
+        chunk = predict_chunks(cfg, policy, pre, post, observation).cpu().float()
         if chunk.shape[1] < spec.chunk_length:
             raise Refusal(
                 f"--policy.path={policy_path} predicts chunks of {chunk.shape[1]} steps, fewer than "
@@ -165,6 +161,16 @@ def draw_policy_samples(
         chunk = spread(chunk.numpy(), 1, lambda shape: torch.randn(shape, generator=generator).numpy())
         samples[index] = torch.from_numpy(chunk)
     return samples, demo_columns(dataset)
+
+
+def observation_window(cfg, ds_meta: LeRobotDatasetMetadata) -> dict[str, list[float]] | None:
+    """The delta timestamps of the observations one prediction reads: the last `n_obs_steps` frames
+    (diffusion's two), not the policy's training window (TDMPC's also holds future frames)."""
+    steps = history_length(cfg)
+    if steps == 1:
+        return None
+    offsets = [i / ds_meta.fps for i in range(1 - steps, 1)]
+    return {k: offsets for k in cfg.input_features if k.startswith("observation.")}
 
 
 def build_or_load_cache(
