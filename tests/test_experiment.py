@@ -460,6 +460,17 @@ def test_the_preregistered_confirmation_differs_from_the_headline_only_where_it_
     assert confirm.variants["nocritic"].augment_args == ["--selection=random"]
 
 
+def test_the_preregistered_headroom_protocol_is_the_confirmation_on_another_task_and_seeds():
+    confirm, headroom = (
+        draccus.parse(ExperimentConfig, config_path=str(EXAMPLES / f"{name}.yaml"), args=[])
+        for name in ("confirm_push10k", "headroom_pick_place_wall")
+    )
+    differs = {k for k, v in vars(headroom).items() if vars(confirm)[k] != v}
+    assert differs == {"name", "output_dir", "tasks", "seeds", "eval_seed"}
+    assert headroom.tasks == ["pick-place-wall-v3"] and headroom.seeds == [1, 2]
+    assert headroom.eval_seed == 4_000_000  # the screen chose the task on seeds from 3 000 000
+
+
 def test_every_repo_id_the_plan_writes_is_one_the_commands_accept(tmp_path):
     from lerobot_resample.configs.experiment import condition_names
     from lerobot_resample.utils.names import check_repo_id
