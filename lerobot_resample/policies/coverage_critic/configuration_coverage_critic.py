@@ -105,6 +105,15 @@ class CoverageCriticConfig(PreTrainedConfig):
             )
         if self.bootstrap not in BOOTSTRAPS:
             raise Refusal(f"--policy.bootstrap must be one of {BOOTSTRAPS}, got {self.bootstrap!r}.")
+        if not self.hidden_dims or min(self.hidden_dims) < 1:
+            raise Refusal(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
+        for name, lowest, value in (
+            ("optimizer_lr", "> 0", self.optimizer_lr),
+            ("optimizer_weight_decay", ">= 0", self.optimizer_weight_decay),
+            ("optimizer_grad_clip_norm", "> 0", self.optimizer_grad_clip_norm),
+        ):
+            if not (math.isfinite(value) and (value > 0 if lowest == "> 0" else value >= 0)):
+                raise Refusal(f"--policy.{name} must be finite and {lowest}, got {value}.")
         if self.sample_cache is not None and Path(self.sample_cache).is_file():
             self._take_sample_shape_from_cache()
 
@@ -120,15 +129,6 @@ class CoverageCriticConfig(PreTrainedConfig):
                 length,
             )
         self.n_policy_samples, self.chunk_length = samples, length
-        if not self.hidden_dims or min(self.hidden_dims) < 1:
-            raise Refusal(f"--policy.hidden_dims must be positive sizes, got {self.hidden_dims}.")
-        for name, lowest, value in (
-            ("optimizer_lr", "> 0", self.optimizer_lr),
-            ("optimizer_weight_decay", ">= 0", self.optimizer_weight_decay),
-            ("optimizer_grad_clip_norm", "> 0", self.optimizer_grad_clip_norm),
-        ):
-            if not (math.isfinite(value) and (value > 0 if lowest == "> 0" else value >= 0)):
-                raise Refusal(f"--policy.{name} must be finite and {lowest}, got {value}.")
 
     @property
     def max_value(self) -> float:
