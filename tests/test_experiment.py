@@ -131,6 +131,7 @@ variants:
 finetune_steps: 2
 finetune_args: ["--policy.optimizer_lr=5e-5"]
 eval_episodes: 2
+jobs: 2  # the side-by-side path (stages that need nothing of each other at once)
 """
 
 

@@ -129,6 +129,11 @@ class ExperimentConfig:
     eval_seed: int = EVAL_SEED
     # A second critic trained on the RESample mix, for the before/after coverage map.
     critic_after: bool = True
+    # Stages of one training seed that do not need each other's outputs run side by side, at most
+    # this many at once (the base's evaluation beside the critic, each strategy's augment, mix,
+    # fine-tune and evaluation beside the others'), each with (CPU cores / jobs) torch threads.
+    # The outputs are the same as one at a time; not part of the stage keys.
+    jobs: int = 1
     # Where the augment and eval stages run their rollouts (`--ray.*` of those commands); not part
     # of the stage keys, since the results do not depend on it.
     ray: RayConfig = field(default_factory=RayConfig)
@@ -197,6 +202,7 @@ class ExperimentConfig:
             "finetune_steps",
             "eval_episodes",
             "eval_batch_size",
+            "jobs",
             "batch_size",
             "episode_length",
         ):

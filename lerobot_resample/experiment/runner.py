@@ -11,12 +11,17 @@ Per task and training seed, every stage a real CLI call (`collect`, `lerobot-tra
 then `<name>.json` / `<name>.md` in `report_dir` (success with 95 % Wilson intervals, MMD, per-stage time and
 memory) and the plots (`plots.py`). Equal budgets: every strategy's mix holds the same
 number of recovery frames, the smallest any strategy reached (capped at the `ratio` budget); with
-`fair_mixes`, the same number of trainable frames, taken in rollout order.
+`fair_mixes`, the same number of trainable frames, taken in rollout order. With `jobs` > 1 the
+stages that need nothing of each other run side by side (threads that each wait for one of `jobs`
+slots, each stage its own process); every stage's output is the same as one at a time.
 """
 
 import json
 import logging
+import os
+import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -37,6 +42,10 @@ def _episode_lengths(repo_id: str, root: Path) -> list[int]:
     return [int(n) for n in LeRobotDatasetMetadata(repo_id, root=root).episodes["length"]]
 
 
+# Threads for the chains of one training seed that wait for a stage slot (`jobs` caps the stages).
+SIDE_THREADS = 16
+
+
 def equal_budget_ratio(demo_frames: int, recovery_frames: dict[str, int], ratio: float) -> float:
     """The mix ratio that gives every strategy the same recovery frames: the fewest any strategy
     has, capped at what `ratio` asks for."""
@@ -49,8 +58,11 @@ class Experiment:
     def __init__(self, cfg: ExperimentConfig):
         self.cfg = cfg
         self.plan = Plan(cfg)
-        self.runner = StageRunner(self.plan.root)
+        threads = max(1, (os.cpu_count() or 1) // cfg.jobs) if cfg.jobs > 1 else None
+        self.runner = StageRunner(self.plan.root, threads)
         self.failures: dict[str, str] = {}
+        # At most `jobs` stages run at once; the threads that wait for a slot hold none.
+        self.slots = threading.BoundedSemaphore(cfg.jobs)
 
     def run(self) -> dict:
         """Run every (task, seed) through its stages, skipping the current ones.
@@ -73,7 +85,8 @@ class Experiment:
     def attempt(self, stage: Stage) -> bool:
         """Run a stage; a failure is recorded for the results and ends only its condition."""
         try:
-            self.runner.run(stage)
+            with self.slots:
+                self.runner.run(stage)
             return True
         except StageFailed as err:
             logging.error(str(err))
@@ -81,36 +94,52 @@ class Experiment:
             return False
 
     def run_one(self, task: str, seed: int) -> None:
+        """The stages of one (task, training seed), each as soon as its inputs are there: chains
+        that need nothing of each other go to `side` threads (with `jobs` 1 they still run one at a
+        time, in slot order)."""
         cfg, plan = self.cfg, self.plan
-        prefix = f"{task}/seed{seed}"
         if not (self.attempt(plan.collect_stage(task, seed)) and self.attempt(plan.base_stage(task, seed))):
             return
-        self.attempt(plan.eval_stage(task, seed, "base", f"{prefix}/base"))
-        if "refine" in cfg.conditions and self.attempt(plan.finetune_stage(task, seed, "refine")):
-            self.attempt(plan.eval_stage(task, seed, "refine", f"{prefix}/finetune_refine"))
+        with ThreadPoolExecutor(max_workers=SIDE_THREADS) as side:
+            chains = [
+                side.submit(self.attempt, plan.eval_stage(task, seed, "base", f"{task}/seed{seed}/base"))
+            ]
+            if "refine" in cfg.conditions:
+                chains.append(side.submit(self.finetune_and_eval, task, seed, "refine"))
+            chains += self.recovery_conditions(task, seed, side)
+            for chain in chains:
+                chain.result()  # re-raises what is not a stage failure
+        prefix = f"{task}/seed{seed}"
+        if cfg.critic_after and "resample" in cfg.strategies and self.runner.marker(f"{prefix}/mix_resample"):
+            self.attempt(plan.critic_stage(task, seed, after=True))
+
+    def recovery_conditions(self, task: str, seed: int, side: ThreadPoolExecutor) -> list[Future]:
+        """Critic, each strategy's (and variant's) augment side by side, then each condition's mix,
+        fine-tune and evaluation chain submitted to `side`."""
+        cfg, plan = self.cfg, self.plan
         strategies = cfg.strategies
         if not strategies:
-            return
+            return []
         needs_critic = any(s != "naive" for s in strategies)
         if needs_critic and not self.attempt(plan.critic_stage(task, seed)):
             strategies = [s for s in strategies if s == "naive"]
-        augmented = [s for s in strategies if self.attempt(plan.augment_stage(task, seed, s))]
+        ran = side.map(lambda s: self.attempt(plan.augment_stage(task, seed, s)), strategies)
+        augmented = [s for s, ok in zip(strategies, list(ran), strict=True) if ok]
         if not augmented:
-            return
-        variants = [c for c in cfg.variant_conditions if self.augment_variant(task, seed, c, augmented)]
+            return []
+        ran = side.map(lambda c: self.augment_variant(task, seed, c, augmented), cfg.variant_conditions)
+        variants = [c for c, ok in zip(cfg.variant_conditions, list(ran), strict=True) if ok]
         # With fair mixes the variants' recovery data share the budget too (a variant is then compared
         # at equal trainable frames); otherwise a variant that kept fewer frames mixes all it has.
         ratio = self.shared_ratio(task, seed, augmented + (variants if cfg.fair_mixes else []))
-        for strategy in augmented:
-            self.finetune_and_eval(task, seed, strategy, strategy, ratio)
-        if cfg.critic_after and "resample" in augmented and self.runner.marker(f"{prefix}/mix_resample"):
-            self.attempt(plan.critic_stage(task, seed, after=True))
-        for condition in variants:
-            self.finetune_and_eval(task, seed, condition, condition, ratio)
+        chains = [side.submit(self.finetune_and_eval, task, seed, c, c, ratio) for c in augmented + variants]
         recovered = {*augmented, *variants}
         for source in [s for s in cfg.ratio_sweep_from if s in recovered]:
             for r in cfg.ratio_sweep:
-                self.finetune_and_eval(task, seed, ratio_condition(source, r), source, r)
+                chains.append(
+                    side.submit(self.finetune_and_eval, task, seed, ratio_condition(source, r), source, r)
+                )
+        return chains
 
     def augment_variant(self, task: str, seed: int, condition: str, augmented: list[str]) -> bool:
         """Augment a variant's recovery data (training its own critic first if it has one)."""
@@ -143,11 +172,13 @@ class Experiment:
         }
         return equal_budget_ratio(demos, recovery, self.cfg.ratio)
 
-    def finetune_and_eval(self, task: str, seed: int, condition: str, recovery: str, ratio: float) -> None:
+    def finetune_and_eval(
+        self, task: str, seed: int, condition: str, recovery: str | None = None, ratio: float | None = None
+    ) -> None:
+        """Mix (unless the condition trains on the demos alone, `refine`), fine-tune, evaluate."""
         plan = self.plan
-        if self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio)) and self.attempt(
-            plan.finetune_stage(task, seed, condition)
-        ):
+        mixed = recovery is None or self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio))
+        if mixed and self.attempt(plan.finetune_stage(task, seed, condition)):
             self.attempt(plan.eval_stage(task, seed, condition, f"{task}/seed{seed}/finetune_{condition}"))
 
 

@@ -62,8 +62,9 @@ def bin_dir() -> Path:
 
 
 class StageRunner:
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, threads: int | None = None):
         self.root = root
+        self.threads = threads  # torch threads per stage (OMP_NUM_THREADS) unless the caller set them
         self.markers = root / "stages"
         self.logs = root / "logs"
         self.markers.mkdir(parents=True, exist_ok=True)
@@ -124,7 +125,7 @@ class StageRunner:
         log = self.logs / f"{stage.name.replace('/', '__')}.log"
         logging.info("stage %s: running (log: %s)", stage.name, log)
         seconds, max_rss_mb, code = _run_measured(
-            [str(bin_dir() / stage.argv[0]), *stage.argv[1:], *stage.run_flags], log
+            [str(bin_dir() / stage.argv[0]), *stage.argv[1:], *stage.run_flags], log, self.threads
         )
         if code != 0:
             tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
@@ -143,9 +144,11 @@ class StageRunner:
         return marker
 
 
-def _run_measured(argv: list[str], log: Path) -> tuple[float, float, int]:
+def _run_measured(argv: list[str], log: Path, threads: int | None = None) -> tuple[float, float, int]:
     """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code."""
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    if threads is not None:
+        env.setdefault("OMP_NUM_THREADS", str(threads))
     start = time.perf_counter()
     with open(log, "w") as out:
         out.write(" ".join(argv) + "\n\n")

@@ -15,4 +15,5 @@ ratio: 0.2
 finetune_steps: 100
 eval_episodes: 10
 eval_batch_size: 10  # the 10 episodes of a condition side by side, one batched policy call per step
+jobs: 2  # stages that need nothing of each other on the two cores side by side
 critic_after: false
