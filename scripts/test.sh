@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Sets everything up, then runs the whole test suite and prints its 25 slowest tests.
+# Sets everything up, then runs the whole test suite on TEST_WORKERS processes (default 2, one per
+# core of the reference machine; each test file stays on one worker) and prints its 25 slowest tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-HF_HUB_OFFLINE=1 .venv/bin/python -m pytest --durations=25 "$@"
+HF_HUB_OFFLINE=1 .venv/bin/python -m pytest -n "${TEST_WORKERS:-2}" --dist=loadfile --durations=25 "$@"
