@@ -9,7 +9,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
 
-from ..datasets.frames import dataset_features_for_env, policy_feature_keys
+from ..datasets.frames import OUTCOME_FEATURES, dataset_features_for_env, policy_feature_keys
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from ..datasets.provenance import PROVENANCE
 from ..errors import Refusal
@@ -23,10 +23,14 @@ def _stored_as(feature: dict) -> str:
 
 
 def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:
-    """The dataset holds exactly the features the env records (so new episodes can join it), its
-    cameras stored as images or as video."""
-    expected = dataset_features_for_env(env_cfg)
+    """The dataset holds the features the env records (so new episodes can join it), its cameras
+    stored as images or as video. Per-frame outcome columns (`next.reward`, `next.done`,
+    `next.success`) the dataset lacks, as many published datasets do (LeRobot's LIBERO ones among
+    them), are not required: recovery episodes are then written without them too."""
     have = {k: v for k, v in meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
+    expected = {
+        k: v for k, v in dataset_features_for_env(env_cfg).items() if k in have or k not in OUTCOME_FEATURES
+    }
     diff = []
     for key in sorted(set(expected) | set(have)):
         a, b = expected.get(key), have.get(key)
@@ -37,8 +41,45 @@ def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) 
             f"--dataset.root={meta.root} does not have the features --env.type={env_cfg.type} "
             f"--env.task={env_cfg.task} records, so recovery episodes could not be mixed with it: "
             + "; ".join(diff)
-            + ". Use the env the demonstrations came from."
+            + ". "
+            + " ".join(
+                _layout_fixes(expected, have, env_cfg, meta) or ["Use the env the demonstrations came from."]
+            )
         )
+
+
+def _layout_fixes(expected: dict, have: dict, env_cfg: EnvConfig, meta: LeRobotDatasetMetadata) -> list[str]:
+    """What would make the env record the dataset's layout: its camera size, its camera names
+    (LIBERO's `--env.camera_name_mapping`), or dropping columns the env cannot fill."""
+    fixes = []
+    env_cameras, data_cameras = _cameras(expected), _cameras(have)
+    data_sizes = {tuple(v["shape"][:2]) for v in data_cameras.values()}
+    if hasattr(env_cfg, "observation_height") and len(data_sizes) == 1:
+        (height, width), *_ = data_sizes
+        if any(tuple(v["shape"][:2]) != (height, width) for v in env_cameras.values()):
+            fixes.append(
+                f"The dataset's cameras are {height}x{width}: pass --env.observation_height={height} "
+                f"--env.observation_width={width}."
+            )
+    unnamed = sorted(set(data_cameras) - set(env_cameras))
+    if unnamed and hasattr(env_cfg, "camera_name_mapping"):
+        fixes.append(
+            f"The dataset names its cameras {unnamed}: map the env's cameras to those names with "
+            '--env.camera_name_mapping (e.g. \'{"agentview_image": "image", '
+            '"robot0_eye_in_hand_image": "wrist_image"}\').'
+        )
+    extra = sorted(set(have) - set(expected) - set(data_cameras))
+    if extra:
+        fixes.append(
+            f"The env records nothing for {extra}: drop them from a copy of the demos with "
+            f"`lerobot-edit-dataset --repo_id={meta.repo_id} --root={meta.root} --new_root=<copy> "
+            f'--operation.type=remove_feature --operation.feature_names="{extra}"`.'
+        )
+    return fixes
+
+
+def _cameras(features: dict) -> dict:
+    return {k: v for k, v in features.items() if v["dtype"] in CAMERA_DTYPES}
 
 
 def check_demos_task(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) -> None:

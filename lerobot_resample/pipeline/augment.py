@@ -333,7 +333,8 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     """Build the recovery dataset from the journal in staging; move it into place when final."""
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    # A mix given as demos carries the origin column; the recovery data's origin is its sidecar.
+    # The demos' columns, so the two can be mixed: outcome columns the demos lack are left out. A mix
+    # given as demos carries the origin column; the recovery data's origin is its sidecar.
     features = {k: v for k, v in ctx.meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     dataset = LeRobotDataset.create(
         cfg.output.repo_id,
@@ -347,7 +348,9 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     for i, record in enumerate(records):  # record i is source rollout i
         for episode, prov in zip(journal.episodes(i), record["episodes"], strict=True):
             for t in range(prov["length"]):
-                dataset.add_frame({**{k: v[t] for k, v in episode.items()}, "task": ctx.task})
+                dataset.add_frame(
+                    {**{k: v[t] for k, v in episode.items() if k in features}, "task": ctx.task}
+                )
             dataset.save_episode()
             provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
     dataset.finalize()
