@@ -83,7 +83,7 @@ def lerobot_train_seconds(
     )
     cfg.critic.n_policy_samples = n_samples
     start = time.perf_counter()
-    train_pipeline(cfg, cache, LeRobotDatasetMetadata(repo_id, root=root).total_episodes)
+    train_pipeline(cfg, cache, list(range(LeRobotDatasetMetadata(repo_id, root=root).total_episodes)))
     return time.perf_counter() - start
 
 

@@ -144,11 +144,21 @@ SMALL_DIFFUSION = [
 def image_policy_and_critic(root: Path, repo_id: str, demos: Path) -> tuple[Path, Path]:
     """A small image diffusion policy (`lerobot-train`, two steps, no ImageNet download) and a coverage
     critic against it (`train-critic`, four steps) on the image demos at `demos`: their checkpoints."""
-    dataset = [f"--dataset.repo_id={repo_id}", f"--dataset.root={demos}"]
+    from lerobot_resample.utils.paths import LAST_CHECKPOINT
+
+    policy = image_policy(root, repo_id, demos)
+    return policy, image_critic(root, repo_id, demos, policy, root / "critic") / LAST_CHECKPOINT
+
+
+def image_policy(root: Path, repo_id: str, demos: Path) -> Path:
+    """A small image diffusion policy (`lerobot-train`, two steps, no ImageNet download) on `demos`."""
+    from lerobot_resample.utils.paths import LAST_CHECKPOINT
+
     policy_dir = root / "policy"
     result = run_cli(
         "lerobot-train",
-        *dataset,
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={demos}",
         *SMALL_DIFFUSION,
         "--policy.crop_shape=[56,56]",
         "--policy.pretrained_backbone_weights=null",
@@ -156,22 +166,28 @@ def image_policy_and_critic(root: Path, repo_id: str, demos: Path) -> tuple[Path
         f"--output_dir={policy_dir}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    policy = policy_dir / "checkpoints" / "last" / "pretrained_model"
-    critic_dir = root / "critic"
+    return policy_dir / LAST_CHECKPOINT
+
+
+def image_critic(root: Path, repo_id: str, demos: Path, policy: Path, output_dir: Path, *flags: str) -> Path:
+    """A coverage critic against `policy` (`train-critic`, four steps, one episode held out) on
+    `demos`: its `--output_dir`."""
     result = run_cli(
         "lerobot-resample",
         "train-critic",
-        *dataset,
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={demos}",
         f"--policy.path={policy}",
-        f"--output_dir={critic_dir}",
+        f"--output_dir={output_dir}",
         "--steps=4",
         "--batch_size=32",
         "--holdout_episodes=1",
         "--critic.n_policy_samples=2",
         f"--cache_dir={root / 'cache'}",
+        *flags,
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    return policy, critic_dir / "checkpoints" / "last" / "pretrained_model"
+    return output_dir
 
 
 def lerobot_train(dataset_cfg, output_dir, *flags, steps=6):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.datasets import LeRobotDatasetMetadata
 from safetensors.torch import load_file, save_file
 
 from lerobot_resample.configs.train_critic import TrainCriticConfig
@@ -339,6 +340,52 @@ def test_train_critic_refuses_a_folder_without_a_dataset(tmp_path):
     )
     with pytest.raises(ValueError, match="--dataset.root=/nonexistent/ds holds no LeRobotDataset"):
         cfg.validate()
+
+
+def test_task_picks_the_episodes_of_one_task_for_training_and_the_report(tmp_path):
+    from lerobot.datasets import LeRobotDataset
+
+    features = {"observation.state": {"dtype": "float32", "shape": (2,), "names": None}}
+    features["action"] = features["observation.state"]
+    dataset = LeRobotDataset.create("local/two_tasks", fps=10, features=features, root=tmp_path / "ds")
+    for episode, task in enumerate(["reach", "push", "reach", "push", "push"]):
+        for _ in range(3):
+            frame = {k: np.full(2, episode, np.float32) for k in features}
+            dataset.add_frame({**frame, "task": task})
+        dataset.save_episode()
+    dataset.finalize()
+    meta = LeRobotDatasetMetadata("local/two_tasks", root=tmp_path / "ds")
+    cfg = TrainCriticConfig(dataset=DatasetRef("local/two_tasks", str(tmp_path / "ds")))
+    assert cfg.episodes(meta) == [0, 1, 2, 3, 4]
+    assert dataclasses.replace(cfg, task="push").episodes(meta) == [1, 3, 4]
+    assert dataclasses.replace(cfg, task="reach").episodes(meta) == [0, 2]
+
+
+def test_train_critic_refuses_a_task_the_dataset_does_not_hold_and_a_holdout_the_task_lacks(
+    demo_dataset, tiny_diffusion, tmp_path
+):
+    from .conftest import run_cli
+
+    cfg, _ = demo_dataset
+    flags = [
+        "lerobot-resample",
+        "train-critic",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={tiny_diffusion}",
+        f"--output_dir={tmp_path / 'out'}",
+    ]
+    result = run_cli(*flags, "--task=stack the blocks")
+    assert (
+        result.returncode == 2 and "--task='stack the blocks' is none of the dataset's tasks" in result.stderr
+    )
+    task = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.root).tasks.index[0]
+    result = run_cli(*flags, f"--task={task}", "--holdout_episodes=6")
+    assert (
+        result.returncode == 2
+        and f"--holdout_episodes must be in [0, 6) for --task='{task}'" in result.stderr
+    )
+    assert not (tmp_path / "out").exists()
 
 
 def test_by_progress_bins_each_episode_from_its_first_to_its_last_frame():

@@ -96,6 +96,8 @@ ANY_VALUE_IS_FINE = {
     ),
     # Free text: any folder, address or flag list is a valid value of its own.
     "ray.address": "any Ray address; an unreachable one fails at ray.init, after validate",
+    "task": "a task string; one the dataset does not hold is refused after the --policy.path check "
+    "(tests/test_coverage_critic.py)",
     "trigger.contact_bodies": "body names, checked when the env is built (branching.contact)",
     "base_policy": "lerobot-train flags, checked by lerobot-train in its stage",
     "critic_args": "train-critic flags, checked by that command in its stage",

@@ -9,6 +9,7 @@ import importlib
 import importlib.util
 import json
 import re
+import shutil
 from pathlib import Path
 
 import mujoco
@@ -32,7 +33,7 @@ from lerobot_resample.envs.compatibility import check_dataset_matches_env, check
 from lerobot_resample.envs.libero import apply_offline_fixes, libero_distribution
 from lerobot_resample.errors import Refusal
 
-from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_policy_and_critic, run_cli
+from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_critic, image_policy, run_cli
 
 TWO_LINKS = """
 <mujoco><worldbody><body><joint type="hinge"/><geom type="capsule" size="0.1" fromto="0 0 0 0 0 1"/>
@@ -298,61 +299,72 @@ def sweep(t: int, episode: int) -> np.ndarray:
     )
 
 
+LIBERO_TASK_IDS = [0, 1]
+
+
 @pytest.fixture(scope="module")
 def libero_chain(tmp_path_factory):
-    """LIBERO demos recorded here -> image diffusion policy -> critic -> augment, each a real command."""
+    """LIBERO-Spatial demos of tasks 0 and 1 recorded here (no outcome columns, as LeRobot's
+    published LIBERO datasets) -> an image diffusion policy on both -> one critic per task
+    (`train-critic --task`) -> one two-task `augment` (`--env.task_ids=[0,1]`), each a real command."""
     root = tmp_path_factory.mktemp("libero")
-    env_cfg = LiberoEnv(**LIBERO_PIXELS)
-    env = make_single_env(env_cfg)
     demos = root / "demos"
-    dataset = LeRobotDataset.create(  # as LeRobot's published LIBERO datasets: no outcome columns
+    dataset = LeRobotDataset.create(
         "local/libero_demos",
-        fps=env_cfg.fps,
-        features=without_outcomes(dataset_features_for_env(env_cfg)),
+        fps=LiberoEnv(**LIBERO_PIXELS).fps,
+        features=without_outcomes(dataset_features_for_env(LiberoEnv(**LIBERO_PIXELS))),
         root=demos,
         robot_type="panda",
         use_videos=False,
     )
-    first_observations = []
-    for episode in range(2):
-        obs, _ = env.reset(seed=episode)
-        first_observations.append(obs)
-        for t in range(20):
-            action = sweep(t, episode)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            done, success = terminated or truncated, bool(info["is_success"])
-            task = env.unwrapped.task_description
-            dataset.add_frame(without_outcomes(make_frame(env_cfg, obs, action, reward, done, success, task)))
-            obs = next_obs
-        dataset.save_episode()
+    first_observations, tasks = [], {}
+    for task_id in LIBERO_TASK_IDS:
+        env_cfg = LiberoEnv(**{**LIBERO_PIXELS, "task_ids": [task_id]})
+        env = make_single_env(env_cfg)
+        tasks[task_id] = env.unwrapped.task_description
+        for episode in range(2):
+            obs, _ = env.reset(seed=episode)
+            first_observations.append(obs)
+            for t in range(20):
+                action = sweep(t, episode)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                done, success = terminated or truncated, bool(info["is_success"])
+                frame = make_frame(env_cfg, obs, action, reward, done, success, tasks[task_id])
+                dataset.add_frame(without_outcomes(frame))
+                obs = next_obs
+            dataset.save_episode()
+        env.close()
     dataset.finalize()
-    env.close()
-    policy, critic = image_policy_and_critic(root, "local/libero_demos", demos)
+    policy = image_policy(root, "local/libero_demos", demos)
+    critics = root / "critics"
+    for task_id, task in tasks.items():
+        image_critic(root, "local/libero_demos", demos, policy, critics / f"task_{task_id}", f"--task={task}")
     recovery = root / "recovery"
-    result = run_cli(
+    augment_flags = [
         "lerobot-resample",
         "augment",
         "--dataset.repo_id=local/libero_demos",
         f"--dataset.root={demos}",
         f"--policy.path={policy}",
-        f"--critic.path={critic}",
-        *LIBERO_FLAGS,
+        f"--critic.path={critics}",
+        *[flag for flag in LIBERO_FLAGS if not flag.startswith("--env.task_ids")],
+        f"--env.task_ids={LIBERO_TASK_IDS}".replace(" ", ""),
         "--output.repo_id=local/libero_recovery",
         f"--output.root={recovery}",
-        "--n_episodes=1",
+        "--n_episodes=2",
         *[flag for flag in FAST_AUGMENT if not flag.startswith("--trigger.")],
         "--trigger.every_n_steps=6",  # LIBERO has no interaction-cue preset
         "--trigger.max_triggers_per_episode=1",
-        "--mix.ratio=0.3",
-    )
+    ]
+    result = run_cli(*augment_flags, "--mix.ratio=0.3")
     assert result.returncode == 0, result.stderr[-3000:]
-    return root, demos, first_observations, policy, recovery
+    return root, demos, first_observations, policy, recovery, tasks, augment_flags
 
 
 def test_libero_frames_hold_lerobots_state_and_the_turned_images(libero_chain):
     from robosuite.utils.transform_utils import quat2axisangle
 
-    _, demos, first_observations, _, _ = libero_chain
+    _, demos, first_observations, *_ = libero_chain
     dataset = LeRobotDataset("local/libero_demos", root=demos)
     assert _layout(dataset.meta.features) == LIBERO_LAYOUT
     for episode, raw in enumerate(first_observations):
@@ -370,7 +382,7 @@ def test_libero_frames_hold_lerobots_state_and_the_turned_images(libero_chain):
 def test_augment_on_libero_pixels_keeps_the_demos_layout_and_ends_at_the_episode_length(libero_chain):
     """Demos without outcome columns (LeRobot's published LIBERO layout) are accepted, and the
     recovery episodes are written in exactly their columns, so the two mix."""
-    _, demos, _, _, recovery = libero_chain
+    _, demos, _, _, recovery, *_ = libero_chain
     source = LeRobotDataset("local/libero_demos", root=demos)
     rec = LeRobotDataset("local/libero_recovery", root=recovery)
     assert rec.meta.features == source.meta.features
@@ -387,9 +399,11 @@ def test_augment_on_libero_pixels_keeps_the_demos_layout_and_ends_at_the_episode
 
 
 def test_lerobot_train_fine_tunes_on_the_libero_mix(libero_chain):
-    root, _, _, policy, recovery = libero_chain
+    root, demos, _, policy, recovery, *_ = libero_chain
     mix = recovery.parent / f"{recovery.name}_mix"
-    assert LeRobotDataset("local/libero_recovery_mix", root=mix).meta.total_episodes == 3
+    kept = LeRobotDataset("local/libero_recovery", root=recovery).meta.total_episodes
+    demo_episodes = LeRobotDataset("local/libero_demos", root=demos).meta.total_episodes
+    assert LeRobotDataset("local/libero_recovery_mix", root=mix).meta.total_episodes == demo_episodes + kept
     result = run_cli(
         "lerobot-train",
         "--dataset.repo_id=local/libero_recovery_mix",
@@ -400,3 +414,30 @@ def test_lerobot_train_fine_tunes_on_the_libero_mix(libero_chain):
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert (root / "finetune" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_a_two_task_augment_runs_each_rollout_in_its_task_and_names_it(libero_chain):
+    """Rollout i runs in task i mod 2 with that task's env, string and critic; every kept episode
+    says which, in the sidecar and as the dataset's task of that episode."""
+    _, _, _, _, recovery, tasks, _ = libero_chain
+    assert len(set(tasks.values())) == 2  # negative control: the two tasks are told apart
+    sidecar = json.loads((recovery / "meta" / SIDECAR).read_text())
+    assert sidecar["summary"]["rollouts"] == 2
+    episodes = sidecar["episodes"]
+    assert {e["task_id"] for e in episodes} == set(LIBERO_TASK_IDS)
+    rec = LeRobotDataset("local/libero_recovery", root=recovery)
+    for e in episodes:
+        assert e["task_id"] == LIBERO_TASK_IDS[e["rollout"] % 2] and e["task"] == tasks[e["task_id"]]
+        assert list(rec.meta.episodes["tasks"][e["episode_index"]]) == [e["task"]]
+
+
+def test_a_two_task_augment_needs_a_critic_per_task_and_says_where(libero_chain, tmp_path):
+    root, *_, augment_flags = libero_chain
+    critics = tmp_path / "critics"
+    shutil.copytree(root / "critics" / "task_0", critics / "task_0")  # task 1's is missing
+    flags = [f for f in augment_flags if not f.startswith(("--critic.path", "--output.root"))]
+    result = run_cli(*flags, f"--critic.path={critics}", f"--output.root={tmp_path / 'out'}")
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert f"--critic.path={critics}/task_1 is not a coverage critic checkpoint" in result.stderr
+    assert "task_<id>" in result.stderr and "train-critic --task" in result.stderr
+    assert not (tmp_path / "out").exists()

@@ -7,6 +7,7 @@ K, H_e, H, the score, validity, the trigger and the strategy (resample, or the p
 baselines naive and random).
 """
 
+import copy
 import dataclasses
 import math
 from dataclasses import asdict, dataclass, field
@@ -37,7 +38,7 @@ from ..errors import Refusal
 from ..policies.coverage_critic.sample_cache import policy_fingerprint
 from ..policies.support import check_rollout_support
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
-from ..utils.paths import PathFlags
+from ..utils.paths import LAST_CHECKPOINT, PathFlags
 
 STRATEGIES = ("resample", "naive", "random")
 RANDOM_MODES = ("uniform", "gaussian")
@@ -65,7 +66,8 @@ class MixOptions:
 class AugmentConfig(PathFlags):
     # The demonstrations: their episodes calibrate the trigger; recovery data joins them.
     dataset: DatasetRef = field(default_factory=DatasetRef)
-    # The simulator to roll out and branch in: --env.type, then its own flags.
+    # The simulator to roll out and branch in: --env.type, then its own flags. Several LIBERO tasks
+    # (`--env.task_ids='[0,1]'`) make a multi-task run: source rollout i runs in task id i mod n.
     env: EnvConfig = field(default_factory=MetaworldStateEnvConfig)
     # Where the recovery episodes go, and their upload (--output.push_to_hub, --output.private).
     output: OutputRef = field(default_factory=lambda: OutputRef("local/recovery"))
@@ -135,7 +137,8 @@ class AugmentConfig(PathFlags):
     any_critic_base: bool = False
     # Filled from --policy.path and --critic.path.
     policy_path: str | None = None
-    # Filled from --critic.path: the coverage critic that --strategy=resample scores with.
+    # Filled from --critic.path: the coverage critic that --strategy=resample scores with; for several
+    # tasks, a folder with one critic per task id, `task_<id>/` (the paper trains one per task).
     critic_path: str | None = None
 
     PATH_FLAGS: ClassVar[dict[str, str]] = {"policy": "policy_path", "critic": "critic_path"}
@@ -300,21 +303,62 @@ class AugmentConfig(PathFlags):
             )
 
     def _validate_critic(self) -> None:
-        if not self.critic_path or not Path(self.critic_path, "config.json").is_file():
+        for task_id in self.task_ids:
+            self._validate_critic_at(self.critic_path_for(task_id), task_id)
+
+    def _validate_critic_at(self, path: str | None, task_id: int | None) -> None:
+        if not path or not Path(path, "config.json").is_file():
+            each = (
+                f"; with --env.task_ids={self.task_ids} it is a folder with one critic per task, "
+                f"{self.critic_path}/task_<id> (each `lerobot-resample train-critic --task=<its task> --output_dir=...`)"
+                if self.multi_task
+                else ""
+            )
             raise Refusal(
-                f"--critic.path={self.critic_path} is not a coverage critic checkpoint; --strategy=resample "
+                f"--critic.path={path} is not a coverage critic checkpoint{each}; --strategy=resample "
                 "needs one (train it with `lerobot-resample train-critic`)."
             )
-        cfg = check_checkpoint(self.critic_path, "--critic.path", critic=True)
-        check_critic_fits_env(cfg, self.env, self.critic_path)
+        cfg = check_checkpoint(path, "--critic.path", critic=True)
+        check_critic_fits_env(cfg, self.env, path)
         other_base = cfg.base_policy and cfg.base_policy != policy_fingerprint(Path(self.policy_path))
         if other_base and not self.any_critic_base:
             raise Refusal(
-                f"--critic.path={self.critic_path} was trained against another base policy than "
+                f"--critic.path={path} was trained against another base policy than "
                 f"--policy.path={self.policy_path}: its coverage scores that policy's actions. Train one "
                 f"against this policy (`lerobot-resample train-critic --policy.path={self.policy_path}`), "
                 "or pass --any_critic_base=true to use it anyway."
             )
+
+    @property
+    def task_ids(self) -> list[int | None]:
+        """The env's task ids (LIBERO's `--env.task_ids`), or [None] for an env of one task."""
+        return list(getattr(self.env, "task_ids", None) or [None])
+
+    @property
+    def multi_task(self) -> bool:
+        return len(self.task_ids) > 1
+
+    def task_of_rollout(self, index: int) -> int | None:
+        """The task id source rollout `index` runs in: round-robin over --env.task_ids, so each task
+        gets n_episodes / n rollouts (+-1), in the same order on every rerun and every Ray worker."""
+        return self.task_ids[index % len(self.task_ids)]
+
+    def task_env(self, task_id: int | None) -> EnvConfig:
+        """The env config of one task of the run (the run's own when it has one task)."""
+        if not self.multi_task:
+            return self.env
+        env = copy.deepcopy(self.env)
+        env.task_ids = [task_id]
+        return env
+
+    def critic_path_for(self, task_id: int | None) -> str | None:
+        """The critic of one task: --critic.path itself, or for several tasks its `task_<id>`: a
+        checkpoint, or the `--output_dir` of `train-critic --task=<that task's string>`."""
+        if not self.multi_task or not self.critic_path:
+            return self.critic_path
+        task_dir = Path(self.critic_path) / f"task_{task_id}"
+        trained = task_dir / LAST_CHECKPOINT
+        return str(trained if trained.is_dir() else task_dir)
 
     def exploration(self, policy_cfg) -> ExplorationSettings:
         """The settings the exploration loop reads, for the base policy of config `policy_cfg`."""

@@ -40,8 +40,11 @@ class TrainCriticConfig(PathFlags):
     seed: int = 1000
     # Log the losses every this many steps.
     log_freq: int = 200
-    # Demo episodes held out of training, for the report's AUROC.
+    # Demo episodes held out of training, for the report's AUROC (the last ones of --task's).
     holdout_episodes: int = 5
+    # Train on the demos of this task only (one of the dataset's task strings): one critic per task
+    # of a suite, for `augment --env.task_ids` with several tasks. None: every episode.
+    task: str | None = None
     # Gaussian noise added to demo actions for the report's "noisy" set.
     report_noise_std: float = 0.3
     # Where the base-policy samples are cached, keyed by policy, dataset and settings.
@@ -87,13 +90,24 @@ class TrainCriticConfig(PathFlags):
         if Path(self.output_dir).exists():
             raise Refusal(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
-        if not 0 <= self.holdout_episodes < meta.total_episodes:
+        if self.task is not None and self.task not in meta.tasks.index:
+            raise Refusal(f"--task={self.task!r} is none of the dataset's tasks: {list(meta.tasks.index)}.")
+        n_episodes = len(self.episodes(meta))
+        if not 0 <= self.holdout_episodes < n_episodes:
+            of = f"--task={self.task!r}" if self.task is not None else "this dataset"
             raise Refusal(
-                f"--holdout_episodes must be in [0, {meta.total_episodes}) for this dataset, got {self.holdout_episodes}."
+                f"--holdout_episodes must be in [0, {n_episodes}) for {of}, got {self.holdout_episodes}."
             )
         self._check_free_space(meta)
         check_base_policy(Path(self.base_policy_path), meta, self.device)
         return meta
+
+    def episodes(self, meta: LeRobotDatasetMetadata) -> list[int]:
+        """The demo episodes the critic learns from and is reported on: those of --task, or all."""
+        if self.task is None:
+            return list(range(meta.total_episodes))
+        tasks = meta.episodes["tasks"]
+        return [i for i in range(meta.total_episodes) if self.task in list(tasks[i])]
 
     def sample_spec(self) -> SampleSpec:
         return SampleSpec(

@@ -37,15 +37,19 @@ from ..utils.timing import Timers
 
 
 def load_context(
-    cfg: AugmentConfig, meta: LeRobotDatasetMetadata | None = None, trigger: InteractionConfig | None = None
+    cfg: AugmentConfig,
+    meta: LeRobotDatasetMetadata | None = None,
+    trigger: InteractionConfig | None = None,
+    task_id: int | None = None,
 ) -> AugmentContext:
-    """Build the env and load the policy and critic of a validated config.
+    """Build the env and load the policy and critic of a validated config, for one of its tasks.
 
     Args:
         cfg: the settings; `cfg.validate()` has passed.
         meta: the demos' metadata, as `validate()` returned it (read again when None).
         trigger: the trigger settings another `load_context` resolved for `cfg` (a Ray worker gets
             the driver's); resolved, and calibrated on the demos if asked, when None.
+        task_id: which of --env.task_ids (the first when None): its env, task string and critic.
 
     Returns:
         The loaded context.
@@ -55,7 +59,9 @@ def load_context(
             validity requires success, or an env task the dataset does not hold).
     """
     meta = meta or LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.path)
-    env = make_single_env(cfg.env)
+    task_id = cfg.task_ids[0] if task_id is None else task_id
+    env_cfg = cfg.task_env(task_id)
+    env = make_single_env(env_cfg)
     _, info = env.reset(seed=cfg.seed)
     if cfg.require_success and "is_success" not in info:
         raise Refusal(
@@ -68,23 +74,23 @@ def load_context(
     contact = trigger_contact(trigger, env, cfg.env.type) if backend is not None else None
     if backend is not None and not calibrated and wants_calibration(trigger, cfg.dataset.path, cfg.env):
         trigger, _, _ = dataset_triggers(
-            trigger, cfg.env, env, contact, cfg.dataset.repo_id, cfg.dataset.path, calibrate=True
+            trigger, env_cfg, env, contact, cfg.dataset.repo_id, cfg.dataset.path, calibrate=True
         )
-    critic = _load_critic(cfg) if cfg.uses_critic else None
+    critic = _load_critic(cfg.critic_path_for(task_id), cfg.device) if cfg.uses_critic else None
     policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
     _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
     task = _task_string(env, meta)
-    runner = PolicyRunner(policy_cfg, policy, pre, post, cfg.env, task)
+    runner = PolicyRunner(policy_cfg, policy, pre, post, env_cfg, task)
     action_std = np.asarray(meta.stats[ACTION]["std"], np.float32)
     spread = DeterministicNoise(cfg.deterministic_noise_std, action_std, policy_cfg.type)
     return AugmentContext(meta, env, backend, runner, critic, task, trigger, spread, contact)
 
 
-def _load_critic(cfg: AugmentConfig):
+def _load_critic(path: str, device: str):
     from ..policies.coverage_critic import CoverageCriticPolicy
 
-    critic = CoverageCriticPolicy.from_pretrained(cfg.critic_path)
-    critic.to(cfg.device)
+    critic = CoverageCriticPolicy.from_pretrained(path)
+    critic.to(device)
     return critic
 
 
@@ -258,7 +264,7 @@ def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJo
     run (here, or on the Ray workers, which run ahead of what is asked for) and journaled."""
     finished = set(journal.finished())
     if not cfg.ray.enabled:
-        explorer = Explorer(cfg.exploration(ctx.runner.cfg), ctx)
+        explorer = TaskExplorers(cfg, ctx.trigger, {cfg.task_ids[0]: ctx})
         for i in range(cfg.n_episodes):
             if i in finished:
                 yield journal.record(i)
@@ -274,11 +280,36 @@ def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJo
             yield journal.record(i) if i in finished else next(results)[1][0]
 
 
-def rollout_worker(cfg: AugmentConfig, trigger: InteractionConfig) -> Explorer:
-    """What a Ray worker runs source rollouts with: the env, policy and critic loaded on it, and
-    the driver's trigger settings (calibrated once, on the driver)."""
-    ctx = load_context(cfg, trigger=trigger)
-    return Explorer(cfg.exploration(ctx.runner.cfg), ctx)
+class TaskExplorers:
+    """The exploration loop (Alg. 1) of each task of the run, each built at its task's first
+    rollout: source rollout i runs in task `cfg.task_of_rollout(i)` (round-robin over
+    --env.task_ids), with that task's env, task string and critic, and its kept episodes name the
+    task in their provenance. A run of one task has one."""
+
+    def __init__(self, cfg: AugmentConfig, trigger: InteractionConfig, contexts: dict | None = None):
+        self.cfg, self.trigger = cfg, trigger
+        self.contexts: dict[int | None, AugmentContext] = dict(contexts or {})
+        self.explorers: dict[int | None, Explorer] = {}
+
+    def rollout(self, index: int) -> tuple[dict, list]:
+        task_id = self.cfg.task_of_rollout(index)
+        if task_id not in self.explorers:
+            if task_id not in self.contexts:
+                self.contexts[task_id] = load_context(self.cfg, trigger=self.trigger, task_id=task_id)
+            ctx = self.contexts[task_id]
+            self.explorers[task_id] = Explorer(self.cfg.exploration(ctx.runner.cfg), ctx)
+        record, episodes = self.explorers[task_id].rollout(index)
+        for provenance in record["episodes"]:
+            provenance["task"] = self.contexts[task_id].task
+            if task_id is not None:
+                provenance["task_id"] = task_id
+        return record, episodes
+
+
+def rollout_worker(cfg: AugmentConfig, trigger: InteractionConfig) -> TaskExplorers:
+    """What a Ray worker runs source rollouts with: the env, policy and critic of each task,
+    loaded on it, and the driver's trigger settings (calibrated once, on the driver)."""
+    return TaskExplorers(cfg, trigger)
 
 
 def _selection_text(selection: dict | None) -> str:
@@ -347,10 +378,9 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     provenance = []
     for i, record in enumerate(records):  # record i is source rollout i
         for episode, prov in zip(journal.episodes(i), record["episodes"], strict=True):
+            task = prov.get("task", ctx.task)  # a journal of before tasks were recorded has one task
             for t in range(prov["length"]):
-                dataset.add_frame(
-                    {**{k: v[t] for k, v in episode.items() if k in features}, "task": ctx.task}
-                )
+                dataset.add_frame({k: v[t] for k, v in episode.items() if k in features} | {"task": task})
             dataset.save_episode()
             provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
     dataset.finalize()

@@ -25,16 +25,16 @@ from ..utils.paths import LAST_CHECKPOINT
 
 
 def train_pipeline_config(
-    cfg: TrainCriticConfig, cache: Path, n_train: int, meta: LeRobotDatasetMetadata | None = None
+    cfg: TrainCriticConfig, cache: Path, episodes: list[int], meta: LeRobotDatasetMetadata | None = None
 ) -> TrainPipelineConfig:
-    """lerobot-train's config for the critic on the first `n_train` episodes."""
+    """lerobot-train's config for the critic on the demo `episodes`."""
     cfg.critic.sample_cache = str(cache)
     cfg.critic.base_policy = policy_fingerprint(Path(cfg.base_policy_path))
     cfg.critic.device = cfg.device
     if not cfg.critic.input_features and meta is not None:
         cfg.critic.input_features = state_input_features(meta)
     return TrainPipelineConfig(
-        dataset=DatasetConfig(repo_id=cfg.dataset.repo_id, root=str(cfg.root), episodes=list(range(n_train))),
+        dataset=DatasetConfig(repo_id=cfg.dataset.repo_id, root=str(cfg.root), episodes=episodes),
         policy=cfg.critic,
         output_dir=Path(cfg.output_dir),
         steps=cfg.steps,
@@ -49,12 +49,12 @@ def train_pipeline_config(
 
 
 def train_pipeline(
-    cfg: TrainCriticConfig, cache: Path, n_train: int, meta: LeRobotDatasetMetadata | None = None
+    cfg: TrainCriticConfig, cache: Path, episodes: list[int], meta: LeRobotDatasetMetadata | None = None
 ) -> None:
     """Train the critic with LeRobot's own `train()`."""
     from lerobot.scripts.lerobot_train import train
 
-    train_cfg = train_pipeline_config(cfg, cache, n_train, meta)
+    train_cfg = train_pipeline_config(cfg, cache, episodes, meta)
     # lerobot-train re-reads `--policy.path` from sys.argv inside `validate()`; here that flag
     # names the *base* policy, so LeRobot must not see this command's arguments.
     argv, sys.argv = sys.argv, sys.argv[:1]
@@ -97,12 +97,13 @@ def _train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata):
         cfg.sample_batch_size,
         cfg.device,
     )
-    n_train = meta.total_episodes - cfg.holdout_episodes
-    train_pipeline(cfg, cache, n_train, meta)
+    episodes = cfg.episodes(meta)
+    n_train = len(episodes) - cfg.holdout_episodes
+    train_pipeline(cfg, cache, episodes[:n_train], meta)
 
     checkpoint = Path(cfg.output_dir) / LAST_CHECKPOINT
     critic = CoverageCriticPolicy.from_pretrained(checkpoint)
-    holdout = list(range(n_train, meta.total_episodes)) or list(range(meta.total_episodes))
+    holdout = episodes[n_train:] or episodes
     report, scores = critic_report(
         critic,
         cfg.dataset.repo_id,
