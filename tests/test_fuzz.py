@@ -137,6 +137,7 @@ BAD_LISTS = {
     "trigger.ee_indices": [[99], [-1, 0, 1]],
     "critic.hidden_dims": [(), (256, 0)],
     "variants": [{"../x": Variant()}, {"Upper": Variant()}],
+    "recovery_tasks": [[-1], [3]],  # the baseline's recovery episodes name no task
 }
 
 

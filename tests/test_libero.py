@@ -441,3 +441,30 @@ def test_a_two_task_augment_needs_a_critic_per_task_and_says_where(libero_chain,
     assert f"--critic.path={critics}/task_1 is not a coverage critic checkpoint" in result.stderr
     assert "task_<id>" in result.stderr and "train-critic --task" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_cross_task_mix_takes_recovery_episodes_of_the_source_tasks_only(libero_chain, tmp_path):
+    """The paper's cross-task experiment: recovery data of source tasks S mixed with the suite's
+    demos, for a fine-tune evaluated on the other tasks."""
+    _, demos, _, _, recovery, *_ = libero_chain
+    episodes = json.loads((recovery / "meta" / SIDECAR).read_text())["episodes"]
+    of_task_1 = [e["episode_index"] for e in episodes if e["task_id"] == 1]
+    assert of_task_1 and len(of_task_1) < len(episodes)  # negative control: task 0's are there too
+    flags = [
+        "lerobot-resample",
+        "mix",
+        "--demos.repo_id=local/libero_demos",
+        f"--demos.root={demos}",
+        "--recovery.repo_id=local/libero_recovery",
+        f"--recovery.root={recovery}",
+        "--ratio=0.9",  # more than all of them: every eligible episode is taken
+        "--output.repo_id=local/libero_cross",
+    ]
+    result = run_cli(*flags, f"--output.root={tmp_path / 'cross'}", "--recovery_tasks=[1]")
+    assert result.returncode == 0, result.stderr[-3000:]
+    record = json.loads((tmp_path / "cross" / "meta" / "resample_mix.json").read_text())
+    assert [e["source_episode"] for e in record["recovery_episodes"]] == of_task_1
+    assert {e["task_id"] for e in record["recovery_episodes"]} == {1} and record["recovery_tasks"] == [1]
+    result = run_cli(*flags, f"--output.root={tmp_path / 'none'}", "--recovery_tasks=[7]")
+    assert result.returncode == 2 and "are of task ids [0, 1] only" in result.stderr
+    assert not (tmp_path / "none").exists()

@@ -11,7 +11,7 @@ from ..datasets.mixing import (
     MIX_ORDERS,
     check_compatible,
 )
-from ..datasets.outputs import DatasetRef, OutputRef
+from ..datasets.outputs import AUGMENT_SIDECAR, DatasetRef, OutputRef
 from ..errors import Refusal
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.paths import PathFlags
@@ -33,6 +33,10 @@ class MixConfig(PathFlags):
     # What --ratio counts: stored `frames`, or `trainable` frames (where the fine-tuned policy's
     # lerobot-train can start a training window; needs --policy.path).
     count: str = "frames"
+    # Take recovery episodes of these task ids only (`augment --env.task_ids` with several tasks):
+    # recovery from a source subset of a suite, for a fine-tune evaluated on the others (the paper's
+    # cross-task experiment). None: every task's.
+    recovery_tasks: list[int] | None = None
     # Filled from --policy.path: the policy that will be fine-tuned on the mix (its config is read).
     policy_path: str | None = None
     # Replace a dataset that --output.root already holds.
@@ -68,6 +72,8 @@ class MixConfig(PathFlags):
             check_dataset_files(ref.path, f"{flag}.root")
             metas[flag] = LeRobotDatasetMetadata(ref.repo_id, root=ref.path)
         check_compatible(metas["--demos"], metas["--recovery"])
+        if self.recovery_tasks is not None:
+            self._check_recovery_tasks()
         outputs.check_apart(
             "--output.root",
             self.output.path,
@@ -78,6 +84,20 @@ class MixConfig(PathFlags):
             },
         )
         self.check_output()
+
+    def _check_recovery_tasks(self) -> None:
+        """--recovery_tasks needs recovery episodes that name their task, some of them of those tasks."""
+        record = outputs.read_sidecar(self.recovery.path, AUGMENT_SIDECAR) or {}
+        have = sorted({e["task_id"] for e in record.get("episodes", []) if "task_id" in e})
+        if not have:
+            raise Refusal(
+                f"--recovery_tasks={self.recovery_tasks}: the episodes at --recovery.root={self.recovery.path} "
+                "name no task id (`lerobot-resample augment` over several tasks names them); drop --recovery_tasks."
+            )
+        if not set(self.recovery_tasks) & set(have):
+            raise Refusal(
+                f"--recovery_tasks={self.recovery_tasks}: the recovery episodes are of task ids {have} only."
+            )
 
     def check_output(self) -> None:
         """What the output folder holds (again under the output's lock), and room for the mix."""

@@ -96,7 +96,11 @@ def _mix(cfg: MixConfig) -> MixSummary:
         sizes, demo_size = trainable_frames(lengths, drop), sum(trainable_frames(demo_lengths, drop))
     else:
         sizes, demo_size = lengths, demos.total_frames
-    chosen = select_recovery_episodes(sizes, scores, demo_size, cfg.ratio, cfg.order)
+    eligible = _of_tasks(provenance or [{}] * len(lengths), cfg.recovery_tasks)
+    picked = select_recovery_episodes(
+        [sizes[i] for i in eligible], [scores[i] for i in eligible], demo_size, cfg.ratio, cfg.order
+    )
+    chosen = [eligible[j] for j in picked]
 
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
@@ -119,7 +123,7 @@ def _mix(cfg: MixConfig) -> MixSummary:
         demo_frames=demos.total_frames,
         recovery_frames=recovery_frames,
         recovery_episodes=len(chosen),
-        available_episodes=len(lengths),
+        available_episodes=len(eligible),
         target_ratio=cfg.ratio,
         achieved_ratio=recovery_frames / (recovery_frames + demos.total_frames),
         count=cfg.count,
@@ -130,6 +134,7 @@ def _mix(cfg: MixConfig) -> MixSummary:
         "summary": asdict(summary),
         "demos": asdict(cfg.demos),
         "recovery": asdict(cfg.recovery),
+        "recovery_tasks": cfg.recovery_tasks,
         "recovery_episodes": [
             {
                 "source_episode": i,
@@ -151,6 +156,11 @@ def _mix(cfg: MixConfig) -> MixSummary:
     if cfg.output.push_to_hub:
         push(root, cfg.output.repo_id, cfg.output.private, description, cfg.dry_run)
     return summary
+
+
+def _of_tasks(provenance: list[dict], tasks: list[int] | None) -> list[int]:
+    """The recovery episodes `mix` may take: those of `--recovery_tasks` (all when None)."""
+    return [i for i, e in enumerate(provenance) if tasks is None or e.get("task_id") in tasks]
 
 
 def _demo_origins(root: Path, demos: LeRobotDatasetMetadata) -> np.ndarray:
