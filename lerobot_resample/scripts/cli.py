@@ -8,7 +8,6 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
-from pathlib import Path
 
 from ..errors import Refusal
 
@@ -84,11 +83,13 @@ def main() -> None:
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.utils import init_logging
 
+    from ..configs.config_path import config_file_problem, with_shipped_config
+
     init_logging()
     register_third_party_plugins()
     if command == "experiment":
-        sys.argv[1:] = _with_shipped_config(sys.argv[1:])
-    problem = _config_file_problem(sys.argv[1:])
+        sys.argv[1:] = with_shipped_config(sys.argv[1:])
+    problem = config_file_problem(sys.argv[1:])
     if problem:
         logging.error(problem)
         sys.exit(2)
@@ -106,47 +107,6 @@ def main() -> None:
             message = message.replace(*NESTED_FLAG_PREFIXES[command])
         logging.error(message)
         sys.exit(2)
-
-
-def _with_shipped_config(args: list[str]) -> list[str]:
-    """`--config_path=quick` (no such file here) means the experiment config the package ships."""
-    from lerobot.configs import parser
-
-    from ..configs.experiment import shipped_config
-
-    path = parser.parse_arg("config_path", args)
-    shipped = shipped_config(path) if path is not None and not Path(path).exists() else None
-    if shipped is None:
-        return args
-    args = list(args)
-    for index, arg in enumerate(args):
-        if arg == f"--config_path={path}":
-            args[index] = f"--config_path={shipped}"
-        elif arg == "--config_path" and index + 1 < len(args) and args[index + 1] == path:
-            args[index + 1] = str(shipped)
-    return args
-
-
-def _config_file_problem(args: list[str]) -> str | None:
-    """What is wrong with the `--config_path` file, if one is given (draccus would raise a
-    traceback after the imports)."""
-    import yaml
-    from lerobot.configs import parser
-
-    path = parser.parse_arg("config_path", args)
-    if path is None:
-        return None
-    if not Path(path).is_file():
-        from ..configs.experiment import shipped_config_names
-
-        return f"--config_path={path}: no such file (the package ships {', '.join(shipped_config_names())})."
-    try:
-        content = yaml.safe_load(Path(path).read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        return f"--config_path={path} is not valid YAML or JSON: {err}"
-    if not isinstance(content, dict):
-        return f"--config_path={path} holds no settings (a YAML or JSON mapping of flag names to values)."
-    return None
 
 
 def _parse_problem(err: BaseException) -> str:
