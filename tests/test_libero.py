@@ -352,8 +352,9 @@ def libero_chain(tmp_path_factory):
         "--output.repo_id=local/libero_recovery",
         f"--output.root={recovery}",
         "--n_episodes=2",
-        *[flag for flag in FAST_AUGMENT if not flag.startswith("--trigger.")],
-        "--trigger.every_n_steps=6",  # LIBERO has no interaction-cue preset
+        # The `libero` preset's cues, the contact cue read across each episode's hard reset; every
+        # allowed step triggers (threshold -1), since a two-step policy's rollouts rarely engage.
+        *[flag for flag in FAST_AUGMENT if not flag.startswith("--trigger.max_triggers")],
         "--trigger.max_triggers_per_episode=1",
     ]
     result = run_cli(*augment_flags, "--mix.ratio=0.3")
@@ -401,9 +402,10 @@ def test_augment_on_libero_pixels_keeps_the_demos_layout_and_ends_at_the_episode
 def test_lerobot_train_fine_tunes_on_the_libero_mix(libero_chain):
     root, demos, _, policy, recovery, *_ = libero_chain
     mix = recovery.parent / f"{recovery.name}_mix"
-    kept = LeRobotDataset("local/libero_recovery", root=recovery).meta.total_episodes
+    mixed = len(json.loads((mix / "meta" / "resample_mix.json").read_text())["recovery_episodes"])
     demo_episodes = LeRobotDataset("local/libero_demos", root=demos).meta.total_episodes
-    assert LeRobotDataset("local/libero_recovery_mix", root=mix).meta.total_episodes == demo_episodes + kept
+    assert mixed >= 1
+    assert LeRobotDataset("local/libero_recovery_mix", root=mix).meta.total_episodes == demo_episodes + mixed
     result = run_cli(
         "lerobot-train",
         "--dataset.repo_id=local/libero_recovery_mix",

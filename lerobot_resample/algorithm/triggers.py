@@ -35,6 +35,19 @@ PRESETS: dict[str, dict] = {
         "contact_cue": True,
         "contact_bodies": ["right_hand"],
     },
+    # LIBERO's `observation.state` as LeRobot's env processor builds it: end-effector xyz (metres),
+    # its axis-angle, the two finger joints (+-0.039 open, ~0 closed; index 6 the first). Delta
+    # actions move it up to 2 cm a step, about 1 mm while closing on an object. Contact: the Panda's
+    # hand and everything below it (gripper, fingers) against a movable body (a bowl, a ramekin).
+    "libero": {
+        "observation_key": OBS_STATE,
+        "ee_indices": [0, 1, 2],
+        "gripper_index": 6,
+        "gripper_engaged_below": 0.035,
+        "v0": 0.005,
+        "contact_cue": True,
+        "contact_bodies": ["robot0_right_hand"],
+    },
 }
 
 

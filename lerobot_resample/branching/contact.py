@@ -13,6 +13,8 @@ its live model and data through `mujoco_handles(env)`, so every such env type ge
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 
@@ -24,17 +26,28 @@ def body_names(model: mujoco.MjModel) -> list[str]:
 
 
 class ContactCue:
-    """Called after each step: whether the end-effector touches a movable non-robot body."""
+    """Called after each step: whether the end-effector touches a movable non-robot body.
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, effector_bodies: list[str]):
+    `handles` gives the env's live MuJoCo model and data; it is asked again at every call, since an
+    env may build a new simulation at a reset (robosuite's hard reset: every LIBERO episode), and
+    the body tables are rebuilt when it did."""
+
+    def __init__(
+        self, handles: Callable[[], tuple[mujoco.MjModel, mujoco.MjData]], effector_bodies: list[str]
+    ):
+        self.handles = handles
+        self.effector_bodies = effector_bodies
+        self._bind(*handles())
+
+    def _bind(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         names = body_names(model)
-        missing = [n for n in effector_bodies if n not in names]
+        missing = [n for n in self.effector_bodies if n not in names]
         if missing:
             raise Refusal(
                 f"--trigger.contact_bodies: {missing} are not bodies of this simulation; it has "
                 f"{[n for n in names if n]}."
             )
-        effector = [names.index(n) for n in effector_bodies]
+        effector = [names.index(n) for n in self.effector_bodies]
         # The end-effector's subtree: MuJoCo numbers every body after its parent.
         below = np.zeros(model.nbody, dtype=bool)
         below[effector] = True
@@ -42,12 +55,15 @@ class ContactCue:
             below[b] |= below[model.body_parentid[b]]
         robot = np.isin(model.body_rootid, model.body_rootid[effector])
         movable = model.body_weldid != 0
-        self.data = data
+        self.model, self.data = model, data
         self.geom_body = model.geom_bodyid.copy()
         self.effector = below
         self.partner = movable & ~robot
 
     def __call__(self) -> bool:
+        model, data = self.handles()
+        if model is not self.model or data is not self.data:
+            self._bind(model, data)
         contacts = self.data.contact[: self.data.ncon]
         if not len(contacts):
             return False
@@ -63,5 +79,4 @@ def contact_cue(backend, env, effector_bodies: list[str], env_type: str) -> Cont
             f"--env.type={env_type} has no MuJoCo simulation for the contact cue: "
             "set --trigger.contact_cue=false."
         )
-    model, data = handles(env)
-    return ContactCue(model, data, effector_bodies)
+    return ContactCue(lambda: handles(env), effector_bodies)

@@ -89,6 +89,24 @@ def episode_triggers(
     return EpisodeTriggers(episode, len(observations), eta, steps, cues)
 
 
+def scripted_episode_triggers(
+    env, env_cfg: EnvConfig, expert, cfg: InteractionConfig, seed: int, steps: int
+) -> EpisodeTriggers:
+    """Where `cfg` (resolved) fires along one scripted episode run live in `env` from `reset(seed)`,
+    the contact cue read from the live simulation: for an env whose demos cannot be replayed here
+    (LIBERO's, which record no reset seeds)."""
+    obs, _ = env.reset(seed=seed)
+    contact = trigger_contact(cfg, env, env_cfg.type)
+    rows, contacts = [], []
+    for _ in range(steps):
+        rows.append(recorded_observation(env_cfg, obs)[cfg.observation_key])
+        contacts.append(contact() if contact is not None else False)
+        obs, _, terminated, truncated, _ = env.step(expert(obs))
+        if terminated or truncated:
+            break
+    return episode_triggers(cfg, seed, np.stack(rows), np.array(contacts) if contact is not None else None)
+
+
 def along_episodes(
     cfg: InteractionConfig, columns: dict[str, np.ndarray], contacts: dict[int, np.ndarray] | None
 ) -> list[EpisodeTriggers]:
