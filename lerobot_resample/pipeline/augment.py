@@ -308,8 +308,10 @@ class TaskExplorers:
 
 def rollout_worker(cfg: AugmentConfig, trigger: InteractionConfig) -> TaskExplorers:
     """What a Ray worker runs source rollouts with: the env, policy and critic of each task,
-    loaded on it, and the driver's trigger settings (calibrated once, on the driver)."""
-    return TaskExplorers(cfg, trigger)
+    loaded on it (the first task's at set-up, so that a worker that cannot load them fails there),
+    and the driver's trigger settings (calibrated once, on the driver)."""
+    first = cfg.task_ids[0]
+    return TaskExplorers(cfg, trigger, {first: load_context(cfg, trigger=trigger, task_id=first)})
 
 
 def _selection_text(selection: dict | None) -> str:
