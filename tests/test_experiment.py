@@ -10,9 +10,10 @@ import yaml
 
 from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
 from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant
+from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
-from lerobot_resample.experiment.report import label_disagreement, variant_claims
+from lerobot_resample.experiment.report import check_paired_starts, label_disagreement, variant_claims
 
 from .conftest import SMALL_DIFFUSION, run_cli
 from .test_robustness import lock_held_elsewhere
@@ -177,6 +178,21 @@ def test_experiment_runs_every_condition_on_the_shared_evaluation_seeds(micro_ex
         # Every condition lists its episodes on the shared evaluation seeds, for paired tests.
         assert [e["seed"] for e in entry["episodes"]] == [1_000_000, 1_000_001]
         assert sum(e["success"] for e in entry["episodes"]) == entry["successes"]
+    # ... and each seed started from one state in every condition, another for the other seed.
+    starts = {tuple(e["start"] for e in entry["episodes"]) for entry in run["conditions"].values()}
+    assert len(starts) == 1 and len(set(*starts)) == 2
+
+
+def test_a_report_refuses_to_pair_episodes_of_one_seed_that_started_from_different_states():
+    def entry(*starts):
+        return {"episodes": [{"seed": 7 + i, "success": True, "start": s} for i, s in enumerate(starts)]}
+
+    check_paired_starts({"base": entry("aa", "bb"), "refine": entry("aa", "bb")})
+    check_paired_starts({"base": entry("aa"), "old": {"episodes": [{"seed": 7, "success": False}]}})
+    with pytest.raises(
+        RuntimeError, match="evaluation seed 8 started from different states in base and refine"
+    ):
+        check_paired_starts({"base": entry("aa", "bb"), "refine": entry("aa", "cc")})
 
 
 def test_resample_reports_every_selection_mode_and_the_paired_claims(micro_experiment):
@@ -326,12 +342,46 @@ def test_eval_refuses_a_batch_size_below_one(tmp_path):
         ),
         ({"demos_per_seed": True, "seeds": [0, 100]}, "--seeds must lie in \\[0, 99\\]"),
         ({"demos_per_seed": True, "demos": 600}, "--demos=600 with --demos_per_seed=true"),
+        ({"env_type": "libero", "tasks": ["libero_spatial"]}, "no scripted expert.*--demos_dataset.repo_id"),
+        (
+            {"demos_dataset": DatasetRef("local/d", "nowhere")},
+            "--demos_dataset.root=nowhere holds no LeRobotDataset",
+        ),
+        ({"base_checkpoint": "nowhere"}, "--base_checkpoint=nowhere"),
+        ({"task_ids": [0, 1]}, "--task_ids: --env_type=metaworld_state has one task per env"),
+        ({"task_ids": [0, 0]}, "--task_ids must be distinct"),
+        ({"recovery_tasks": [1]}, "--recovery_tasks and --eval_task_ids choose among --task_ids"),
+        ({"env_args": ["--env.task=x"]}, r"--env_args holds env flags of the stages.*got \[.--env.task=x.\]"),
+        ({"env_args": ["--policy.device=cpu"]}, r"--env_args holds.*got \[.--policy.device=cpu.\]"),
     ],
 )
 def test_experiment_refuses_bad_settings(tmp_path, settings, message):
     cfg = ExperimentConfig(name="bad", output_dir=str(tmp_path / "out"), **settings)
     with pytest.raises(ValueError, match=message):
         cfg.validate()
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_suite_config_refuses_sources_outside_its_tasks_and_a_critic_after_the_mix(tmp_path, demo_dataset):
+    """The task-id settings of a multi-task env (LIBERO), checked against the env type's own config."""
+    dataset_cfg = demo_dataset[0].dataset
+    suite = {
+        "env_type": "libero",
+        "tasks": ["libero_spatial"],
+        "task_ids": [0, 1],
+        "demos_dataset": DatasetRef(dataset_cfg.repo_id, str(dataset_cfg.root)),
+    }
+    ExperimentConfig(name="ok", output_dir=str(tmp_path / "out"), critic_after=False, **suite).validate()
+    for settings, message in [
+        ({"recovery_tasks": [2]}, r"--recovery_tasks \[2\] are not among --task_ids=\[0, 1\]"),
+        ({"critic_after": True}, "--critic_after=true trains one critic on the mix"),
+        ({"demos_per_seed": True}, "--demos_per_seed=true collects each seed's demos"),
+    ]:
+        cfg = ExperimentConfig(
+            name="bad", output_dir=str(tmp_path / "out"), **{"critic_after": False, **suite, **settings}
+        )
+        with pytest.raises(ValueError, match=message):
+            cfg.validate()
     assert not (tmp_path / "out").exists()
 
 
@@ -444,8 +494,10 @@ def test_fair_mixes_take_rollout_order_and_count_the_fine_tuned_policys_trainabl
 
 
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_example_experiment_config_parses_and_validates(path):
+def test_every_example_experiment_config_parses_and_validates(path, demo_dataset):
     cfg = draccus.parse(ExperimentConfig, config_path=str(path), args=[])
+    if cfg.recorded_demos:  # LIBERO's: its demos are downloaded, not shipped; any dataset stands in
+        cfg.demos_dataset = DatasetRef(cfg.demos_dataset.repo_id, str(demo_dataset[0].dataset.root))
     cfg.validate()
     assert cfg.name == path.stem  # results land under the name of the file that made them
 

@@ -45,6 +45,8 @@ INPUT_ROOTS = {
     "dataset.root@triggers",
     "demos.root",
     "recovery.root",
+    "demos_dataset.root",
+    "base_checkpoint",
 }
 NAME_ESCAPES = ["../x", "a/b", "/abs", "", ".."]
 # Strings that must be one of a fixed set.
@@ -67,7 +69,7 @@ ENUMS = {
     "env.video_camera",
 }
 # Flags where "" means "the default".
-EMPTY_MEANS_DEFAULT = {"mix.repo_id", "mix.root"}
+EMPTY_MEANS_DEFAULT = {"mix.repo_id", "mix.root", "demos_dataset.repo_id"}
 # Floats for which a negative value is meaningful.
 NEGATIVE_OK = {"trigger.threshold", "trigger.gripper_engaged_below", "trigger.gripper_engaged_above"}
 # Flags with no wrong value of their type, or checked where this test cannot reach them, and why.
@@ -137,7 +139,10 @@ BAD_LISTS = {
     "trigger.ee_indices": [[99], [-1, 0, 1]],
     "critic.hidden_dims": [(), (256, 0)],
     "variants": [{"../x": Variant()}, {"Upper": Variant()}],
-    "recovery_tasks": [[-1], [3]],  # the baseline's recovery episodes name no task
+    "recovery_tasks": [[-1], [3]],  # the baseline's recovery episodes name no task (experiment: no task ids)
+    "task_ids": [[-1], [0, 0], [0]],  # the experiment's env (Meta-World) has one task per env
+    "eval_task_ids": [[-1], [0]],
+    "env_args": [["--env.task=x"], ["bogus"]],
 }
 
 

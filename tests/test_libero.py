@@ -470,3 +470,186 @@ def test_a_cross_task_mix_takes_recovery_episodes_of_the_source_tasks_only(liber
     result = run_cli(*flags, f"--output.root={tmp_path / 'none'}", "--recovery_tasks=[7]")
     assert result.returncode == 2 and "are of task ids [0, 1] only" in result.stderr
     assert not (tmp_path / "none").exists()
+    # --order=tasks at a budget of exactly the first episode of each task: those two, whichever
+    # rollouts kept more (the order itself: tests/test_scoring.py).
+    first_of = {t: min(e["episode_index"] for e in episodes if e["task_id"] == t) for t in (0, 1)}
+    budget = sum(e["length"] for e in episodes if e["episode_index"] in first_of.values())
+    demo_frames = LeRobotDatasetMetadata("local/libero_demos", root=demos).total_frames
+    ratio = f"--ratio={budget / (demo_frames + budget):.6f}"
+    result = run_cli(*flags[:-2], ratio, flags[-1], f"--output.root={tmp_path / 'balanced'}", "--order=tasks")
+    assert result.returncode == 0, result.stderr[-3000:]
+    record = json.loads((tmp_path / "balanced" / "meta" / "resample_mix.json").read_text())
+    assert sorted(e["source_episode"] for e in record["recovery_episodes"]) == sorted(first_of.values())
+
+
+def test_the_tasks_of_a_two_task_augment_share_one_copy_of_the_base_policy(libero_chain, tmp_path):
+    """A suite run loads the base policy (and its processors) once: each task gets its own env,
+    task string and critic around the same policy object."""
+    import draccus
+
+    from lerobot_resample.configs.augment import AugmentConfig
+    from lerobot_resample.pipeline.augment import TaskExplorers, load_context
+
+    *_, augment_flags = libero_chain
+    flags = [  # the fields `--policy.path` and `--critic.path` fill on the command line
+        f.replace("--policy.path=", "--policy_path=").replace("--critic.path=", "--critic_path=")
+        for f in augment_flags[2:]
+        if not f.startswith("--output.root")
+    ]
+    cfg = draccus.parse(AugmentConfig, args=[*flags, f"--output.root={tmp_path / 'out'}"])
+    meta = cfg.validate()
+    first = load_context(cfg, meta, task_id=0)
+    second = TaskExplorers(cfg, first.trigger, {0: first}).context(1)
+    assert second.runner.policy is first.runner.policy and second.runner.pre is first.runner.pre
+    assert second.env is not first.env and second.critic is not first.critic
+    assert second.task != first.task and second.runner.task == second.task
+    alone = load_context(cfg, meta, trigger=first.trigger, task_id=1)  # negative control
+    assert alone.runner.policy is not first.runner.policy
+    for ctx in (first, second, alone):
+        ctx.env.close()
+
+
+def test_a_two_task_eval_starts_each_seed_from_one_state_in_two_conditions(libero_chain, tmp_path):
+    """`eval --env.task_ids='[0,1]'` runs each task's episodes on the same seeds. Two conditions
+    (another chunk length, other episode ends, another batch size, so the env slots reset in another
+    order) start every (task, seed) from the same state: LeRobot's reset counter alone would start
+    episode 2 of the batched run from its slot's second init state, not from seed 9's."""
+    from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
+
+    _, _, _, policy, *_ = libero_chain
+    runs = {}
+    for name, length, batch, flags in [("a", 3, 1, []), ("b", 5, 2, ["--policy.n_action_steps=4"])]:
+        result = run_cli(
+            "lerobot-resample",
+            "eval",
+            f"--policy.path={policy}",
+            *[f for f in LIBERO_FLAGS if not f.startswith(("--env.task_ids", "--env.episode_length"))],
+            "--env.task_ids=[0,1]",
+            f"--env.episode_length={length}",
+            "--eval.n_episodes=3",
+            f"--eval.batch_size={batch}",
+            "--seed=7",
+            *flags,
+            f"--output_dir={tmp_path / name}",
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert "task 0: " in result.stdout and "task 1: " in result.stdout
+        runs[name] = json.loads((tmp_path / name / INFO).read_text()), load_rollouts(tmp_path / name)
+    (a, rollouts_a), (b, rollouts_b) = runs["a"], runs["b"]
+    for info, length in ((a, 3), (b, 5)):
+        assert [t["task_id"] for t in info["per_task"]] == [0, 1] and info["env"]["task_ids"] == [0, 1]
+        assert [(e["task_id"], e["seed"]) for e in info["per_episode"]] == [
+            (task, seed) for task in (0, 1) for seed in (7, 8, 9)
+        ]
+        assert all(e["steps"] == length for e in info["per_episode"]) and info["overall"]["n_episodes"] == 6
+    starts = [e["start"] for e in a["per_episode"]]
+    assert starts == [e["start"] for e in b["per_episode"]]
+    assert len(set(starts)) == 6  # negative control: every (task, seed) starts elsewhere
+    assert sorted(set(rollouts_a["episode_index"])) == list(range(6))
+    first_a = rollouts_a["observation.state"][np.searchsorted(rollouts_a["episode_index"], range(6))]
+    first_b = rollouts_b["observation.state"][np.searchsorted(rollouts_b["episode_index"], range(6))]
+    np.testing.assert_array_equal(first_a, first_b)
+
+
+# ---- a LIBERO suite as an experiment ------------------------------------------------------------
+
+LIBERO_EXPERIMENT = """
+name: libero_micro
+output_dir: {root}/out
+report_dir: {root}/report
+env_type: libero
+tasks: [libero_spatial]
+task_ids: [0, 1]
+recovery_tasks: [0]
+env_args: ["--env.observation_height=64", "--env.observation_width=64"]
+episode_length: 16  # the stages' env: short episodes, the fixture's demos are 20 steps
+seeds: [0]
+conditions: [base, refine, resample]
+demos_dataset: {{repo_id: local/libero_demos, root: {demos}}}
+base_checkpoint: {policy}
+batch_size: 4
+critic_steps: 4
+critic_args: ["--batch_size=32", "--critic.n_policy_samples=2"]
+critic_holdout_episodes: 1
+augment_episodes: 2
+augment_args: {augment_args}
+fair_mixes: true
+finetune_steps: 2
+eval_episodes: 1
+critic_after: false
+"""
+
+
+def test_a_libero_suite_experiment_runs_per_task_critics_cross_task_mixes_and_per_task_results(
+    libero_chain, tmp_path
+):
+    """The paper's suite setting as one config: recorded demos and a trained suite policy (no
+    collect, no base training), a critic per task, one two-task augment, a mix of task 0's recovery
+    episodes only (cross-task), fine-tunes, and every condition evaluated on both tasks; the results
+    give one run per task (paired by training and evaluation seed, as paired.py reads them) and the
+    suite pooled over its tasks."""
+    _, demos, _, policy, *_ = libero_chain
+    augment_args = [f for f in FAST_AUGMENT if not f.startswith("--trigger.max_triggers")]
+    config = tmp_path / "libero_micro.yaml"
+    config.write_text(
+        LIBERO_EXPERIMENT.format(
+            root=tmp_path,
+            demos=demos,
+            policy=policy,
+            augment_args=json.dumps([*augment_args, "--trigger.max_triggers_per_episode=1"]),
+        )
+    )
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    out, stages = tmp_path / "out", tmp_path / "out" / "stages"
+    names = sorted(p.stem for p in stages.glob("*.json"))
+    prefix = "libero_spatial__seed0__"
+    assert names == [
+        prefix + s
+        for s in (
+            "augment_resample",
+            "critic_task0",
+            "critic_task1",
+            "eval_base",
+            "eval_refine",
+            "eval_resample",
+            "finetune_refine",
+            "finetune_resample",
+            "mix_resample",
+        )
+    ]  # no demos and no base stage: both are given
+    argv = {n: json.loads((stages / f"{n}.json").read_text())["argv"] for n in names}
+    assert f"--policy.path={policy}" in argv[prefix + "eval_base"]
+    assert "--env.task_ids=[0,1]" in argv[prefix + "augment_resample"]
+    critics = out / "libero_spatial" / "seed0" / "critic"
+    assert f"--critic.path={critics}" in argv[prefix + "augment_resample"]
+    instructions = []
+    for task_id in (0, 1):
+        (flag,) = [f for f in argv[prefix + f"critic_task{task_id}"] if f.startswith("--task=")]
+        instructions.append(flag.removeprefix("--task="))
+        assert (critics / f"task_{task_id}" / "checkpoints").is_dir()
+    assert instructions == [
+        make_single_env(LiberoEnv(**{**LIBERO_PIXELS, "task_ids": [i]})).unwrapped.task_description
+        for i in (0, 1)
+    ]
+    run_dir = out / "libero_spatial" / "seed0"
+    mix = json.loads((run_dir / "mix_resample" / "meta" / "resample_mix.json").read_text())
+    assert mix["recovery_episodes"] and {e["task_id"] for e in mix["recovery_episodes"]} == {0}
+
+    results = json.loads((tmp_path / "report" / "libero_micro.json").read_text())
+    assert [run["task"] for run in results["runs"]] == ["libero_spatial_task0", "libero_spatial_task1"]
+    for task_id, run in enumerate(results["runs"]):
+        assert run["suite"] == "libero_spatial" and set(run["conditions"]) == {"base", "refine", "resample"}
+        starts = set()
+        for entry in run["conditions"].values():
+            assert [(e["task_id"], e["seed"]) for e in entry["episodes"]] == [(task_id, 1_000_000)]
+            assert entry["n_episodes"] == 1 and "mmd_policy" not in entry  # no distances across tasks
+            starts.add(tuple(e["start"] for e in entry["episodes"]))
+        assert len(starts) == 1  # every condition started each seed of the task from one state
+    assert set(results["tasks"]) == {"libero_spatial_task0", "libero_spatial_task1", "libero_spatial"}
+    suite = results["tasks"]["libero_spatial"]
+    assert suite["pooled"]["base"]["n_episodes"] == 2
+    assert suite["claims"]["resample > refine"]["pairs"] == 2  # paired by (task, seed): none collide
+    assert results["tasks"]["libero_spatial_task1"]["pooled"]["base"]["n_episodes"] == 1
+    report = (tmp_path / "report" / "libero_micro.md").read_text()
+    assert "| condition | libero_spatial_task0 | libero_spatial_task1 | libero_spatial |" in report

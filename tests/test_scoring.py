@@ -10,7 +10,7 @@ from lerobot_resample.algorithm.scoring import (
     selection_order,
 )
 from lerobot_resample.algorithm.triggers import InteractionConfig, TriggerSchedule, interaction_score
-from lerobot_resample.datasets.mixing import select_recovery_episodes, trainable_frames
+from lerobot_resample.datasets.mixing import select_recovery_episodes, task_balanced_order, trainable_frames
 
 NAN = np.nan
 
@@ -152,6 +152,17 @@ def test_mix_selection_takes_best_scored_episodes_up_to_the_ratio():
     assert select_recovery_episodes(lengths, scores, 800, 0.2) == [1, 2]
     assert select_recovery_episodes(lengths, scores, 800, 0.0) == []
     assert select_recovery_episodes(lengths, scores, 8000, 0.2) == [0, 1, 2, 3]  # too few: all of them
+
+
+def test_a_task_balanced_mix_keeps_every_tasks_recovery_frames_even():
+    sizes, tasks = [10, 10, 10, 30, 10, 10], [0, 0, 0, 1, 1, 2]
+    # Each next episode from the task with the fewest frames so far (lower id on a tie), in rollout order.
+    assert task_balanced_order(sizes, tasks) == [0, 3, 5, 1, 2, 4]
+    # 200 demo frames at 0.2 -> 50 recovery frames: one episode of each task ...
+    assert select_recovery_episodes(sizes, [None] * 6, 200, 0.2, "tasks", tasks) == [0, 3, 5]
+    # ... where rollout order (negative control) fills the budget from tasks 0 and 1 alone.
+    assert select_recovery_episodes(sizes, [None] * 6, 200, 0.2, "rollout") == [0, 1, 2, 3]
+    assert task_balanced_order([5, 5], [None, None]) == [0, 1]  # episodes of one unnamed task
 
 
 def test_the_critic_free_order_is_seeded_and_is_not_the_critics_order():

@@ -7,7 +7,6 @@ K, H_e, H, the score, validity, the trigger and the strategy (resample, or the p
 baselines naive and random).
 """
 
-import copy
 import dataclasses
 import math
 from dataclasses import asdict, dataclass, field
@@ -27,7 +26,7 @@ from ..datasets import outputs
 from ..datasets.mixing import dropped_last_frames
 from ..datasets.outputs import DatasetRef, OutputRef, relative_path
 from ..distributed.config import RayConfig
-from ..envs import MetaworldStateEnvConfig, env_record, require_simulator
+from ..envs import MetaworldStateEnvConfig, env_record, env_task_ids, require_simulator, single_task_env
 from ..envs.compatibility import (
     check_critic_fits_env,
     check_dataset_matches_env,
@@ -332,7 +331,7 @@ class AugmentConfig(PathFlags):
     @property
     def task_ids(self) -> list[int | None]:
         """The env's task ids (LIBERO's `--env.task_ids`), or [None] for an env of one task."""
-        return list(getattr(self.env, "task_ids", None) or [None])
+        return env_task_ids(self.env)
 
     @property
     def multi_task(self) -> bool:
@@ -345,11 +344,7 @@ class AugmentConfig(PathFlags):
 
     def task_env(self, task_id: int | None) -> EnvConfig:
         """The env config of one task of the run (the run's own when it has one task)."""
-        if not self.multi_task:
-            return self.env
-        env = copy.deepcopy(self.env)
-        env.task_ids = [task_id]
-        return env
+        return single_task_env(self.env, task_id)
 
     def critic_path_for(self, task_id: int | None) -> str | None:
         """The critic of one task: --critic.path itself, or for several tasks its `task_<id>`: a

@@ -8,14 +8,18 @@ a ratio sweep (`resample@<share>`).
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
 
+from ..datasets import outputs
+from ..datasets.outputs import DatasetRef
 from ..distributed.config import RayConfig
+from ..envs.experts import has_scripted_expert
 from ..errors import Refusal
 from ..evaluation.rollouts import EVAL_SEED
+from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.names import check_folder, check_name
 
 STRATEGIES = ("naive", "random", "resample")
@@ -24,6 +28,11 @@ DEMO_SEED_STRIDE = 1000
 # Source rollouts of training seed s's `augment` reset from AUGMENT_SEED + 10 000 * s on.
 AUGMENT_SEED = 100_000
 CONDITIONS = ("base", "refine", *STRATEGIES)
+
+# The env flags every stage's command gets from the plan itself.
+PLAN_ENV_FLAGS = ["--env.type", "--env.task", "--env.task_ids", "--env.episode_length"]
+# An `env_args` entry: `--env.<field>=<value>` (the dashes spelled -{2}: a pattern, not a flag of ours).
+ENV_ARG = re.compile(r"-{2}env\.[a-z_.]+=.*")
 
 # The experiment configs the package ships (`--config_path=quick` names one of them).
 SHIPPED_CONFIGS = Path(__file__).resolve().parent / "experiments"
@@ -71,8 +80,26 @@ class ExperimentConfig:
     conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
     # Time limit of every episode, in env steps.
     episode_length: int = 500
+    # Extra `--env.<field>=<value>` flags of every stage that builds the env (collect, augment, eval),
+    # e.g. a LIBERO camera size: ["--env.observation_height=256", "--env.observation_width=256"].
+    env_args: list[str] = field(default_factory=list)
+    # The tasks of a multi-task env (LIBERO's `--env.task_ids`; `tasks` then names the suite):
+    # `augment` spreads its source rollouts over them round-robin, each task with its own critic
+    # (`train-critic --task=<its instruction>`), and every condition is evaluated on each.
+    task_ids: list[int] = field(default_factory=list)
+    # Cross-task recovery data (the paper's Fig. 3): the mixes take only these tasks' recovery
+    # episodes (`mix --recovery_tasks`). Empty: every task's.
+    recovery_tasks: list[int] = field(default_factory=list)
+    # The tasks every condition is evaluated on; empty: `task_ids` (for Fig. 3: the suite's tasks not
+    # in `recovery_tasks`).
+    eval_task_ids: list[int] = field(default_factory=list)
     # Scripted-expert demonstrations per task.
     demos: int = 50
+    # Demos recorded already (`--demos_dataset.repo_id`, `--demos_dataset.root`: LeRobot's published
+    # LIBERO data, your own recordings), which every training seed reads as is (the stage cache does
+    # not notice a change made to it in place), for env types without a scripted expert (LIBERO);
+    # no repo id: `collect` `demos` episodes with Meta-World's experts.
+    demos_dataset: DatasetRef = field(default_factory=DatasetRef)
     # Std of the noise on the expert's actions (collect --noise_std).
     demo_noise_std: float = 0.1
     # Each training seed collects its own demos, from seeds DEMO_SEED_STRIDE * seed on, so a seed
@@ -83,6 +110,9 @@ class ExperimentConfig:
     base_policy: list[str] = field(default_factory=lambda: list(SMALL_DIFFUSION))
     # Training steps of the base policy.
     base_steps: int = 3000
+    # A trained base policy (a `pretrained_model` folder, e.g. a suite policy trained on a GPU) that
+    # every training seed starts from, instead of training one per seed (`base_policy`, `base_steps`).
+    base_checkpoint: str | None = None
     # Batch size of the base policy and the fine-tunes.
     batch_size: int = 32
     # Training steps of the coverage critic.
@@ -129,6 +159,9 @@ class ExperimentConfig:
     eval_seed: int = EVAL_SEED
     # A second critic trained on the RESample mix, for the before/after coverage map.
     critic_after: bool = True
+    # Torch device of every stage's policy and critic (cpu, cuda, mps); the default keeps the stage
+    # keys of runs made before it existed.
+    device: str = "cpu"
     # Stages of one training seed that do not need each other's outputs run side by side, at most
     # this many at once (the base's evaluation beside the critic, each strategy's augment, mix,
     # fine-tune and evaluation beside the others'), each with (CPU cores / jobs) torch threads.
@@ -221,10 +254,72 @@ class ExperimentConfig:
                     f"--demos={self.demos} with --demos_per_seed=true: at most {DEMO_SEED_STRIDE // 2} "
                     f"(each seed's demo seeds, failed attempts included, stay below the next seed's)."
                 )
+        check_device(self.device, "--device")
+        self._validate_recorded_inputs()
+        self._validate_tasks()
         if self.eval_seed < 1_000_000:
             raise Refusal(
                 f"--eval_seed={self.eval_seed} overlaps the demo (0, ...) or augment (100000 + ...) "
                 "seeds: use 1000000 or more."
+            )
+
+    def _validate_recorded_inputs(self) -> None:
+        """Recorded demos and a trained base policy, when given, are whole; an env without a
+        scripted expert needs recorded demos."""
+        if not self.recorded_demos:
+            if self.demos_dataset.root is not None:
+                raise Refusal(
+                    f"--demos_dataset.root={self.demos_dataset.root} without --demos_dataset.repo_id: pass "
+                    "both for recorded demos, or neither to collect them."
+                )
+            if not has_scripted_expert(self.env_type):
+                raise Refusal(
+                    f"--env_type={self.env_type} has no scripted expert to collect demos with: record them "
+                    "and pass --demos_dataset.repo_id=<repo id> --demos_dataset.root=<folder>."
+                )
+        else:
+            if self.demos_per_seed:
+                raise Refusal(
+                    "--demos_per_seed=true collects each seed's demos, but --demos_dataset gives them "
+                    "recorded: pass --demos_per_seed=false."
+                )
+            self.demos_dataset.check("demos_dataset")
+            root = self.demos_dataset.path
+            if not outputs.is_dataset(root):
+                raise Refusal(f"--demos_dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
+            check_dataset_files(root, "--demos_dataset.root")
+        if self.base_checkpoint is not None:
+            check_checkpoint(self.base_checkpoint, "--base_checkpoint")
+
+    def _validate_tasks(self) -> None:
+        """Task ids only for an env type that has them, each list distinct, the sources and the
+        evaluation tasks among the run's."""
+        for flag in ("task_ids", "recovery_tasks", "eval_task_ids"):
+            ids = getattr(self, flag)
+            if len(set(ids)) != len(ids) or any(i < 0 for i in ids):
+                raise Refusal(f"--{flag} must be distinct task ids >= 0, got {ids}.")
+        bad_env = [a for a in self.env_args if not ENV_ARG.fullmatch(a)]
+        fixed = [a for a in self.env_args if a.split("=")[0] in PLAN_ENV_FLAGS]
+        if bad_env or fixed:
+            raise Refusal(
+                f"--env_args holds env flags of the stages (`lerobot-resample augment`, `eval`, `collect`), "
+                f"each <flag>=<value>, none of {PLAN_ENV_FLAGS} (--env_type, --tasks, --task_ids and "
+                f"--episode_length set those), got {bad_env + fixed}."
+            )
+        if not self.task_ids:
+            if self.recovery_tasks or self.eval_task_ids:
+                raise Refusal("--recovery_tasks and --eval_task_ids choose among --task_ids: set --task_ids.")
+            return
+        if "task_ids" not in {f.name for f in fields(EnvConfig.get_choice_class(self.env_type))}:
+            raise Refusal(
+                f"--task_ids: --env_type={self.env_type} has one task per env; list the tasks in --tasks."
+            )
+        outside = [i for i in self.recovery_tasks if i not in self.task_ids]
+        if outside:
+            raise Refusal(f"--recovery_tasks {outside} are not among --task_ids={self.task_ids}.")
+        if self.critic_after:
+            raise Refusal(
+                "--critic_after=true trains one critic on the mix; with --task_ids pass --critic_after=false."
             )
 
     def _validate_names(self) -> None:
@@ -240,6 +335,11 @@ class ExperimentConfig:
                 f"--env_type={self.env_type!r} is not a LeRobot env type: use one of "
                 f"{sorted(EnvConfig.get_known_choices())}."
             )
+
+    @property
+    def recorded_demos(self) -> bool:
+        """The demos are `demos_dataset`, not `collect`ed."""
+        return bool(self.demos_dataset.repo_id)
 
     @property
     def strategies(self) -> list[str]:

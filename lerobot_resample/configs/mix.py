@@ -27,8 +27,10 @@ class MixConfig(PathFlags):
     output: OutputRef = field(default_factory=lambda: OutputRef("local/mix"))
     # Fraction of the mix's frames that come from recovery episodes, in [0, 1).
     ratio: float = 0.2
-    # The order recovery episodes are taken in: `score` (augment's, best first) or `rollout` (the order
-    # their source rollouts ran: the same critic-independent order for every strategy).
+    # The order recovery episodes are taken in: `score` (augment's, best first), `rollout` (the order
+    # their source rollouts ran: the same critic-independent order for every strategy) or `tasks`
+    # (a multi-task augment's episodes, every task's share of the recovery frames kept even, each
+    # task's in rollout order).
     order: str = "score"
     # What --ratio counts: stored `frames`, or `trainable` frames (where the fine-tuned policy's
     # lerobot-train can start a training window; needs --policy.path).
@@ -72,7 +74,7 @@ class MixConfig(PathFlags):
             check_dataset_files(ref.path, f"{flag}.root")
             metas[flag] = LeRobotDatasetMetadata(ref.repo_id, root=ref.path)
         check_compatible(metas["--demos"], metas["--recovery"])
-        if self.recovery_tasks is not None:
+        if self.recovery_tasks is not None or self.order == "tasks":
             self._check_recovery_tasks()
         outputs.check_apart(
             "--output.root",
@@ -86,15 +88,19 @@ class MixConfig(PathFlags):
         self.check_output()
 
     def _check_recovery_tasks(self) -> None:
-        """--recovery_tasks needs recovery episodes that name their task, some of them of those tasks."""
+        """--recovery_tasks and --order=tasks need recovery episodes that name their task; some of
+        them of the --recovery_tasks."""
         record = outputs.read_sidecar(self.recovery.path, AUGMENT_SIDECAR) or {}
         have = sorted({e["task_id"] for e in record.get("episodes", []) if "task_id" in e})
+        flag = (
+            f"--recovery_tasks={self.recovery_tasks}" if self.recovery_tasks is not None else "--order=tasks"
+        )
         if not have:
             raise Refusal(
-                f"--recovery_tasks={self.recovery_tasks}: the episodes at --recovery.root={self.recovery.path} "
-                "name no task id (`lerobot-resample augment` over several tasks names them); drop --recovery_tasks."
+                f"{flag}: the episodes at --recovery.root={self.recovery.path} name no task id "
+                "(`lerobot-resample augment` over several tasks names them); drop it."
             )
-        if not set(self.recovery_tasks) & set(have):
+        if self.recovery_tasks is not None and not set(self.recovery_tasks) & set(have):
             raise Refusal(
                 f"--recovery_tasks={self.recovery_tasks}: the recovery episodes are of task ids {have} only."
             )

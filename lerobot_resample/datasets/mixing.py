@@ -44,7 +44,7 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
         )
 
 
-MIX_ORDERS = ("score", "rollout")
+MIX_ORDERS = ("score", "rollout", "tasks")
 FRAME_COUNTS = ("frames", "trainable")
 
 
@@ -60,11 +60,17 @@ def trainable_frames(lengths: list[int], drop_n_last_frames: int) -> list[int]:
 
 
 def select_recovery_episodes(
-    sizes: list[int], scores: list[float | None], demo_size: int, ratio: float, order: str = "score"
+    sizes: list[int],
+    scores: list[float | None],
+    demo_size: int,
+    ratio: float,
+    order: str = "score",
+    tasks: list[int | None] | None = None,
 ) -> list[int]:
     """Recovery episodes for a ratio: each added while it brings recovery / (demos + recovery)
-    closer to `ratio`, in `order`: `score` (best first, unscored last, in rollout order) or
-    `rollout` (episode index order, which no critic touches).
+    closer to `ratio`, in `order`: `score` (best first, unscored last, in rollout order),
+    `rollout` (episode index order, which no critic touches) or `tasks` (`task_balanced_order` of
+    the episodes' `tasks`: every task's share of the recovery frames kept even).
 
     `sizes` and `demo_size` are in one unit: stored frames, or trainable frames (`trainable_frames`).
     """
@@ -74,6 +80,8 @@ def select_recovery_episodes(
     indices = range(len(sizes))
     if order == "score":
         indices = sorted(indices, key=lambda i: (scores[i] is None, -(scores[i] or 0.0), i))
+    elif order == "tasks":
+        indices = task_balanced_order(sizes, tasks or [None] * len(sizes))
     chosen, total = [], 0
     for i in indices:
         if abs(total + sizes[i] - target) >= abs(total - target):
@@ -81,6 +89,25 @@ def select_recovery_episodes(
         chosen.append(i)
         total += sizes[i]
     return sorted(chosen)
+
+
+def task_balanced_order(sizes: list[int], tasks: list[int | None]) -> list[int]:
+    """Episode indices in the order that keeps the tasks' recovery frames even: each next episode is
+    the first not yet taken (in rollout order) of the task with the fewest frames so far (the lower
+    task id on a tie), so a mix cut at any point holds about as many frames of every task."""
+    queues: dict = {}
+    for i, task in enumerate(tasks):
+        queues.setdefault(task, []).append(i)
+    frames = dict.fromkeys(queues, 0)
+    order = []
+    while queues:
+        task = min(queues, key=lambda t: (frames[t], -1 if t is None else t))
+        i = queues[task].pop(0)
+        order.append(i)
+        frames[task] += sizes[i]
+        if not queues[task]:
+            del queues[task]
+    return order
 
 
 def parts_root(root: Path) -> Path:

@@ -1,5 +1,6 @@
 """Env types registered with LeRobot and helpers to build single (branchable) envs from them."""
 
+import copy
 import importlib.util
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ from .libero import (
     apply_offline_fixes,
     libero_assets_dir,
     libero_assets_problem,
+    libero_task_language,
     libero_task_problem,
 )
 from .metaworld_state import MetaworldStateEnv, MetaworldStateEnvConfig
@@ -48,6 +50,28 @@ def env_record(env_cfg: EnvConfig) -> dict:
     return {"type": env_cfg.type, "task": env_cfg.task, "gym_kwargs": env_cfg.gym_kwargs}
 
 
+def env_task_ids(env_cfg: EnvConfig) -> list[int | None]:
+    """The env's task ids (LIBERO's `--env.task_ids`), or [None] for an env of one task."""
+    return list(getattr(env_cfg, "task_ids", None) or [None])
+
+
+def single_task_env(env_cfg: EnvConfig, task_id: int | None) -> EnvConfig:
+    """The env config of one of the env's tasks (the config itself when it has one task)."""
+    if len(env_task_ids(env_cfg)) == 1:
+        return env_cfg
+    env = copy.deepcopy(env_cfg)
+    env.task_ids = [task_id]
+    return env
+
+
+def task_instruction(env_type: str, task: str, task_id: int) -> str:
+    """The instruction of task `task_id` of a multi-task env (`--env.task=<task>`), as its env and
+    its datasets spell it (what `train-critic --task` selects episodes by)."""
+    if env_type != "libero":
+        raise Refusal(f"--env.type={env_type} has no task ids; only libero's envs hold several tasks.")
+    return libero_task_language(task, task_id)
+
+
 def make_single_env(env_cfg: EnvConfig) -> gym.Env:
     """One in-process env built through the config's own `create_envs`, as lerobot-eval builds it.
 
@@ -73,8 +97,11 @@ __all__ = [
     "MetaworldStateEnv",
     "MetaworldStateEnvConfig",
     "env_record",
+    "env_task_ids",
     "libero_assets_dir",
     "libero_assets_problem",
     "make_single_env",
     "require_simulator",
+    "single_task_env",
+    "task_instruction",
 ]

@@ -1,7 +1,9 @@
 """Success rate of a LeRobot policy on fixed seeds, and the state-actions it visited.
 
 Episode `i` resets with `seed + i` and seeds torch with it too, so two policies are compared on
-the same starts (paired, episode by episode) and a rerun gives the same numbers. The default
+the same starts (paired, episode by episode) and a rerun gives the same numbers. An env of several
+tasks (LIBERO's `--env.task_ids='[0,1,...]'`) runs `n_episodes` in each task, on the same seeds, one
+task after the other, with one copy of the policy; each episode names its task. The default
 seed (1_000_000) is disjoint from `collect`'s (0, ...) and `augment`'s (100_000, ...). Writes
 `eval_info.json` (lerobot-eval's `per_task` / `per_group` / `overall` layout, plus each episode's
 seed and outcome and a 95 % Wilson interval) and `rollouts.npz`, the state-action pairs the policy visited, for the MMD of the paper's eq. 1.
@@ -11,6 +13,7 @@ with no video: about half lerobot-eval's time per step on a CPU. The batches run
 or on Ray workers (`--ray.num_workers`), which run the same batches with the same outcomes.
 """
 
+import hashlib
 import json
 import logging
 import time
@@ -28,7 +31,7 @@ from ..algorithm.policy_runner import PolicyRunner, RunnerState
 from ..datasets.frames import dataset_features_for_env, recorded_observation
 from ..distributed.config import RayConfig
 from ..distributed.pool import RayPool
-from ..envs import make_single_env
+from ..envs import env_task_ids, make_single_env, single_task_env
 from ..policies.loading import load_policy
 from ..utils.files import atomic_path, atomic_write
 from .stats import wilson_interval
@@ -63,24 +66,31 @@ def evaluate_policy(
         The content of `eval_info.json`.
     """
     batch_size = min(batch_size, n_episodes)
-    firsts = range(0, n_episodes, batch_size)
+    batches = [
+        (task_id, first) for task_id in env_task_ids(env_cfg) for first in range(0, n_episodes, batch_size)
+    ]
     args = (policy_cfg, env_cfg, n_episodes, seed, batch_size)
     per_episode, visited = [], {}
     start = time.perf_counter()
-    with tqdm(total=n_episodes, desc="eval", unit="episode") as bar:
-        for outcomes, batch_visited in _batch_results(args, firsts, ray):
+    with tqdm(total=n_episodes * len(env_task_ids(env_cfg)), desc="eval", unit="episode") as bar:
+        for outcomes, batch_visited in _batch_results(args, batches, ray):
             per_episode += outcomes
             visited.update(batch_visited)
             bar.update(len(outcomes))
     seconds = time.perf_counter() - start
     info = {
         "policy_path": str(policy_cfg.pretrained_path),
-        "env": {"type": env_cfg.type, "task": env_cfg.task},
+        "env": {"type": env_cfg.type, "task": env_cfg.task, **_task_ids_record(env_cfg)},
         "batch_size": batch_size,
         **eval_info_layout(env_cfg.type, per_episode, seconds),
     }
     _write(Path(output_dir), info, _visited_arrays(visited))
     return info
+
+
+def _task_ids_record(env_cfg: EnvConfig) -> dict:
+    task_ids = env_task_ids(env_cfg)
+    return {"task_ids": task_ids} if len(task_ids) > 1 else {}
 
 
 def eval_output_bytes(env_cfg: EnvConfig, n_episodes: int) -> int:
@@ -89,77 +99,108 @@ def eval_output_bytes(env_cfg: EnvConfig, n_episodes: int) -> int:
     vectors = [f for f in dataset_features_for_env(env_cfg).values() if len(f["shape"]) == 1]
     per_step = 8 * (1 + sum(f["shape"][0] for f in vectors))
     steps = getattr(env_cfg, "episode_length", None) or 1000
-    return n_episodes * (steps * per_step + 512) + 2**20
+    return len(env_task_ids(env_cfg)) * n_episodes * (steps * per_step + 512) + 2**20
 
 
-def _batch_results(args: tuple, firsts: range, ray: RayConfig | None) -> Iterator[tuple[list, dict]]:
+def _batch_results(args: tuple, batches: list, ray: RayConfig | None) -> Iterator[tuple[list, dict]]:
     """Each batch's outcomes and visited state-actions, in batch order, run here or on Ray."""
     if ray is None or not ray.enabled:
-        batches = EvalBatches(*args)
-        yield from (batches.run(first) for first in firsts)
+        runs = EvalBatches(*args)
+        yield from (runs.run(batch) for batch in batches)
         return
-    with RayPool(ray, EvalBatches, args, "run", "evaluation batch starting at episode") as pool:
-        yield from (result for _, result in pool.imap(firsts))
+    with RayPool(ray, EvalBatches, args, "run", "evaluation batch (task, first episode)") as pool:
+        yield from (result for _, result in pool.imap(batches))
 
 
 class EvalBatches:
-    """The policy, its runner and `batch_size` envs; `run(first)` runs the batch of episodes that
-    starts at episode `first` (in this process, or on a Ray worker that builds its own)."""
+    """The policy and, for the task at hand, `batch_size` envs and a runner; `run((task_id, first))`
+    runs the batch of that task's episodes that starts at episode `first` (in this process, or on a
+    Ray worker that builds its own). The first task's envs are built at set-up, so a worker that
+    cannot build them fails there; another task's replace them at its first batch."""
 
     def __init__(
         self, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig, n_episodes: int, seed: int, batch_size: int
     ):
-        policy, pre, post = load_policy(policy_cfg, "--policy.path", env_cfg=env_cfg)
-        self.envs = [make_single_env(env_cfg) for _ in range(batch_size)]
-        task = getattr(self.envs[0].unwrapped, "task_description", None) or env_cfg.task or ""
-        self.runner = PolicyRunner(policy_cfg, policy, pre, post, env_cfg, task)
+        self.policy = load_policy(policy_cfg, "--policy.path", env_cfg=env_cfg)
+        self.policy_cfg, self.env_cfg, self.n_episodes, self.seed = policy_cfg, env_cfg, n_episodes, seed
+        self.batch_size = batch_size
         self.noise = EpisodeNoise.for_policy(policy_cfg, batch_size)
-        self.env_cfg, self.n_episodes, self.seed = env_cfg, n_episodes, seed
+        self.task_ids = env_task_ids(env_cfg)
+        self.task_id, self.envs = None, []
+        self._switch_to(self.task_ids[0])
 
-    def run(self, first: int) -> tuple[list[dict], dict]:
-        indices = list(range(first, min(first + len(self.envs), self.n_episodes)))
+    def _switch_to(self, task_id: int | None) -> None:
+        for env in self.envs:
+            env.close()
+        self.task_id, self.task_cfg = task_id, single_task_env(self.env_cfg, task_id)
+        self.envs = [make_single_env(self.task_cfg) for _ in range(self.batch_size)]
+        task = getattr(self.envs[0].unwrapped, "task_description", None) or self.task_cfg.task or ""
+        self.runner = PolicyRunner(self.policy_cfg, *self.policy, self.task_cfg, task)
+
+    def run(self, batch: tuple[int | None, int]) -> tuple[list[dict], dict]:
+        task_id, first = batch
+        if task_id != self.task_id:
+            self._switch_to(task_id)
+        indices = list(range(first, min(first + self.batch_size, self.n_episodes)))
         visited = {}
         outcomes = _run_lockstep(
-            self.envs, self.runner, self.env_cfg, indices, self.seed, self.noise, visited
+            self.envs[: len(indices)], self.runner, self.task_cfg, indices, self.seed, self.noise, visited
         )
-        return outcomes, visited
+        if len(self.task_ids) == 1:
+            return outcomes, visited
+        offset = self.task_ids.index(task_id) * self.n_episodes  # rollouts.npz numbers episodes across tasks
+        for outcome in outcomes:
+            outcome["task_id"] = task_id
+        return outcomes, {offset + i: pairs for i, pairs in visited.items()}
 
 
 def eval_info_layout(group: str, per_episode: list[dict], seconds: float) -> dict:
-    """lerobot-eval's `per_task` / `per_group` / `overall` for one task, our fields added: every
-    episode (seed, outcome, steps) under `per_episode`, and successes, Wilson interval and mean steps
-    in `overall`."""
-    n = len(per_episode)
-    successes = sum(e["success"] for e in per_episode)
-    low, high = wilson_interval(successes, n)
-    rewards = [float(e["sum_reward"]) for e in per_episode]
-    metrics = {
-        "sum_rewards": rewards,
-        "max_rewards": [float(e["max_reward"]) for e in per_episode],
-        "successes": [bool(e["success"]) for e in per_episode],
-        "video_paths": [],
-    }
-    aggregate = {
-        "avg_sum_reward": float(np.mean(rewards)),
-        "avg_max_reward": float(np.mean(metrics["max_rewards"])),
-        "pc_success": 100.0 * successes / n,
-        "n_episodes": n,
-        "video_paths": [],
-    }
-    overall = {
-        **aggregate,
-        "eval_s": seconds,
-        "eval_ep_s": seconds / n,
-        "successes": successes,
-        "wilson_95": [low, high],
-        "avg_steps": float(np.mean([e["steps"] for e in per_episode])),
-    }
+    """lerobot-eval's `per_task` / `per_group` / `overall`, our fields added: every episode (seed,
+    a digest of its first observation, outcome, steps, and its task with several) under `per_episode`, and successes, Wilson interval
+    and mean steps in `overall` (and in each task's entry of `per_task`)."""
+    by_task: dict[int, list[dict]] = {}
+    for episode in per_episode:
+        by_task.setdefault(episode.get("task_id", 0), []).append(episode)
+    overall = {**_aggregate(per_episode), "eval_s": seconds, "eval_ep_s": seconds / len(per_episode)}
     return {
-        "per_task": [{"task_group": group, "task_id": 0, "metrics": metrics}],
-        "per_group": {group: aggregate},
+        "per_task": [
+            {"task_group": group, "task_id": task_id, "metrics": _metrics(episodes), **_counts(episodes)}
+            for task_id, episodes in by_task.items()
+        ],
+        "per_group": {group: _aggregate(per_episode, counts=False)},
         "overall": overall,
         "per_episode": per_episode,
     }
+
+
+def _metrics(episodes: list[dict]) -> dict:
+    return {
+        "sum_rewards": [float(e["sum_reward"]) for e in episodes],
+        "max_rewards": [float(e["max_reward"]) for e in episodes],
+        "successes": [bool(e["success"]) for e in episodes],
+        "video_paths": [],
+    }
+
+
+def _counts(episodes: list[dict]) -> dict:
+    successes = sum(e["success"] for e in episodes)
+    return {
+        "successes": successes,
+        "wilson_95": list(wilson_interval(successes, len(episodes))),
+        "avg_steps": float(np.mean([e["steps"] for e in episodes])),
+    }
+
+
+def _aggregate(episodes: list[dict], counts: bool = True) -> dict:
+    metrics = _metrics(episodes)
+    aggregate = {
+        "avg_sum_reward": float(np.mean(metrics["sum_rewards"])),
+        "avg_max_reward": float(np.mean(metrics["max_rewards"])),
+        "pc_success": 100.0 * sum(metrics["successes"]) / len(episodes),
+        "n_episodes": len(episodes),
+        "video_paths": [],
+    }
+    return {**aggregate, **(_counts(episodes) if counts else {})}
 
 
 def overall_metrics(info: dict) -> dict:
@@ -213,12 +254,13 @@ def _run_lockstep(
         raw_obs, _ = env.reset(seed=s)
         raw.append(raw_obs)
         states.append(RunnerState(runner.pushed((), runner.encode(raw_obs)), ()))
-    for i, s in zip(indices, seeds, strict=True):
+    for i, s, first_obs in zip(indices, seeds, raw, strict=True):
         visited[i] = {}
         outcomes.append(
             {
                 "episode_ix": i,
                 "seed": s,
+                "start": observation_digest(first_obs),
                 "success": False,
                 "sum_reward": 0.0,
                 "max_reward": -np.inf,
@@ -247,6 +289,23 @@ def _run_lockstep(
             history = runner.pushed(states[j].history, runner.encode(raw[j]))
             states[j] = RunnerState(history, states[j].queue[1:])
     return outcomes
+
+
+def observation_digest(raw_obs) -> str:
+    """A digest of an env observation (every array, in key order): the episodes of two evaluations
+    that share a seed and a digest started from the same state, which is what pairs them."""
+    digest = hashlib.sha256()
+
+    def feed(value) -> None:
+        if isinstance(value, dict):
+            for key in sorted(value):
+                digest.update(str(key).encode())
+                feed(value[key])
+        else:
+            digest.update(np.ascontiguousarray(value).tobytes())
+
+    feed(raw_obs)
+    return digest.hexdigest()[:16]
 
 
 def _visited_arrays(visited: dict[int, dict]) -> dict[str, np.ndarray]:

@@ -7,6 +7,7 @@ Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `aug
 from pathlib import Path
 
 from ..configs.experiment import AUGMENT_SEED, DEMO_SEED_STRIDE, ExperimentConfig, variant_strategy
+from ..envs import task_instruction
 from ..utils.paths import LAST_CHECKPOINT
 from .stages import Stage
 
@@ -18,11 +19,15 @@ class Plan:
         self.cfg = cfg
         self.root = cfg.root.resolve()
 
-    def env_flags(self, task: str) -> list[str]:
+    def env_flags(self, task: str, task_ids: list[int] | None = None) -> list[str]:
+        """The env of every stage; `task_ids` (default: the config's) for a multi-task env."""
+        task_ids = task_ids or self.cfg.task_ids
         return [
             f"--env.type={self.cfg.env_type}",
             f"--env.task={task}",
+            *([f"--env.task_ids={list_flag(task_ids)}"] if task_ids else []),
             f"--env.episode_length={self.cfg.episode_length}",
+            *self.cfg.env_args,
         ]
 
     @staticmethod
@@ -31,8 +36,21 @@ class Plan:
         return f"local/{task.replace('-', '_')}_{what.replace('@', '_at_')}"
 
     def demos(self, task: str, seed: int) -> Path:
-        """The demos of training seed `seed`: its own with `demos_per_seed`, else the task's."""
+        """The demos of training seed `seed`: recorded ones, its own with `demos_per_seed`, else the task's."""
+        if self.cfg.recorded_demos:
+            return self.cfg.demos_dataset.path.absolute()
         return (self.run_dir(task, seed) if self.cfg.demos_per_seed else self.root / task) / "demos"
+
+    def demos_repo(self, task: str) -> str:
+        return self.cfg.demos_dataset.repo_id if self.cfg.recorded_demos else self.repo(task, "demos")
+
+    def demo_inputs(self, task: str, seed: int) -> list[str]:
+        """The stage the demos come from (none for recorded demos)."""
+        return [] if self.cfg.recorded_demos else [self.demos_stage_name(task, seed)]
+
+    def base_inputs(self, task: str, seed: int) -> list[str]:
+        """The stage the base policy comes from (none for a given `base_checkpoint`)."""
+        return [] if self.cfg.base_checkpoint is not None else [f"{task}/seed{seed}/base"]
 
     def demos_stage_name(self, task: str, seed: int) -> str:
         return f"{task}/seed{seed}/demos" if self.cfg.demos_per_seed else f"{task}/demos"
@@ -45,6 +63,8 @@ class Plan:
         return self.root / task / f"seed{seed}"
 
     def checkpoint(self, task: str, seed: int, condition: str) -> Path:
+        if condition == "base" and self.cfg.base_checkpoint is not None:
+            return Path(self.cfg.base_checkpoint).absolute()
         name = "base" if condition == "base" else f"finetune_{condition}"
         return self.run_dir(task, seed) / name / LAST_CHECKPOINT
 
@@ -64,6 +84,10 @@ class Plan:
         variant = self.cfg.variant(condition)
         own = variant is not None and variant.critic_args
         return self.run_dir(task, seed) / (f"critic_{condition}" if own else "critic")
+
+    def device_flags(self, flag: str) -> list[str]:
+        """`flag=<device>` off the CPU (none on it, which keeps the stage keys of earlier runs)."""
+        return [] if self.cfg.device == "cpu" else [f"{flag}={self.cfg.device}"]
 
     # ---- stages ------------------------------------------------------------------------
 
@@ -104,7 +128,7 @@ class Plan:
                 f"--dataset.repo_id={dataset_repo}",
                 f"--dataset.root={dataset_root}",
                 *policy,
-                "--policy.device=cpu",
+                f"--policy.device={self.cfg.device}",
                 "--policy.push_to_hub=false",
                 f"--batch_size={self.cfg.batch_size}",
                 f"--steps={steps}",
@@ -125,15 +149,15 @@ class Plan:
         return self.train_stage(
             f"{task}/seed{seed}/base",
             out,
-            self.repo(task, "demos"),
+            self.demos_repo(task),
             self.demos(task, seed),
             self.cfg.base_policy,
             self.cfg.base_steps,
             seed,
-            [self.demos_stage_name(task, seed)],
+            self.demo_inputs(task, seed),
         )
 
-    def eval_stage(self, task: str, seed: int, condition: str, training_stage: str) -> Stage:
+    def eval_stage(self, task: str, seed: int, condition: str, training_stages: list[str]) -> Stage:
         out = self.eval_dir(task, seed, condition)
         return Stage(
             f"{task}/seed{seed}/eval_{condition}",
@@ -141,29 +165,52 @@ class Plan:
                 "lerobot-resample",
                 "eval",
                 f"--policy.path={self.checkpoint(task, seed, condition)}",
-                *self.env_flags(task),
+                *self.env_flags(task, self.cfg.eval_task_ids),
                 f"--eval.n_episodes={self.cfg.eval_episodes}",
                 f"--seed={self.cfg.eval_seed}",
+                *self.device_flags("--policy.device"),
                 *([f"--eval.batch_size={self.cfg.eval_batch_size}"] if self.cfg.eval_batch_size > 1 else []),
                 f"--output_dir={out}",
             ],
             [out],
-            [training_stage],
+            training_stages,
             run_flags=self.cfg.ray.flags(),
         )
 
-    def critic_stage(self, task: str, seed: int, after: bool = False, condition: str = "resample") -> Stage:
+    def critic_stages(
+        self, task: str, seed: int, after: bool = False, condition: str = "resample"
+    ) -> list[Stage]:
+        """The critic `condition` branches with: one stage, or with `task_ids` one per task (each
+        `train-critic --task=<the task's instruction>` into `<critic>/task_<id>`, where `augment
+        --critic.path=<critic>` finds it)."""
+        if not self.cfg.task_ids:
+            return [self.critic_stage(task, seed, after, condition)]
+        return [self.critic_stage(task, seed, after, condition, task_id) for task_id in self.cfg.task_ids]
+
+    def critic_stage(
+        self,
+        task: str,
+        seed: int,
+        after: bool = False,
+        condition: str = "resample",
+        task_id: int | None = None,
+    ) -> Stage:
         out = self.critic(task, seed, after, condition)
+        name = f"{task}/seed{seed}/{out.name}"
+        task_flags = []
+        if task_id is not None:
+            out, name = out / f"task_{task_id}", f"{name}_task{task_id}"
+            task_flags = [f"--task={task_instruction(self.cfg.env_type, task, task_id)}"]
         variant = self.cfg.variant(condition)
         base = self.checkpoint(task, seed, "base")
         if after:
             data_repo, data_root = self.repo(task, "mix_resample"), self.mix(task, seed, "resample")
-            inputs = [f"{task}/seed{seed}/base", f"{task}/seed{seed}/mix_resample"]
+            inputs = [*self.base_inputs(task, seed), f"{task}/seed{seed}/mix_resample"]
         else:
-            data_repo, data_root = self.repo(task, "demos"), self.demos(task, seed)
-            inputs = [f"{task}/seed{seed}/base"]
+            data_repo, data_root = self.demos_repo(task), self.demos(task, seed)
+            inputs = self.base_inputs(task, seed)  # which holds the demos' key (recorded demos: none)
         return Stage(
-            f"{task}/seed{seed}/{out.name}",
+            name,
             [
                 "lerobot-resample",
                 "train-critic",
@@ -176,6 +223,8 @@ class Plan:
                 f"--holdout_episodes={self.cfg.critic_holdout_episodes}",
                 f"--log_freq={max(1, self.cfg.critic_steps // 10)}",
                 f"--cache_dir={self.run_dir(task, seed) / 'cache'}",
+                *task_flags,
+                *self.device_flags("--device"),
                 *self.cfg.critic_args,
                 *(variant.critic_args if variant is not None and not after else []),
             ],
@@ -190,23 +239,24 @@ class Plan:
         strategy = variant_strategy(condition) if variant is not None else condition
         out = self.recovery(task, seed, condition)
         critic = self.critic(task, seed, condition=condition)
-        inputs = [self.demos_stage_name(task, seed), f"{task}/seed{seed}/base"]
+        inputs = [*self.demo_inputs(task, seed), *self.base_inputs(task, seed)]
         critic_flags = []
-        if strategy != "naive":
-            critic_flags = [f"--critic.path={critic / LAST_CHECKPOINT}"]
-            inputs.append(f"{task}/seed{seed}/{critic.name}")
+        if strategy != "naive":  # one critic, or the folder of the tasks' critics
+            critic_flags = [f"--critic.path={critic if cfg.task_ids else critic / LAST_CHECKPOINT}"]
+            inputs += [stage.name for stage in self.critic_stages(task, seed, condition=condition)]
         return Stage(
             f"{task}/seed{seed}/augment_{condition}",
             [
                 "lerobot-resample",
                 "augment",
-                f"--dataset.repo_id={self.repo(task, 'demos')}",
+                f"--dataset.repo_id={self.demos_repo(task)}",
                 f"--dataset.root={self.demos(task, seed)}",
                 f"--policy.path={self.checkpoint(task, seed, 'base')}",
                 *critic_flags,
                 *self.env_flags(task),
                 f"--output.repo_id={self.repo(task, 'recovery_' + condition)}",
                 f"--output.root={out}",
+                *self.device_flags("--device"),
                 f"--strategy={strategy}",
                 f"--n_episodes={cfg.augment_episodes}",
                 f"--target_ratio={cfg.augment_budget}",
@@ -228,7 +278,7 @@ class Plan:
             [
                 "lerobot-resample",
                 "mix",
-                f"--demos.repo_id={self.repo(task, 'demos')}",
+                f"--demos.repo_id={self.demos_repo(task)}",
                 f"--demos.root={self.demos(task, seed)}",
                 f"--recovery.repo_id={self.repo(task, 'recovery_' + strategy)}",
                 f"--recovery.root={self.recovery(task, seed, strategy)}",
@@ -236,6 +286,11 @@ class Plan:
                 f"--output.root={out}",
                 f"--ratio={ratio:.6f}",
                 *self.fair_mix_flags(task, seed),
+                *(
+                    [f"--recovery_tasks={list_flag(self.cfg.recovery_tasks)}"]
+                    if self.cfg.recovery_tasks
+                    else []
+                ),
             ],
             [out],
             [f"{task}/seed{seed}/augment_{strategy}"],
@@ -255,11 +310,11 @@ class Plan:
     def finetune_stage(self, task: str, seed: int, condition: str) -> Stage:
         """From the base checkpoint, same steps for every condition; `refine` trains on the demos."""
         if condition == "refine":
-            repo, root = self.repo(task, "demos"), self.demos(task, seed)
-            data_stage = self.demos_stage_name(task, seed)
+            repo, root = self.demos_repo(task), self.demos(task, seed)
+            data_stages = self.demo_inputs(task, seed)
         else:
             repo, root = self.repo(task, "mix_" + condition), self.mix(task, seed, condition)
-            data_stage = f"{task}/seed{seed}/mix_{condition}"
+            data_stages = [f"{task}/seed{seed}/mix_{condition}"]
         out = self.run_dir(task, seed) / f"finetune_{condition}"
         return self.train_stage(
             f"{task}/seed{seed}/finetune_{condition}",
@@ -269,5 +324,10 @@ class Plan:
             [f"--policy.path={self.checkpoint(task, seed, 'base')}", *self.cfg.finetune_args],
             self.cfg.finetune_steps,
             seed,
-            [f"{task}/seed{seed}/base", data_stage],
+            [*self.base_inputs(task, seed), *data_stages],
         )
+
+
+def list_flag(ids: list[int]) -> str:
+    """A list of ids as one shell word that draccus parses: `[0,1,2]`."""
+    return "[" + ",".join(str(i) for i in ids) + "]"

@@ -30,7 +30,7 @@ from ..algorithm.scoring import SCORE_MODES, coverage_traces, selection_diagnost
 from ..configs.experiment import condition_names, variant_strategy
 from ..datasets.frames import read_frame_columns
 from ..datasets.outputs import AUGMENT_SIDECAR
-from ..evaluation.rollouts import INFO, load_rollouts, overall_metrics
+from ..evaluation.rollouts import INFO, load_rollouts
 from ..evaluation.stats import (
     mcnemar_exact,
     median_bandwidth,
@@ -149,17 +149,44 @@ def _stage_costs(runner, task: str, seed: int) -> dict:
 
 
 def _evaluation_entry(info: dict) -> dict:
-    agg = overall_metrics(info)
+    # Each evaluation episode, so that conditions pair by (training seed, evaluation seed); with its
+    # first observation's digest (evaluations since it was recorded), which pairs check, and its task
+    # in a multi-task evaluation.
+    episodes = [
+        {
+            "seed": e["seed"],
+            "success": bool(e["success"]),
+            **{key: e[key] for key in ("start", "task_id") if key in e},
+        }
+        for e in info["per_episode"]
+    ]
+    return {"episodes": episodes, **_success_fields(episodes), "recovery_frames": 0, "recovery_share": 0.0}
+
+
+def _success_fields(episodes: list[dict]) -> dict:
+    successes = sum(e["success"] for e in episodes)
     return {
-        # Each evaluation episode, so that conditions pair by (training seed, evaluation seed).
-        "episodes": [{"seed": e["seed"], "success": bool(e["success"])} for e in info["per_episode"]],
-        "successes": agg["successes"],
-        "n_episodes": agg["n_episodes"],
-        "success": agg["successes"] / agg["n_episodes"],
-        "wilson_95": agg["wilson_95"],
-        "recovery_frames": 0,
-        "recovery_share": 0.0,
+        "successes": successes,
+        "n_episodes": len(episodes),
+        "success": successes / len(episodes),
+        "wilson_95": list(wilson_interval(successes, len(episodes))),
     }
+
+
+def split_by_task(run: dict, task_ids: list[int]) -> list[dict]:
+    """A multi-task run as one run per evaluated task (`<suite>_task<id>`, `suite` naming the suite),
+    each condition with that task's episodes alone, so that a run's episodes pair by (training seed,
+    evaluation seed) as a single-task run's do."""
+    runs = []
+    for task_id in task_ids:
+        conditions = {}
+        for name, entry in run["conditions"].items():
+            episodes = [e for e in entry["episodes"] if e.get("task_id") == task_id]
+            conditions[name] = {**entry, "episodes": episodes, **_success_fields(episodes)}
+        runs.append(
+            {**run, "task": f"{run['task']}_task{task_id}", "suite": run["task"], "conditions": conditions}
+        )
+    return runs
 
 
 def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
@@ -167,14 +194,14 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
     out = {"task": task, "seed": seed, "conditions": {}, "stages": _stage_costs(runner, task, seed)}
     base_eval = plan.eval_dir(task, seed, "base")
     probe = None
-    if (base_eval / INFO).is_file():
+    if (base_eval / INFO).is_file() and not cfg.task_ids:  # distances of one task's data only
         keys = [k for k in load_rollouts(base_eval) if k != "episode_index"]
-        demos = _dataset_samples(plan.repo(task, "demos"), plan.demos(task, seed), keys)
+        demos = _dataset_samples(plan.demos_repo(task), plan.demos(task, seed), keys)
         probe = MMDProbe(demos, _rollout_samples(base_eval, keys))
         obs_keys = [k for k in keys if k.startswith("observation.")]
         base_obs = _rollout_samples(base_eval, obs_keys)
         distance = DemoDistance(
-            *_dataset_frames(plan.repo(task, "demos"), plan.demos(task, seed), obs_keys), base_obs
+            *_dataset_frames(plan.demos_repo(task), plan.demos(task, seed), obs_keys), base_obs
         )
         out["demo_distance"] = {
             "demos_to_other_demos": distance.demos_to_other_demos(),
@@ -219,7 +246,32 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
             else:
                 entry["mmd_data"] = probe.to_base_rollouts(demos)
         out["conditions"][condition] = entry
+    check_paired_starts(out["conditions"])
     return out
+
+
+def check_paired_starts(conditions: dict) -> None:
+    """Every condition's episode of one evaluation seed started from the same state (the digests of
+    their first observations agree), so pairing them by seed is sound.
+
+    Raises:
+        RuntimeError: an evaluation seed started from different states in two conditions.
+    """
+    starts: dict[tuple, tuple[str, str]] = {}
+    for condition, entry in conditions.items():
+        for episode in entry["episodes"]:
+            if "start" not in episode:
+                continue
+            first = starts.setdefault(
+                (episode.get("task_id"), episode["seed"]), (condition, episode["start"])
+            )
+            if first[1] != episode["start"]:
+                task = f" of task {episode['task_id']}" if "task_id" in episode else ""
+                raise RuntimeError(
+                    f"evaluation seed {episode['seed']}{task} started from different states in {first[0]} and "
+                    f"{condition}: their episodes cannot be paired; the env does not start an episode "
+                    "from its reset seed alone."
+                )
 
 
 def _selection_by_mode(recovery_root: Path) -> dict | None:
@@ -254,9 +306,10 @@ def pooled(runs: list[dict], condition: str) -> dict | None:
 
 
 def episode_outcomes(runs: list[dict], condition: str) -> dict:
-    """{(training seed, evaluation seed): success} of a condition over a task's runs."""
+    """{(training seed, task id, evaluation seed): success} of a condition over a task's runs (or a
+    suite's: the task id is None for a single-task env)."""
     return {
-        (run["seed"], e["seed"]): e["success"]
+        (run["seed"], e.get("task_id"), e["seed"]): e["success"]
         for run in runs
         for e in run["conditions"].get(condition, {}).get("episodes", [])
     }
@@ -357,7 +410,8 @@ def markdown(cfg, results: dict) -> str:
     lines = [
         f"# {cfg.name}",
         "",
-        f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed "
+        f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed"
+        f"{' and task (a suite: pooled over its tasks)' if cfg.task_ids else ''} "
         f"(seeds {cfg.seeds}, pooled). {_budget_sentence(cfg)}",
         "",
         "| condition | " + " | ".join(tasks) + " |",
@@ -415,11 +469,10 @@ def markdown(cfg, results: dict) -> str:
             if verdict is not None:
                 lines.append(f"- {task}: {claim}: {claim_text(verdict)}")
     lines += ["", "Stage cost (wall s / peak MiB):", ""]
-    for run in results["runs"]:
-        cost = ", ".join(
-            f"{k} {v['seconds']:.0f}/{v['max_rss_mb']:.0f}" for k, v in sorted(run["stages"].items())
-        )
-        lines.append(f"- {run['task']} seed {run['seed']}: {cost}")
+    costs = {(run.get("suite", run["task"]), run["seed"]): run["stages"] for run in results["runs"]}
+    for (task, seed), stages in costs.items():
+        cost = ", ".join(f"{k} {v['seconds']:.0f}/{v['max_rss_mb']:.0f}" for k, v in sorted(stages.items()))
+        lines.append(f"- {task} seed {seed}: {cost}")
     if results["failures"]:
         lines += ["", "Failed stages:", ""] + [
             f"- {name}: {msg.splitlines()[0]}" for name, msg in results["failures"].items()
@@ -444,15 +497,22 @@ def write_results(cfg, plan, runner, failures: dict, seconds: float) -> dict:
     Returns:
         The results dict written to `<name>.json`.
     """
-    runs = [run_results(cfg, plan, runner, task, seed) for task in cfg.tasks for seed in cfg.seeds]
-    tasks = {}
+    runs = []
     for task in cfg.tasks:
-        task_runs = [r for r in runs if r["task"] == task]
-        table = {name: p for name in condition_names(cfg) if (p := pooled(task_runs, name)) is not None}
+        for seed in cfg.seeds:
+            run = run_results(cfg, plan, runner, task, seed)
+            runs += split_by_task(run, cfg.eval_task_ids or cfg.task_ids) if cfg.task_ids else [run]
+    # A table per task; with task ids, per task of the suite and for the suite, pooled over its tasks.
+    groups = {name: [r for r in runs if r["task"] == name] for name in dict.fromkeys(r["task"] for r in runs)}
+    if cfg.task_ids:
+        groups |= {suite: [r for r in runs if r["suite"] == suite] for suite in cfg.tasks}
+    tasks = {}
+    for name, task_runs in groups.items():
+        table = {c: p for c in condition_names(cfg) if (p := pooled(task_runs, c)) is not None}
         base = table.get("base")
-        tasks[task] = {
+        tasks[name] = {
             "pooled": table,
-            "claims": claims(table, cfg.variant_conditions, [r for r in runs if r["task"] == task]),
+            "claims": claims(table, cfg.variant_conditions, task_runs),
             "base_in_band": None if base is None else 0.2 <= base["success"] <= 0.8,
         }
     results = {

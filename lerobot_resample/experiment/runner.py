@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from ..configs.experiment import ExperimentConfig, ratio_condition, variant_strategy
 from ..datasets.mixing import dropped_last_frames, trainable_frames
+from ..datasets.outputs import AUGMENT_SIDECAR
 from ..utils.files import atomic_write
 from ..utils.inputs import check_checkpoint
 from ..utils.paths import LAST_CHECKPOINT
@@ -40,6 +41,15 @@ from .stages import Stage, StageFailed, StageRunner
 
 def _episode_lengths(repo_id: str, root: Path) -> list[int]:
     return [int(n) for n in LeRobotDatasetMetadata(repo_id, root=root).episodes["length"]]
+
+
+def _recovery_lengths(repo_id: str, root: Path, tasks: list[int]) -> list[int]:
+    """The lengths of the recovery episodes a mix may take: all, or those of the source `tasks`
+    (the task each episode ran in is in augment's record)."""
+    if not tasks:
+        return _episode_lengths(repo_id, root)
+    episodes = json.loads((root / "meta" / AUGMENT_SIDECAR).read_text())["episodes"]
+    return [int(e["length"]) for e in episodes if e.get("task_id") in tasks]
 
 
 # Threads for the chains of one training seed that wait for a stage slot (`jobs` caps the stages).
@@ -98,11 +108,13 @@ class Experiment:
         that need nothing of each other go to `side` threads (with `jobs` 1 they still run one at a
         time, in slot order)."""
         cfg, plan = self.cfg, self.plan
-        if not (self.attempt(plan.collect_stage(task, seed)) and self.attempt(plan.base_stage(task, seed))):
+        if not cfg.recorded_demos and not self.attempt(plan.collect_stage(task, seed)):
+            return
+        if cfg.base_checkpoint is None and not self.attempt(plan.base_stage(task, seed)):
             return
         with ThreadPoolExecutor(max_workers=SIDE_THREADS) as side:
             chains = [
-                side.submit(self.attempt, plan.eval_stage(task, seed, "base", f"{task}/seed{seed}/base"))
+                side.submit(self.attempt, plan.eval_stage(task, seed, "base", plan.base_inputs(task, seed)))
             ]
             if "refine" in cfg.conditions:
                 chains.append(side.submit(self.finetune_and_eval, task, seed, "refine"))
@@ -121,7 +133,7 @@ class Experiment:
         if not strategies:
             return []
         needs_critic = any(s != "naive" for s in strategies)
-        if needs_critic and not self.attempt(plan.critic_stage(task, seed)):
+        if needs_critic and not all(self.attempt(stage) for stage in plan.critic_stages(task, seed)):
             strategies = [s for s in strategies if s == "naive"]
         ran = side.map(lambda s: self.attempt(plan.augment_stage(task, seed, s)), strategies)
         augmented = [s for s, ok in zip(strategies, list(ran), strict=True) if ok]
@@ -147,7 +159,9 @@ class Experiment:
         if variant_strategy(condition) not in augmented:
             return False
         own_critic = plan.critic(task, seed, condition=condition).name != "critic"
-        if own_critic and not self.attempt(plan.critic_stage(task, seed, condition=condition)):
+        if own_critic and not all(
+            self.attempt(s) for s in plan.critic_stages(task, seed, condition=condition)
+        ):
             return False
         return self.attempt(plan.augment_stage(task, seed, condition))
 
@@ -159,13 +173,16 @@ class Experiment:
         if self.cfg.fair_mixes:
             base = plan.checkpoint(task, seed, "base")
             drop = dropped_last_frames(check_checkpoint(base, "the base checkpoint"))
-        demos = sum(
-            trainable_frames(_episode_lengths(plan.repo(task, "demos"), plan.demos(task, seed)), drop)
-        )
+        demos = sum(trainable_frames(_episode_lengths(plan.demos_repo(task), plan.demos(task, seed)), drop))
         recovery = {
             s: sum(
                 trainable_frames(
-                    _episode_lengths(plan.repo(task, "recovery_" + s), plan.recovery(task, seed, s)), drop
+                    _recovery_lengths(
+                        plan.repo(task, "recovery_" + s),
+                        plan.recovery(task, seed, s),
+                        self.cfg.recovery_tasks,
+                    ),
+                    drop,
                 )
             )
             for s in strategies
@@ -179,7 +196,7 @@ class Experiment:
         plan = self.plan
         mixed = recovery is None or self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio))
         if mixed and self.attempt(plan.finetune_stage(task, seed, condition)):
-            self.attempt(plan.eval_stage(task, seed, condition, f"{task}/seed{seed}/finetune_{condition}"))
+            self.attempt(plan.eval_stage(task, seed, condition, [f"{task}/seed{seed}/finetune_{condition}"]))
 
 
 def where_things_are(cfg: ExperimentConfig, plan: Plan) -> str:

@@ -41,6 +41,7 @@ def load_context(
     meta: LeRobotDatasetMetadata | None = None,
     trigger: InteractionConfig | None = None,
     task_id: int | None = None,
+    like: AugmentContext | None = None,
 ) -> AugmentContext:
     """Build the env and load the policy and critic of a validated config, for one of its tasks.
 
@@ -50,6 +51,9 @@ def load_context(
         trigger: the trigger settings another `load_context` resolved for `cfg` (a Ray worker gets
             the driver's); resolved, and calibrated on the demos if asked, when None.
         task_id: which of --env.task_ids (the first when None): its env, task string and critic.
+        like: the context of another task of the same run, whose demos' metadata and base policy
+            (with its processors) this one shares instead of loading them again: a run over the
+            ten tasks of a suite holds one copy of the suite's policy.
 
     Returns:
         The loaded context.
@@ -58,6 +62,8 @@ def load_context(
         Refusal: the env cannot provide what the settings need (no `is_success` signal while
             validity requires success, or an env task the dataset does not hold).
     """
+    if like is not None:
+        meta = like.meta
     meta = meta or LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.dataset.path)
     task_id = cfg.task_ids[0] if task_id is None else task_id
     env_cfg = cfg.task_env(task_id)
@@ -77,8 +83,11 @@ def load_context(
             trigger, env_cfg, env, contact, cfg.dataset.repo_id, cfg.dataset.path, calibrate=True
         )
     critic = _load_critic(cfg.critic_path_for(task_id), cfg.device) if cfg.uses_critic else None
-    policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
-    _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
+    if like is None:
+        policy_cfg = PreTrainedConfig.from_pretrained(cfg.policy_path)
+        _, policy, pre, post = load_base_policy(Path(cfg.policy_path), meta, cfg.device)
+    else:
+        policy_cfg, policy, pre, post = like.runner.cfg, like.runner.policy, like.runner.pre, like.runner.post
     task = _task_string(env, meta)
     runner = PolicyRunner(policy_cfg, policy, pre, post, env_cfg, task)
     action_std = np.asarray(meta.stats[ACTION]["std"], np.float32)
@@ -283,20 +292,26 @@ def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJo
 class TaskExplorers:
     """The exploration loop (Alg. 1) of each task of the run, each built at its task's first
     rollout: source rollout i runs in task `cfg.task_of_rollout(i)` (round-robin over
-    --env.task_ids), with that task's env, task string and critic, and its kept episodes name the
-    task in their provenance. A run of one task has one."""
+    --env.task_ids), with that task's env, task string and critic (the base policy is loaded once
+    and shared), and its kept episodes name the task in their provenance. A run of one task has
+    one."""
 
     def __init__(self, cfg: AugmentConfig, trigger: InteractionConfig, contexts: dict | None = None):
         self.cfg, self.trigger = cfg, trigger
         self.contexts: dict[int | None, AugmentContext] = dict(contexts or {})
         self.explorers: dict[int | None, Explorer] = {}
 
+    def context(self, task_id: int | None) -> AugmentContext:
+        """Task `task_id`'s context, loaded on first use around the other tasks' base policy."""
+        if task_id not in self.contexts:
+            like = next(iter(self.contexts.values()), None)
+            self.contexts[task_id] = load_context(self.cfg, trigger=self.trigger, task_id=task_id, like=like)
+        return self.contexts[task_id]
+
     def rollout(self, index: int) -> tuple[dict, list]:
         task_id = self.cfg.task_of_rollout(index)
         if task_id not in self.explorers:
-            if task_id not in self.contexts:
-                self.contexts[task_id] = load_context(self.cfg, trigger=self.trigger, task_id=task_id)
-            ctx = self.contexts[task_id]
+            ctx = self.context(task_id)
             self.explorers[task_id] = Explorer(self.cfg.exploration(ctx.runner.cfg), ctx)
         record, episodes = self.explorers[task_id].rollout(index)
         for provenance in record["episodes"]:

@@ -97,8 +97,9 @@ def _mix(cfg: MixConfig) -> MixSummary:
     else:
         sizes, demo_size = lengths, demos.total_frames
     eligible = _of_tasks(provenance or [{}] * len(lengths), cfg.recovery_tasks)
+    task_ids = [(provenance[i] if provenance else {}).get("task_id") for i in eligible]
     picked = select_recovery_episodes(
-        [sizes[i] for i in eligible], [scores[i] for i in eligible], demo_size, cfg.ratio, cfg.order
+        [sizes[i] for i in eligible], [scores[i] for i in eligible], demo_size, cfg.ratio, cfg.order, task_ids
     )
     chosen = [eligible[j] for j in picked]
 
