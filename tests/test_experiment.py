@@ -372,10 +372,19 @@ def test_a_suite_config_refuses_sources_outside_its_tasks_and_a_critic_after_the
         "demos_dataset": DatasetRef(dataset_cfg.repo_id, str(dataset_cfg.root)),
     }
     ExperimentConfig(name="ok", output_dir=str(tmp_path / "out"), critic_after=False, **suite).validate()
+    inside = ExperimentConfig(
+        name="bad", output_dir=str(Path(dataset_cfg.root) / "out"), critic_after=False, **suite
+    )
+    with pytest.raises(ValueError, match="--output_dir=.* is inside the input --demos_dataset.root"):
+        inside.validate()  # stages would write into the recorded demos
     for settings, message in [
         ({"recovery_tasks": [2]}, r"--recovery_tasks \[2\] are not among --task_ids=\[0, 1\]"),
         ({"critic_after": True}, "--critic_after=true trains one critic on the mix"),
         ({"demos_per_seed": True}, "--demos_per_seed=true collects each seed's demos"),
+        (
+            {"report_dir": str(Path(dataset_cfg.root) / "report")},
+            "--report_dir=.* is inside the input --demos_dataset.root",
+        ),
     ]:
         cfg = ExperimentConfig(
             name="bad", output_dir=str(tmp_path / "out"), **{"critic_after": False, **suite, **settings}

@@ -290,6 +290,13 @@ class ExperimentConfig:
             check_dataset_files(root, "--demos_dataset.root")
         if self.base_checkpoint is not None:
             check_checkpoint(self.base_checkpoint, "--base_checkpoint")
+        inputs = {
+            "--demos_dataset.root": self.demos_dataset.path if self.recorded_demos else None,
+            "--base_checkpoint": self.base_checkpoint,
+        }
+        for flag, folder in (("--output_dir", self.output_dir), ("--report_dir", self.report_dir)):
+            if folder is not None:
+                outputs.check_apart(flag, Path(folder), inputs)
 
     def _validate_tasks(self) -> None:
         """Task ids only for an env type that has them, each list distinct, the sources and the
