@@ -548,3 +548,34 @@ def test_every_repo_id_the_plan_writes_is_one_the_commands_accept(tmp_path):
     assert "naive@0.3" in names and "resample_prev" in names  # the sweep's '@' and a variant
     for what in ["demos", *(f"{kind}_{c}" for c in names for kind in ("recovery", "mix"))]:
         check_repo_id(Plan.repo("pick-place-v3", what), "--repo_id")
+
+
+def test_device_reaches_every_stage_off_the_cpu_and_no_stage_key_on_it(tmp_path):
+    """`device: cuda` puts the trainings, the critic, augment and eval on the GPU; on the CPU (the
+    default) the stage commands are the ones earlier runs keyed."""
+    task = "pick-place-v3"
+    stages = {}
+    for device in ("cpu", "cuda"):
+        plan = Plan(ExperimentConfig(output_dir=str(tmp_path / device), device=device))
+        stages[device] = [
+            plan.base_stage(task, 0),
+            plan.critic_stage(task, 0),
+            plan.augment_stage(task, 0, "resample"),
+            plan.eval_stage(task, 0, "base", []),
+            plan.finetune_stage(task, 0, "refine"),
+        ]
+    device_flags = [[a for a in s.argv if a.split("=")[0].endswith("device")] for s in stages["cuda"]]
+    assert device_flags == [
+        ["--policy.device=cuda"],
+        ["--device=cuda"],
+        ["--device=cuda"],
+        ["--policy.device=cuda"],
+        ["--policy.device=cuda"],
+    ]
+    assert [[a for a in s.argv if a.split("=")[0].endswith("device")] for s in stages["cpu"]] == [
+        ["--policy.device=cpu"],
+        [],
+        [],
+        [],
+        ["--policy.device=cpu"],
+    ]
