@@ -579,3 +579,18 @@ def test_device_reaches_every_stage_off_the_cpu_and_no_stage_key_on_it(tmp_path)
         [],
         ["--policy.device=cpu"],
     ]
+
+
+def test_a_given_base_checkpoint_replaces_the_base_stage_and_its_inputs(tmp_path):
+    """With `base_checkpoint` no stage reads a base stage: the critic then waits for the demos it
+    trains on, and every stage that uses the base policy names the given checkpoint."""
+    task, given = "pick-place-v3", tmp_path / "trained" / "pretrained_model"
+    plan = Plan(ExperimentConfig(output_dir=str(tmp_path / "out"), base_checkpoint=str(given)))
+    critic, augment = plan.critic_stage(task, 0), plan.augment_stage(task, 0, "resample")
+    refine, evaluation = plan.finetune_stage(task, 0, "refine"), plan.eval_stage(task, 0, "base", [])
+    assert critic.inputs == [f"{task}/demos"] and augment.inputs == [f"{task}/demos", f"{task}/seed0/critic"]
+    assert refine.inputs == [f"{task}/demos"] and evaluation.inputs == []
+    for stage in (critic, augment, refine, evaluation):
+        assert f"--policy.path={given}" in stage.argv, stage.name
+    trained = Plan(ExperimentConfig(output_dir=str(tmp_path / "out")))  # negative control: a base stage
+    assert trained.critic_stage(task, 0).inputs == [f"{task}/seed0/base"]

@@ -208,7 +208,8 @@ class Plan:
             inputs = [*self.base_inputs(task, seed), f"{task}/seed{seed}/mix_resample"]
         else:
             data_repo, data_root = self.demos_repo(task), self.demos(task, seed)
-            inputs = self.base_inputs(task, seed)  # which holds the demos' key (recorded demos: none)
+            # The base stage's key carries the demos'; with a given base, the demos stage's own.
+            inputs = self.base_inputs(task, seed) or self.demo_inputs(task, seed)
         return Stage(
             name,
             [

@@ -182,7 +182,8 @@ def split_by_task(run: dict, task_ids: list[int]) -> list[dict]:
         conditions = {}
         for name, entry in run["conditions"].items():
             episodes = [e for e in entry["episodes"] if e.get("task_id") == task_id]
-            conditions[name] = {**entry, "episodes": episodes, **_success_fields(episodes)}
+            if episodes:  # an evaluation of other tasks (a config changed since) has none
+                conditions[name] = {**entry, "episodes": episodes, **_success_fields(episodes)}
         runs.append(
             {**run, "task": f"{run['task']}_task{task_id}", "suite": run["task"], "conditions": conditions}
         )
