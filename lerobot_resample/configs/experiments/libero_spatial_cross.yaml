@@ -1,11 +1,13 @@
 # The paper's cross-task experiment (Fig. 3) on LIBERO-Spatial: recovery data generated on tasks
 # {2, 4, 5, 8} only, mixed with the whole suite's demos, and every condition evaluated on the six
 # other tasks, against refine (the demos alone, same fine-tuning) on the same tasks. Otherwise as
-# libero_spatial.yaml (same demos, base policy, critics and stage outputs where they coincide).
+# libero_spatial.yaml, in a folder of its own (its augment, mixes and evaluations are other ones);
+# to reuse that run's base policy instead of training one, add
+# --base_checkpoint=outputs/experiments/libero_spatial/libero_spatial/seed0/base/checkpoints/last/pretrained_model
 #   lerobot-resample experiment --config_path=libero_spatial_cross --device=cuda --ray.num_workers=16
 # Not run here (2 CPU cores): tests/test_libero.py runs a cross-task mix at test sizes.
 name: libero_spatial_cross
-output_dir: outputs/experiments/libero_spatial
+output_dir: outputs/experiments/libero_spatial_cross
 env_type: libero
 tasks: [libero_spatial]
 task_ids: [2, 4, 5, 8]
