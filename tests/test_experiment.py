@@ -380,6 +380,10 @@ def test_a_suite_config_refuses_sources_outside_its_tasks_and_a_critic_after_the
     for settings, message in [
         ({"recovery_tasks": [2]}, r"--recovery_tasks \[2\] are not among --task_ids=\[0, 1\]"),
         ({"critic_after": True}, "--critic_after=true trains one critic on the mix"),
+        (
+            {"eval_task_ids": [10]},
+            r"--eval_task_ids: --env.task_ids=\[0, 1, 10\]: libero_spatial has tasks 0..9",
+        ),
         ({"demos_per_seed": True}, "--demos_per_seed=true collects each seed's demos"),
         (
             {"report_dir": str(Path(dataset_cfg.root) / "report")},

@@ -16,6 +16,7 @@ from lerobot.envs.configs import EnvConfig
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..distributed.config import RayConfig
+from ..envs import require_simulator
 from ..envs.experts import has_scripted_expert
 from ..errors import Refusal
 from ..evaluation.rollouts import EVAL_SEED
@@ -299,8 +300,8 @@ class ExperimentConfig:
                 outputs.check_apart(flag, Path(folder), inputs)
 
     def _validate_tasks(self) -> None:
-        """Task ids only for an env type that has them, each list distinct, the sources and the
-        evaluation tasks among the run's."""
+        """Task ids only for an env type that has them, each list distinct and in the suite (its
+        simulator installed), the sources among the run's tasks (the evaluation tasks may be any)."""
         for flag in ("task_ids", "recovery_tasks", "eval_task_ids"):
             ids = getattr(self, flag)
             if len(set(ids)) != len(ids) or any(i < 0 for i in ids):
@@ -321,6 +322,14 @@ class ExperimentConfig:
             raise Refusal(
                 f"--task_ids: --env_type={self.env_type} has one task per env; list the tasks in --tasks."
             )
+        env_class = EnvConfig.get_choice_class(self.env_type)
+        for task in self.tasks:
+            try:
+                require_simulator(
+                    env_class(task=task, task_ids=sorted({*self.task_ids, *self.eval_task_ids}))
+                )
+            except Refusal as err:
+                raise Refusal(f"--tasks, --task_ids, --eval_task_ids: {err}") from None
         outside = [i for i in self.recovery_tasks if i not in self.task_ids]
         if outside:
             raise Refusal(f"--recovery_tasks {outside} are not among --task_ids={self.task_ids}.")
