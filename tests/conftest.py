@@ -1,10 +1,14 @@
+import atexit
 import contextlib
+import functools
 import io
 import json
 import logging
 import os
+import signal
 import subprocess
 import sys
+import tempfile
 import traceback
 from pathlib import Path
 
@@ -14,6 +18,8 @@ os.environ.setdefault("WANDB_MODE", "disabled")
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (pixel tests); MuJoCo reads it at import
 
 import pytest  # noqa: E402
+
+from lerobot_resample.experiment.stages import FORKED_SCRIPTS, Launchers, stage_env  # noqa: E402
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -36,19 +42,41 @@ def run_cli(
     `lerobot-resample` commands run in this process (`cli.main` with `sys.argv` set, as the console
     script calls it), which saves each call LeRobot's start-up; an error that is not a refusal ends
     the call with its traceback on stderr and exit code 1, as Python would. Where the process
-    boundary is the behaviour (`process=True`, an `env` for the process, or another console
-    script: `lerobot-train`, `lerobot-edit-dataset`), it runs as a subprocess with `env` added to the
-    environment."""
+    boundary is the behaviour (`process=True`) or for LeRobot's console scripts (`lerobot-train`,
+    `lerobot-edit-dataset`), it runs in a process of its own forked from a launcher that has imported
+    them, as experiment stages are (`experiment/launcher.py`); with an `env` added to the environment
+    (read at import time: a thread count) or another program, as a fresh subprocess."""
     if args[0] == "lerobot-resample" and not process and env is None:
         return run_in_process(*args[1:], cwd=cwd)
+    argv = [str(VENV_BIN / args[0]), *args[1:]]
+    if args[0] in FORKED_SCRIPTS and env is None:
+        return run_forked(argv, cwd, timeout)
     return subprocess.run(
-        [str(VENV_BIN / args[0]), *args[1:]],
+        argv,
         capture_output=True,
         text=True,
         cwd=cwd,
         timeout=timeout,
         env={**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", **(env or {})},
     )
+
+
+@functools.cache
+def launchers() -> Launchers:
+    """This test process's stage launchers (as many as calls at once), started on first use."""
+    log = Path(tempfile.mkdtemp(prefix="launchers_")) / "launchers.log"
+    started = Launchers(stage_env(None), log)
+    atexit.register(started.close)
+    return started
+
+
+def run_forked(argv: list[str], cwd: Path | None, timeout: float) -> subprocess.CompletedProcess:
+    with tempfile.TemporaryDirectory() as streams:
+        out, err = Path(streams) / "stdout", Path(streams) / "stderr"
+        code, _ = launchers().run(argv, out, err, cwd=cwd, timeout=timeout)
+        if code == -signal.SIGKILL:
+            raise subprocess.TimeoutExpired(argv, timeout)
+        return subprocess.CompletedProcess(argv, code, out.read_text(), err.read_text())
 
 
 def run_in_process(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

@@ -152,18 +152,7 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     assert f"recovery share {record['achieved_ratio']:.3f}" in result.stdout
     assert abs(record["achieved_ratio"] - 0.2) < 0.2 and record["recovery_episodes"] >= 1
 
-    info = subprocess.run(
-        [
-            str(VENV_BIN / "lerobot-edit-dataset"),
-            "--repo_id=local/mix",
-            f"--root={mixed}",
-            "--operation.type=info",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={**os.environ, "HF_HUB_OFFLINE": "1"},
-    )
+    info = run_cli("lerobot-edit-dataset", "--repo_id=local/mix", f"--root={mixed}", "--operation.type=info")
     assert info.returncode == 0, info.stderr[-3000:]
     assert str(mix.meta.total_frames) in info.stdout + info.stderr
 

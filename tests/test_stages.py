@@ -101,3 +101,26 @@ def test_a_stage_key_follows_what_the_command_makes_and_the_version_not_its_spel
     )
     monkeypatch.setattr(stages, "__version__", "0.2.0")  # the command, and the code that runs it
     assert key("--seed=1", "--eval.n_episodes=5") != reference
+
+
+def test_lerobot_commands_run_forked_from_one_launcher_each_with_its_own_exit_code_and_log(tmp_path):
+    """The package's and LeRobot's console scripts start from one launcher that has imported them:
+    an exit 0, a refusal's exit 2 with its one line, a crash's exit 1 with its traceback, each with
+    its own log; a command of another program is a plain process (negative control)."""
+    runner = StageRunner(tmp_path / "exp")
+    try:
+        done = runner.run(Stage("t/help", ["lerobot-resample", "mix", "--help"], []))
+        assert (
+            done["max_rss_mb"] > 100 and "--ratio" in (tmp_path / "exp" / "logs" / "t__help.log").read_text()
+        )
+        with pytest.raises(StageFailed, match=r"(?s)exit 2.*--ratio is a fraction of frames in \[0, 1\)"):
+            runner.run(Stage("t/refused", ["lerobot-resample", "mix", "--ratio=7"], []))
+        crash = ["lerobot-train", "--policy.path=/nonexistent", "--dataset.repo_id=local/none"]
+        with pytest.raises(StageFailed, match=r"(?s)exit 1.*line \d+, in .*HFValidationError"):
+            runner.run(Stage("t/crash", crash, []))
+        assert len(runner.launchers.started) == 1
+        runner.run(Stage("t/plain", ["python", "-c", "pass"], []))
+        assert len(runner.launchers.started) == 1
+    finally:
+        runner.close()
+    assert [proc.returncode for proc in runner.launchers.started] == [0]

@@ -87,8 +87,11 @@ class Experiment:
         atomic_write(cfg.report_root / f"{cfg.name}.config.json", json.dumps(asdict(cfg), indent=2))
         start = time.perf_counter()
         runs = [(task, seed) for task in cfg.tasks for seed in cfg.seeds]
-        for task, seed in tqdm(runs, desc=f"experiment {cfg.name}", unit="run"):
-            self.run_one(task, seed)
+        try:
+            for task, seed in tqdm(runs, desc=f"experiment {cfg.name}", unit="run"):
+                self.run_one(task, seed)
+        finally:
+            self.runner.close()
         results = write_results(cfg, plan, self.runner, self.failures, time.perf_counter() - start)
         return results
 

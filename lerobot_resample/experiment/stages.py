@@ -1,4 +1,5 @@
-"""Cached, resumable experiment stages: each one a real CLI call in its own process.
+"""Cached, resumable experiment stages: each one a real CLI call in its own process (forked from a
+launcher that has already imported LeRobot, `launcher.py`, for the package's and LeRobot's commands).
 
 A stage's key hashes its normalised record (the console script, its flags as a sorted mapping in
 which a repeated flag keeps its last value, as draccus reads them), the package version and the keys
@@ -19,9 +20,12 @@ import hashlib
 import json
 import logging
 import os
+import queue
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -30,6 +34,9 @@ from pathlib import Path
 
 from .. import __version__
 from ..utils.files import atomic_write
+
+# Stage commands forked from a launcher that has imported them (`launcher.py`), not started afresh.
+FORKED_SCRIPTS = ("lerobot-resample", "lerobot-train", "lerobot-eval", "lerobot-edit-dataset")
 
 
 class StageFailed(RuntimeError):
@@ -64,11 +71,16 @@ def bin_dir() -> Path:
 class StageRunner:
     def __init__(self, root: Path, threads: int | None = None):
         self.root = root
-        self.threads = threads  # torch threads per stage (OMP_NUM_THREADS) unless the caller set them
+        self.env = stage_env(threads)
         self.markers = root / "stages"
         self.logs = root / "logs"
         self.markers.mkdir(parents=True, exist_ok=True)
         self.logs.mkdir(parents=True, exist_ok=True)
+        self.launchers = Launchers(self.env, self.logs / "launchers.log")
+
+    def close(self) -> None:
+        """End the stage launchers (each after the stage it runs)."""
+        self.launchers.close()
 
     def _marker_path(self, name: str) -> Path:
         return self.markers / f"{name.replace('/', '__')}.json"
@@ -125,7 +137,7 @@ class StageRunner:
         log = self.logs / f"{stage.name.replace('/', '__')}.log"
         logging.info("stage %s: running (log: %s)", stage.name, log)
         seconds, max_rss_mb, code = _run_measured(
-            [str(bin_dir() / stage.argv[0]), *stage.argv[1:], *stage.run_flags], log, self.threads
+            [str(bin_dir() / stage.argv[0]), *stage.argv[1:], *stage.run_flags], log, self.env, self.launchers
         )
         if code != 0:
             tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
@@ -144,23 +156,98 @@ class StageRunner:
         return marker
 
 
-def _run_measured(argv: list[str], log: Path, threads: int | None = None) -> tuple[float, float, int]:
-    """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code."""
+def stage_env(threads: int | None) -> dict:
+    """A stage's environment: offline, no wandb, `threads` torch threads unless the caller set them."""
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
     if threads is not None:
         env.setdefault("OMP_NUM_THREADS", str(threads))
+    return env
+
+
+class Launchers:
+    """Idle launcher processes (`launcher.py`): one per stage running at once, each started on its
+    first stage and kept for the next; a stage of another console script runs as a plain process."""
+
+    def __init__(self, env: dict, log: Path):
+        self.env, self.log = env, log
+        self.idle: queue.SimpleQueue[subprocess.Popen] = queue.SimpleQueue()
+        self.started: list[subprocess.Popen] = []
+
+    def _start(self) -> subprocess.Popen:
+        with open(self.log, "a") as log:  # -P: nothing of the working directory on sys.path
+            proc = subprocess.Popen(
+                [sys.executable, "-P", "-m", f"{__package__}.launcher", *FORKED_SCRIPTS],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=log,
+                env=self.env,
+                text=True,
+            )
+        self.started.append(proc)
+        return proc
+
+    def run(
+        self,
+        argv: list[str],
+        stdout: Path,
+        stderr: Path,
+        cwd: Path | None = None,
+        timeout: float | None = None,
+    ) -> tuple[int, float]:
+        """Exit code and peak memory (MiB) of `argv` forked from an idle launcher, its output
+        appended to `stdout` and `stderr`; killed (exit -9) after `timeout` seconds."""
+        try:
+            proc = self.idle.get_nowait()
+        except queue.Empty:
+            proc = self._start()
+        request = {"argv": argv, "stdout": str(stdout), "stderr": str(stderr), "cwd": cwd and str(cwd)}
+        proc.stdin.write(json.dumps(request) + "\n")
+        proc.stdin.flush()
+        pid = self._reply(proc)["pid"]
+        deadline = threading.Timer(timeout, os.kill, (pid, signal.SIGKILL)) if timeout else None
+        try:
+            if deadline:
+                deadline.start()
+            done = self._reply(proc)
+        except BaseException:
+            os.kill(pid, signal.SIGKILL)  # as a plain stage process is killed
+            proc.kill()
+            raise
+        finally:
+            if deadline:
+                deadline.cancel()
+        self.idle.put(proc)
+        return done["code"], done["max_rss_mb"]
+
+    def _reply(self, proc: subprocess.Popen) -> dict:
+        line = proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"a stage launcher ended (exit {proc.wait()}); its output: {self.log}")
+        return json.loads(line)
+
+    def close(self) -> None:
+        for proc in self.started:
+            if proc.poll() is None:
+                proc.stdin.close()
+                proc.wait()
+
+
+def _run_measured(argv: list[str], log: Path, env: dict, launchers: Launchers) -> tuple[float, float, int]:
+    """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code."""
     start = time.perf_counter()
     with open(log, "w") as out:
         out.write(" ".join(argv) + "\n\n")
-        out.flush()
+    if Path(argv[0]).name in FORKED_SCRIPTS:
+        code, max_rss_mb = launchers.run(argv, log, log)
+        return time.perf_counter() - start, max_rss_mb, code
+    with open(log, "a") as out:
         proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env)
         try:
             _, status, usage = os.wait4(proc.pid, 0)
         except BaseException:
             proc.kill()
             raise
-        proc.returncode = os.waitstatus_to_exitcode(status)
-    return time.perf_counter() - start, usage.ru_maxrss / 1024, proc.returncode
+    return time.perf_counter() - start, usage.ru_maxrss / 1024, os.waitstatus_to_exitcode(status)
 
 
 def _remove(path: Path) -> None:
