@@ -2,7 +2,7 @@
 # Sets everything up, then runs the main job: the quick profile of the RESample ablation on one
 # Meta-World task (drawer-close-v3), end to end -- scripted demos, a diffusion base policy, the coverage
 # critic, augment with each strategy, mixes, fine-tunes, evaluation -- then prints the results
-# table and where the datasets, checkpoints and plots are. 17 minutes on one CPU core.
+# table and where the datasets, checkpoints and plots are. 13.5 minutes on 2 idle cores.
 # Running it again skips every finished stage.
 set -euo pipefail
 cd "$(dirname "$0")/.."
