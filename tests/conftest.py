@@ -43,7 +43,7 @@ def run_cli(
     script calls it), which saves each call LeRobot's start-up; an error that is not a refusal ends
     the call with its traceback on stderr and exit code 1, as Python would. Where the process
     boundary is the behaviour (`process=True`) or for LeRobot's console scripts (`lerobot-train`,
-    `lerobot-edit-dataset`), it runs in a process of its own forked from a launcher that has imported
+    `lerobot-eval`, `lerobot-edit-dataset`), it runs in a process of its own forked from a launcher that has imported
     them, as experiment stages are (`experiment/launcher.py`); with an `env` added to the environment
     (read at import time: a thread count) or another program, as a fresh subprocess."""
     if args[0] == "lerobot-resample" and not process and env is None:

@@ -318,11 +318,11 @@ class ExperimentConfig:
             if self.recovery_tasks or self.eval_task_ids:
                 raise Refusal("--recovery_tasks and --eval_task_ids choose among --task_ids: set --task_ids.")
             return
-        if "task_ids" not in {f.name for f in fields(EnvConfig.get_choice_class(self.env_type))}:
+        env_class = EnvConfig.get_choice_class(self.env_type)
+        if "task_ids" not in {f.name for f in fields(env_class)}:
             raise Refusal(
                 f"--task_ids: --env_type={self.env_type} has one task per env; list the tasks in --tasks."
             )
-        env_class = EnvConfig.get_choice_class(self.env_type)
         for task in self.tasks:
             try:
                 require_simulator(

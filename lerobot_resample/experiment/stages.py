@@ -15,6 +15,7 @@ they share the per-task stages (the demos). A stage is run under an exclusive lo
 so the second run to reach it waits for the first and then finds it current.
 """
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -210,7 +211,8 @@ class Launchers:
                 deadline.start()
             done = self._reply(proc)
         except BaseException:
-            os.kill(pid, signal.SIGKILL)  # as a plain stage process is killed
+            with contextlib.suppress(ProcessLookupError):  # as a plain stage process is killed
+                os.kill(pid, signal.SIGKILL)
             proc.kill()
             raise
         finally:
