@@ -28,10 +28,27 @@ VENV_BIN = Path(sys.executable).parent
 SLOW_FIXTURES = {"tiny_diffusion", "tiny_critic", "micro_experiment", "pixel_chain", "libero_chain"}
 
 
+# The files that take longest (docs/testing.md), longest first. pytest-xdist hands out whole files in
+# collection order (`--dist=loadfile --no-loadscope-reorder`, as scripts/test.sh runs it), each to the
+# worker that runs out of work first: started first, the long files leave the short ones to even out
+# the end (longest-first list scheduling), where by default it orders files by their number of tests.
+LONGEST_FILES = (
+    "test_libero.py",
+    "test_ray.py",
+    "test_augment.py",
+    "test_libero_triggers.py",
+    "test_robustness.py",
+    "test_experiment.py",
+    "test_pixels.py",
+)
+
+
 def pytest_collection_modifyitems(items):
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+    rank = {name: i for i, name in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order kept
 
 
 def run_cli(

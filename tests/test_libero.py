@@ -152,6 +152,36 @@ def test_a_libero_reset_seed_names_its_initial_state_whatever_reset_came_before(
     env.close()
 
 
+def observations_bytes(obs: dict) -> bytes:
+    """Both camera images and the whole robot state of a LeRobot LIBERO observation."""
+    robot = obs["robot_state"]
+    parts = [obs["pixels"][k] for k in sorted(obs["pixels"])]
+    parts += [robot[group][k] for group in ("eef", "gripper", "joints") for k in sorted(robot[group])]
+    return b"".join(np.ascontiguousarray(p).tobytes() for p in parts)
+
+
+@pytest.mark.slow  # two LIBERO scenes built
+def test_the_first_reset_does_not_rebuild_the_scene_just_built_and_starts_as_lerobots_env_does():
+    """LeRobot's `LiberoEnv` builds the scene (ending in a hard reset) and its first `reset()`
+    hard-resets it again; ours resets the new scene soft and gives the same observations, bit for
+    bit, through a first episode and a second, hard-reset one."""
+    env_cfg = LiberoEnv(task="libero_spatial", task_ids=[0], observation_height=32, observation_width=32)
+    apply_offline_fixes()  # what make_single_env applies, so that LeRobot's own env builds offline
+    lerobots = next(iter(next(iter(env_cfg.create_envs(n_envs=1).values())).values())).envs[0]
+    actions = np.random.default_rng(0).uniform(-1, 1, (8, 7)).astype(np.float32)
+    traces, rebuilt = {}, {}
+    for name, env in (("ours", make_single_env(env_cfg)), ("lerobot", lerobots)):
+        env.unwrapped._ensure_env()
+        built = env.unwrapped._env.sim
+        traces[name] = [observations_bytes(env.reset(seed=0)[0])]
+        rebuilt[name] = env.unwrapped._env.sim is not built
+        traces[name] += [observations_bytes(env.step(action)[0]) for action in actions]
+        traces[name].append(observations_bytes(env.reset(seed=1)[0]))
+        env.close()
+    assert rebuilt == {"ours": False, "lerobot": True}  # negative control: LeRobot's env rebuilds
+    assert traces["ours"] == traces["lerobot"]
+
+
 # ---- LIBERO on pixels, end to end ------------------------------------------------------------
 
 LIBERO_PIXELS = {
