@@ -29,16 +29,18 @@ SLOW_FIXTURES = {"tiny_diffusion", "tiny_critic", "micro_experiment", "pixel_cha
 
 
 # The files that take longest (docs/testing.md), longest first. pytest-xdist hands out whole files in
-# collection order (`--dist=loadfile --no-loadscope-reorder`, as scripts/test.sh runs it), each to the
-# worker that runs out of work first: started first, the long files leave the short ones to even out
-# the end (longest-first list scheduling), where by default it orders files by their number of tests.
+# collection order (`--dist=loadfile --no-loadscope-reorder`, as scripts/test.sh runs it), the next
+# one to a worker as soon as it has two tests left: started first, the long files leave the short
+# ones to even out the end (longest-first list scheduling), where by default xdist orders files by
+# their number of tests. Within a file the slow tests come first, so that the two a worker has left
+# when it takes another file are short ones.
 LONGEST_FILES = (
     "test_libero.py",
     "test_ray.py",
-    "test_augment.py",
     "test_libero_triggers.py",
-    "test_robustness.py",
+    "test_augment.py",
     "test_experiment.py",
+    "test_robustness.py",
     "test_pixels.py",
 )
 
@@ -48,7 +50,10 @@ def pytest_collection_modifyitems(items):
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
     rank = {name: i for i, name in enumerate(LONGEST_FILES)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order kept
+    # Stable: otherwise the order of the file.
+    items.sort(
+        key=lambda item: (rank.get(item.path.name, len(rank)), item.get_closest_marker("slow") is None)
+    )
 
 
 def run_cli(

@@ -116,12 +116,15 @@ class Experiment:
         if cfg.base_checkpoint is None and not self.attempt(plan.base_stage(task, seed)):
             return
         with ThreadPoolExecutor(max_workers=SIDE_THREADS) as side:
+            # The recovery conditions first: their critic and augments, the longest chain, then take
+            # the first free slot rather than wait behind the base's evaluation and refine's fine-tune.
+            recovery = side.submit(self.recovery_conditions, task, seed, side)
             chains = [
                 side.submit(self.attempt, plan.eval_stage(task, seed, "base", plan.base_inputs(task, seed)))
             ]
             if "refine" in cfg.conditions:
                 chains.append(side.submit(self.finetune_and_eval, task, seed, "refine"))
-            chains += self.recovery_conditions(task, seed, side)
+            chains += recovery.result()
             for chain in chains:
                 chain.result()  # re-raises what is not a stage failure
         prefix = f"{task}/seed{seed}"

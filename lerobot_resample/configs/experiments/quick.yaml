@@ -1,11 +1,13 @@
-# Quick profile: the whole chain on drawer-close-v3 on 2 CPU cores. Too small to tell the
-# conditions apart (10 evaluation episodes each): it shows the pipeline, not the result.
+# Quick profile: the chain on drawer-close-v3 on 2 CPU cores -- base, the demos-only refine control
+# and RESample (the ablation's other strategies, naive and random: `--config_path=ablation`). Too
+# small to tell the conditions apart (10 evaluation episodes each): it shows the pipeline, not the result.
 # drawer-close is pushed shut with an open gripper: the default triggers (gripper or contact,
 # threshold calibrated on the demos) fire there with no --trigger.* flag.
 name: quick
 output_dir: outputs/experiments/quick
 tasks: [drawer-close-v3]
 seeds: [0]
+conditions: [base, refine, resample]
 demos: 20
 base_steps: 600
 critic_steps: 1000
