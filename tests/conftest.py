@@ -67,7 +67,7 @@ def run_cli(
     boundary is the behaviour (`process=True`) or for LeRobot's console scripts (`lerobot-train`,
     `lerobot-eval`, `lerobot-edit-dataset`), it runs in a process of its own forked from a launcher that has imported
     them, as experiment stages are (`experiment/launcher.py`); with an `env` added to the environment
-    (read at import time: a thread count) or another program, as a fresh subprocess."""
+    (read at start-up: a `sitecustomize` on `PYTHONPATH`) or another program, as a fresh subprocess."""
     if args[0] == "lerobot-resample" and not process and env is None:
         return run_in_process(*args[1:], cwd=cwd)
     argv = [str(VENV_BIN / args[0]), *args[1:]]

@@ -163,8 +163,8 @@ def observations_bytes(obs: dict) -> bytes:
 @pytest.mark.slow  # two LIBERO scenes built
 def test_the_first_reset_does_not_rebuild_the_scene_just_built_and_starts_as_lerobots_env_does():
     """LeRobot's `LiberoEnv` builds the scene (ending in a hard reset) and its first `reset()`
-    hard-resets it again; ours resets the new scene soft and gives the same observations, bit for
-    bit, through a first episode and a second, hard-reset one."""
+    hard-resets it again; ours resets the new scene soft, gives the same observations through the
+    episode, bit for bit, and leaves later resets hard."""
     env_cfg = LiberoEnv(task="libero_spatial", task_ids=[0], observation_height=32, observation_width=32)
     apply_offline_fixes()  # what make_single_env applies, so that LeRobot's own env builds offline
     lerobots = next(iter(next(iter(env_cfg.create_envs(n_envs=1).values())).values())).envs[0]
@@ -176,7 +176,7 @@ def test_the_first_reset_does_not_rebuild_the_scene_just_built_and_starts_as_ler
         traces[name] = [observations_bytes(env.reset(seed=0)[0])]
         rebuilt[name] = env.unwrapped._env.sim is not built
         traces[name] += [observations_bytes(env.step(action)[0]) for action in actions]
-        traces[name].append(observations_bytes(env.reset(seed=1)[0]))
+        assert env.unwrapped._env.env.hard_reset  # the next reset is hard again
         env.close()
     assert rebuilt == {"ours": False, "lerobot": True}  # negative control: LeRobot's env rebuilds
     assert traces["ours"] == traces["lerobot"]

@@ -3,8 +3,9 @@ byte, whatever the workers do (one killed mid-rollout, the driver killed, a work
 
 Float results depend on torch's thread count (a reduction split over 2 threads rounds otherwise
 than over 1), so the in-process references run with one thread, as each worker does
-(`--ray.torch_threads=1`)."""
+(`--ray.torch_threads=1`), in this process (`one_torch_thread`)."""
 
+import contextlib
 import json
 import os
 import signal
@@ -32,7 +33,17 @@ from .test_augment import _config, augment_args
 # Five source rollouts at most, of which the frame budget keeps a prefix (it is hit part-way).
 ROLLOUTS = ["--n_episodes=5", "--max_frames=250"]
 RAY2 = ["--ray.num_workers=2"]
-ONE_THREAD = {"OMP_NUM_THREADS": "1"}  # the in-process references' torch threads: the workers' one
+
+
+@contextlib.contextmanager
+def one_torch_thread():
+    """The in-process references' torch threads: the workers' one."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def data_files(root):
@@ -55,7 +66,8 @@ def in_process(demo_dataset, tiny_diffusion, tiny_critic, tmp_path_factory):
     critic = tiny_critic[0] / "checkpoints" / "last" / "pretrained_model"
     out = tmp_path_factory.mktemp("ray") / "in_process"
     args = augment_args(cfg, tiny_diffusion, critic, out, *ROLLOUTS)
-    result = run_cli("lerobot-resample", *args, env=ONE_THREAD)
+    with one_torch_thread():
+        result = run_cli("lerobot-resample", *args)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((out / "meta" / AUGMENT_SIDECAR).read_text())["summary"]
     assert 2 <= summary["rollouts"] < 5  # the budget, not --n_episodes, ended the run
@@ -71,11 +83,10 @@ def in_process_unbudgeted(demo_dataset, tiny_diffusion, in_process, tmp_path_fac
     """The reference for a run that needs all its rollouts: `augment` in one process, no budget."""
     cfg, _ = demo_dataset
     out = tmp_path_factory.mktemp("ray") / "in_process_all"
-    result = run_cli(
-        "lerobot-resample",
-        *augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS),
-        env=ONE_THREAD,
-    )
+    with one_torch_thread():
+        result = run_cli(
+            "lerobot-resample", *augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS)
+        )
     assert result.returncode == 0, result.stderr[-3000:]
     return out
 
@@ -191,10 +202,9 @@ def test_ray_eval_gives_the_in_process_outcomes_and_rollouts(tiny_diffusion, tmp
         "--eval.batch_size=2",
     ]
     runs = {}
-    for name, extra, env in [("here", [], ONE_THREAD), ("ray", RAY2, None)]:
-        result = run_cli(
-            "lerobot-resample", "eval", *flags, *extra, f"--output_dir={tmp_path / name}", env=env
-        )
+    for name, extra, threads in [("here", [], one_torch_thread()), ("ray", RAY2, contextlib.nullcontext())]:
+        with threads:
+            result = run_cli("lerobot-resample", "eval", *flags, *extra, f"--output_dir={tmp_path / name}")
         assert result.returncode == 0, result.stderr[-3000:]
         runs[name] = (json.loads((tmp_path / name / INFO).read_text()), load_rollouts(tmp_path / name))
     (info, rollouts), (ray_info, ray_rollouts) = runs["here"], runs["ray"]
