@@ -161,24 +161,28 @@ def observations_bytes(obs: dict) -> bytes:
 
 
 @pytest.mark.slow  # two LIBERO scenes built
-def test_the_first_reset_does_not_rebuild_the_scene_just_built_and_starts_as_lerobots_env_does():
-    """LeRobot's `LiberoEnv` builds the scene (ending in a hard reset) and its first `reset()`
-    hard-resets it again; ours resets the new scene soft, gives the same observations through the
-    episode, bit for bit, and leaves later resets hard."""
+def test_the_first_reset_does_not_rebuild_the_scene_just_built_and_starts_as_lerobots_env_does(monkeypatch):
+    """LeRobot's `LiberoEnv` compiles the scene three times before its first episode (robosuite's
+    constructor, then two hard resets); ours compiles it once and gives the same observations, bit
+    for bit, through the episode, and leaves later resets hard."""
+    from robosuite.utils.binding_utils import MjSim
+
+    compiles = []
+    compile_scene = MjSim.from_xml_string
+    monkeypatch.setattr(MjSim, "from_xml_string", lambda xml: compiles.append(1) or compile_scene(xml))
     env_cfg = LiberoEnv(task="libero_spatial", task_ids=[0], observation_height=32, observation_width=32)
     apply_offline_fixes()  # what make_single_env applies, so that LeRobot's own env builds offline
     lerobots = next(iter(next(iter(env_cfg.create_envs(n_envs=1).values())).values())).envs[0]
     actions = np.random.default_rng(0).uniform(-1, 1, (8, 7)).astype(np.float32)
-    traces, rebuilt = {}, {}
+    traces, compiled = {}, {}
     for name, env in (("ours", make_single_env(env_cfg)), ("lerobot", lerobots)):
-        env.unwrapped._ensure_env()
-        built = env.unwrapped._env.sim
+        compiles.clear()
         traces[name] = [observations_bytes(env.reset(seed=0)[0])]
-        rebuilt[name] = env.unwrapped._env.sim is not built
+        compiled[name] = len(compiles)
         traces[name] += [observations_bytes(env.step(action)[0]) for action in actions]
         assert env.unwrapped._env.env.hard_reset  # the next reset is hard again
         env.close()
-    assert rebuilt == {"ours": False, "lerobot": True}  # negative control: LeRobot's env rebuilds
+    assert compiled == {"ours": 1, "lerobot": 3}  # negative control: LeRobot's env recompiles
     assert traces["ours"] == traces["lerobot"]
 
 

@@ -20,9 +20,9 @@ LeRobot's `libero` env imports `libero.libero`, which two distributions provide:
 Besides, LeRobot's `LiberoEnv` picks an episode's initial state by how many resets the env has had,
 not from the reset seed; `SeededInitState` makes the seed name it, so that an evaluation seed is the
 same start in every condition and at every batch size (paired statistics need that). And its first
-`reset()` builds the scene, hard-resets it (a rebuild of the model and its renderer) and at once
-hard-resets it again; `SeededInitState` makes that second one a soft reset of the scene just built,
-which starts the episode from the same state, bit for bit, ~4 s of CPU sooner per env.
+`reset()` builds the scene and hard-resets it twice (each a rebuild of the model and its renderer);
+`SeededInitState` makes both soft resets of the scene just built, which starts the episode from the
+same state, bit for bit, ~8 s of CPU sooner per env.
 """
 
 from __future__ import annotations
@@ -166,29 +166,33 @@ class SeededInitState(gym.Wrapper):
     `LiberoEnv` tells episodes apart by the counter alone, so two evaluations whose episodes reach the
     env slots in different orders would start "seed N" from different states.
 
-    The first reset builds the scene (LeRobot's `_ensure_env`, which ends in a hard reset), unless it
-    is built already, and resets it soft: a hard reset there would rebuild the model just built.
-    Every later reset is as `--env.hard_reset` says."""
+    The first reset builds the scene (LeRobot's `_ensure_env`: robosuite's constructor compiles it,
+    then a hard reset compiles it again) and resets it (a hard reset: a third compile); here both
+    resets are soft, on the scene the constructor built. Every later reset is as `--env.hard_reset`
+    says."""
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
-        self._scene_just_built = True
+        self._first_reset = True
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         libero = self.env.unwrapped
         if seed is not None and libero.init_states and libero._init_states is not None:
             libero.init_state_id = seed % len(libero._init_states)
-        libero._ensure_env()
-        first, self._scene_just_built = self._scene_just_built, False
-        with _soft_reset(libero._env.env) if first else contextlib.nullcontext():
+        first, self._first_reset = self._first_reset, False
+        with _built_and_reset_soft(libero) if first else contextlib.nullcontext():
             return self.env.reset(seed=seed, options=options)
 
 
 @contextlib.contextmanager
-def _soft_reset(scene):
-    """robosuite's `reset()` on `scene` without rebuilding its model and renderer."""
-    hard_reset, scene.hard_reset = scene.hard_reset, False
+def _built_and_reset_soft(libero):
+    """LeRobot's `LiberoEnv` with its scene built (unless it is) and reset without recompiling it."""
+    hard_reset, libero.hard_reset = libero.hard_reset, False
     try:
+        libero._ensure_env()  # builds with `hard_reset=False`: its own reset is soft
+        libero._env.env.hard_reset = False
         yield
     finally:
-        scene.hard_reset = hard_reset
+        libero.hard_reset = hard_reset
+        if libero._env is not None:
+            libero._env.env.hard_reset = hard_reset
