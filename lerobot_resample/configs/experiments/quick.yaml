@@ -1,6 +1,7 @@
 # Quick profile: the chain on drawer-close-v3 on 2 CPU cores -- base, the demos-only refine control
-# and RESample (the ablation's other strategies, naive and random: `--config_path=ablation`). Too
-# small to tell the conditions apart (10 evaluation episodes each): it shows the pipeline, not the result.
+# and RESample (`--conditions='[base,refine,naive,random,resample]'` adds the ablation's naive and
+# random). Too small to tell the conditions apart (10 evaluation episodes each): it shows the
+# pipeline, not the result.
 # drawer-close is pushed shut with an open gripper: the default triggers (gripper or contact,
 # threshold calibrated on the demos) fire there with no --trigger.* flag.
 name: quick
