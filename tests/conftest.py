@@ -335,3 +335,21 @@ def edited_checkpoint(src: Path, dst: Path, edit) -> Path:
     edit(config)
     (dst / "config.json").write_text(json.dumps(config))
     return dst
+
+
+@pytest.fixture
+def cameras_render_black(monkeypatch):
+    """For LIBERO tests that read no image: robosuite's camera render returns a black frame of the
+    size asked for instead of drawing the scene. LIBERO renders both cameras at every step and at
+    each of a reset's settle steps, ~0.11 s of CPU each under llvmpipe: most of a step. The physics,
+    the contacts and the robot state are untouched (the `libero` preset's trigger points, eta traces
+    and final states on all ten LIBERO-Spatial tasks equal with and without); a test using it checks
+    that its images are black."""
+    import numpy as np
+    from robosuite.utils.binding_utils import MjSim
+
+    def black(self, width=None, height=None, *, camera_name=None, depth=False, **_):
+        assert not depth, "a depth render asked of cameras_render_black"
+        return np.zeros((height, width, 3), np.uint8)
+
+    monkeypatch.setattr(MjSim, "render", black)

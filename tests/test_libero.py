@@ -130,13 +130,14 @@ def test_check_env_branches_libero_spatial_exactly(task_id):
 
 
 def initial_state(env, seed: int | None) -> np.ndarray:
-    """The robot's and the objects' state right after `reset(seed=seed)`."""
+    """The robot's and the objects' state right after `reset(seed=seed)` (no image: the cameras render black)."""
     obs, _ = env.reset(seed=seed)
+    assert not any(image.any() for image in obs["pixels"].values())
     return np.concatenate([obs["robot_state"]["eef"]["pos"], env.unwrapped._env.sim.data.qpos.copy()])
 
 
 @pytest.mark.slow  # seven LIBERO resets
-def test_a_libero_reset_seed_names_its_initial_state_whatever_reset_came_before():
+def test_a_libero_reset_seed_names_its_initial_state_whatever_reset_came_before(cameras_render_black):
     env = make_single_env(
         LiberoEnv(task="libero_spatial", task_ids=[0], observation_height=32, observation_width=32)
     )

@@ -12,11 +12,14 @@ from lerobot_resample.envs.experts import libero_reach_and_grasp
 
 
 @pytest.mark.slow  # ten LIBERO scenes built and run
-def test_the_libero_preset_fires_on_scripted_grasps_of_most_libero_spatial_tasks_and_not_on_the_way():
+def test_the_libero_preset_fires_on_scripted_grasps_of_most_libero_spatial_tasks_and_not_on_the_way(
+    cameras_render_black,
+):
     """On every LIBERO-Spatial task, `libero_reach_and_grasp` (above the bowl's rim, down, close,
     lift) from init state 0, 80 steps: the preset fires, engaged by the gripper or the contact cue,
     in at least 8 of the 10 tasks; never in the reach's first 10 steps (the arm speeding toward the
-    bowl, gripper open, nothing touched)."""
+    bowl, gripper open, nothing touched). The preset reads the robot state and the simulator's
+    contacts, no image: the cameras render black."""
     trigger = InteractionConfig().resolved("libero")
     fired = {}
     for task_id in range(10):
@@ -32,7 +35,8 @@ def test_the_libero_preset_fires_on_scripted_grasps_of_most_libero_spatial_tasks
         if task_id == 0:  # the contact cue follows the new simulation a hard reset builds
             cue = trigger_contact(trigger, env, "libero")
             before = cue.model
-            env.reset(seed=1)
+            obs, _ = env.reset(seed=1)
+            assert not any(image.any() for image in obs["pixels"].values())  # no image drawn
             cue()
             assert (
                 cue.model is not before
