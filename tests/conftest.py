@@ -37,11 +37,11 @@ SLOW_FIXTURES = {"tiny_diffusion", "tiny_critic", "micro_experiment", "pixel_cha
 LONGEST_FILES = (
     "test_libero.py",
     "test_ray.py",
-    "test_libero_triggers.py",
     "test_augment.py",
     "test_experiment.py",
     "test_robustness.py",
     "test_pixels.py",
+    "test_libero_triggers.py",
 )
 
 
@@ -341,7 +341,7 @@ def edited_checkpoint(src: Path, dst: Path, edit) -> Path:
 def cameras_render_black(monkeypatch):
     """For LIBERO tests that read no image: robosuite's camera render returns a black frame of the
     size asked for instead of drawing the scene. LIBERO renders both cameras at every step and at
-    each of a reset's settle steps, ~0.11 s of CPU each under llvmpipe: most of a step. The physics,
+    each of a reset's settle steps, 0.11-0.14 s of CPU each under llvmpipe: most of a step. The physics,
     the contacts and the robot state are untouched (the `libero` preset's trigger points, eta traces
     and final states on all ten LIBERO-Spatial tasks equal with and without); a test using it checks
     that its images are black."""
