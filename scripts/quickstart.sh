@@ -3,7 +3,7 @@
 # Meta-World task (drawer-close-v3), end to end -- scripted demos, a diffusion base policy, the coverage
 # critic, RESample's augment, the mix, fine-tunes of RESample and the demos-only refine control,
 # evaluation of base, refine and RESample -- then prints the results table and where the datasets,
-# checkpoints and plots are. 9 minutes on 2 idle cores. Flags go on to the experiment:
+# checkpoints and plots are. 9-10 minutes on 2 idle cores. Flags go on to the experiment:
 # --conditions='[base,refine,naive,random,resample]' adds the ablation's other two strategies.
 # Running it again skips every finished stage.
 set -euo pipefail
