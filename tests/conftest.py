@@ -12,6 +12,8 @@ import tempfile
 import traceback
 from pathlib import Path
 
+import numpy as np
+
 # Nothing in the suite may reach the Hub; LeRobot reads these at import time.
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("WANDB_MODE", "disabled")
@@ -344,8 +346,7 @@ def cameras_render_black(monkeypatch):
     each of a reset's settle steps, 0.11-0.14 s of CPU each under llvmpipe: most of a step. The physics,
     the contacts and the robot state are untouched (the `libero` preset's trigger points, eta traces
     and final states on all ten LIBERO-Spatial tasks equal with and without); a test using it checks
-    that its images are black."""
-    import numpy as np
+    that its images are black (`no_image_drawn`)."""
     from robosuite.utils.binding_utils import MjSim
 
     def black(self, width=None, height=None, *, camera_name=None, depth=False, **_):
@@ -353,3 +354,8 @@ def cameras_render_black(monkeypatch):
         return np.zeros((height, width, 3), np.uint8)
 
     monkeypatch.setattr(MjSim, "render", black)
+
+
+def no_image_drawn(obs: dict) -> bool:
+    """Every camera image of a LIBERO observation is black, as `cameras_render_black` renders them."""
+    return not any(image.any() for image in obs["pixels"].values())

@@ -33,7 +33,7 @@ from lerobot_resample.envs.compatibility import check_dataset_matches_env, check
 from lerobot_resample.envs.libero import apply_offline_fixes, libero_distribution
 from lerobot_resample.errors import Refusal
 
-from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_critic, image_policy, run_cli
+from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_critic, image_policy, no_image_drawn, run_cli
 
 TWO_LINKS = """
 <mujoco><worldbody><body><joint type="hinge"/><geom type="capsule" size="0.1" fromto="0 0 0 0 0 1"/>
@@ -132,7 +132,7 @@ def test_check_env_branches_libero_spatial_exactly(task_id):
 def initial_state(env, seed: int | None) -> np.ndarray:
     """The robot's and the objects' state right after `reset(seed=seed)` (no image: the cameras render black)."""
     obs, _ = env.reset(seed=seed)
-    assert not any(image.any() for image in obs["pixels"].values())
+    assert no_image_drawn(obs)
     return np.concatenate([obs["robot_state"]["eef"]["pos"], env.unwrapped._env.sim.data.qpos.copy()])
 
 

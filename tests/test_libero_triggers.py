@@ -10,6 +10,8 @@ from lerobot_resample.calibration.trigger_points import scripted_episode_trigger
 from lerobot_resample.envs import make_single_env
 from lerobot_resample.envs.experts import libero_reach_and_grasp
 
+from .conftest import no_image_drawn
+
 
 @pytest.mark.slow  # ten LIBERO scenes built and run
 def test_the_libero_preset_fires_on_scripted_grasps_of_most_libero_spatial_tasks_and_not_on_the_way(
@@ -36,7 +38,7 @@ def test_the_libero_preset_fires_on_scripted_grasps_of_most_libero_spatial_tasks
             cue = trigger_contact(trigger, env, "libero")
             before = cue.model
             obs, _ = env.reset(seed=1)
-            assert not any(image.any() for image in obs["pixels"].values())  # no image drawn
+            assert no_image_drawn(obs)
             cue()
             assert (
                 cue.model is not before
