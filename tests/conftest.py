@@ -342,8 +342,8 @@ def edited_checkpoint(src: Path, dst: Path, edit) -> Path:
 @pytest.fixture
 def cameras_render_black(monkeypatch):
     """For LIBERO tests that read no image: robosuite's camera render returns a black frame of the
-    size asked for instead of drawing the scene. LIBERO renders both cameras at every step and at
-    each of a reset's settle steps, 0.11-0.14 s of CPU each under llvmpipe: most of a step. The physics,
+    size asked for instead of drawing the scene. LIBERO renders both cameras at every step and at the
+    last two settle steps of a reset, 0.11-0.25 s of CPU each under llvmpipe: most of a step. The physics,
     the contacts and the robot state are untouched (the `libero` preset's trigger points, eta traces
     and final states on all ten LIBERO-Spatial tasks equal with and without); a test using it checks
     that its images are black (`no_image_drawn`)."""

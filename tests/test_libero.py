@@ -33,7 +33,7 @@ from lerobot_resample.envs.compatibility import check_dataset_matches_env, check
 from lerobot_resample.envs.libero import apply_offline_fixes, libero_distribution
 from lerobot_resample.errors import Refusal
 
-from .conftest import FAST_AUGMENT, TWO_TRAINING_STEPS, image_critic, image_policy, no_image_drawn, run_cli
+from .conftest import TWO_TRAINING_STEPS, image_critic, image_policy, no_image_drawn, run_cli
 
 TWO_LINKS = """
 <mujoco><worldbody><body><joint type="hinge"/><geom type="capsule" size="0.1" fromto="0 0 0 0 0 1"/>
@@ -162,28 +162,41 @@ def observations_bytes(obs: dict) -> bytes:
 
 
 @pytest.mark.slow  # two LIBERO scenes built
-def test_the_first_reset_does_not_rebuild_the_scene_just_built_and_starts_as_lerobots_env_does(monkeypatch):
+def test_a_reset_builds_the_scene_once_draws_only_what_it_returns_and_starts_as_lerobots_env_does(
+    monkeypatch,
+):
     """LeRobot's `LiberoEnv` compiles the scene three times before its first episode (robosuite's
-    constructor, then two hard resets); ours compiles it once and gives the same observations, bit
-    for bit, through the episode, and leaves later resets hard."""
-    from robosuite.utils.binding_utils import MjSim
+    constructor, then two hard resets) and draws both cameras 28 times in a reset; ours compiles it
+    once, draws the last two settle steps only, and gives the same observations, bit for bit, through
+    the episode, a hard reset and the next episode."""
+    from robosuite.utils.binding_utils import MjRenderContextOffscreen, MjSim
 
-    compiles = []
-    compile_scene = MjSim.from_xml_string
+    compiles, draws = [], []
+    compile_scene, draw = MjSim.from_xml_string, MjRenderContextOffscreen.render
     monkeypatch.setattr(MjSim, "from_xml_string", lambda xml: compiles.append(1) or compile_scene(xml))
+    monkeypatch.setattr(MjRenderContextOffscreen, "render", lambda *a, **k: draws.append(1) or draw(*a, **k))
     env_cfg = LiberoEnv(task="libero_spatial", task_ids=[0], observation_height=32, observation_width=32)
     apply_offline_fixes()  # what make_single_env applies, so that LeRobot's own env builds offline
     lerobots = next(iter(next(iter(env_cfg.create_envs(n_envs=1).values())).values())).envs[0]
-    actions = np.random.default_rng(0).uniform(-1, 1, (8, 7)).astype(np.float32)
-    traces, compiled = {}, {}
+    actions = np.random.default_rng(0).uniform(-1, 1, (2, 4, 7)).astype(np.float32)
+    traces, compiled, drawn = {}, {}, {}
     for name, env in (("ours", make_single_env(env_cfg)), ("lerobot", lerobots)):
-        compiles.clear()
-        traces[name] = [observations_bytes(env.reset(seed=0)[0])]
-        compiled[name] = len(compiles)
-        traces[name] += [observations_bytes(env.step(action)[0]) for action in actions]
-        assert env.unwrapped._env.env.hard_reset  # the next reset is hard again
+        traces[name], compiled[name], drawn[name] = [], [], []
+        for seed, episode in enumerate(actions):
+            compiles.clear(), draws.clear()
+            obs, _ = env.reset(seed=seed)
+            assert not no_image_drawn(obs)
+            traces[name].append(observations_bytes(obs))
+            compiled[name].append(len(compiles))
+            drawn[name].append(len(draws))
+            traces[name] += [observations_bytes(env.step(action)[0]) for action in episode]
+            assert env.unwrapped._env.env.hard_reset  # the next reset is hard again
         env.close()
-    assert compiled == {"ours": 1, "lerobot": 3}  # negative control: LeRobot's env recompiles
+    # Negative controls: LeRobot's env recompiles at its first reset and draws every settle step.
+    assert compiled == {"ours": [1, 1], "lerobot": [3, 1]}
+    # Two cameras: ours draws the constructor's check and first reset of the scene (4) and the last two
+    # settle steps (4); LeRobot's draws every one of its three builds, resets and settle steps.
+    assert drawn == {"ours": [8, 4], "lerobot": [36, 28]}
     assert traces["ours"] == traces["lerobot"]
 
 
@@ -204,6 +217,21 @@ LIBERO_FLAGS = [
     "--env.observation_width=64",
     "--env.episode_length=32",
 ]
+# `augment` on LIBERO at its smallest: one trigger per rollout (threshold -1: the first allowed step,
+# since a two-step policy's rollouts rarely engage), two candidates of four steps, the first continued
+# to the episode's end and kept (no success asked).
+LIBERO_AUGMENT = [
+    "--num_candidates=2",
+    "--validity_checks=1",
+    "--exploratory_steps=2",
+    "--horizon=4",
+    "--require_success=false",
+    "--trigger.threshold=-1",
+    "--trigger.cooldown=20",
+    "--trigger.max_triggers_per_episode=1",
+]
+
+
 LIBERO_LAYOUT = {  # lerobot/libero's features, at this test's image size
     "action": ("float32", (7,)),
     "observation.state": ("float32", (8,)),  # eef position, eef axis-angle, the two finger joints
@@ -387,10 +415,7 @@ def libero_chain(tmp_path_factory):
         "--output.repo_id=local/libero_recovery",
         f"--output.root={recovery}",
         "--n_episodes=2",
-        # The `libero` preset's cues, the contact cue read across each episode's hard reset; every
-        # allowed step triggers (threshold -1), since a two-step policy's rollouts rarely engage.
-        *[flag for flag in FAST_AUGMENT if not flag.startswith("--trigger.max_triggers")],
-        "--trigger.max_triggers_per_episode=1",
+        *LIBERO_AUGMENT,
     ]
     result = run_cli(*augment_flags, "--mix.ratio=0.3")
     assert result.returncode == 0, result.stderr[-3000:]
@@ -624,14 +649,10 @@ def test_a_libero_suite_experiment_runs_per_task_critics_cross_task_mixes_and_pe
     give one run per task (paired by training and evaluation seed, as paired.py reads them) and the
     suite pooled over its tasks."""
     _, demos, _, policy, *_ = libero_chain
-    augment_args = [f for f in FAST_AUGMENT if not f.startswith("--trigger.max_triggers")]
     config = tmp_path / "libero_micro.yaml"
     config.write_text(
         LIBERO_EXPERIMENT.format(
-            root=tmp_path,
-            demos=demos,
-            policy=policy,
-            augment_args=json.dumps([*augment_args, "--trigger.max_triggers_per_episode=1"]),
+            root=tmp_path, demos=demos, policy=policy, augment_args=json.dumps(LIBERO_AUGMENT)
         )
     )
     result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")

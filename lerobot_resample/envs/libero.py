@@ -22,7 +22,10 @@ not from the reset seed; `SeededInitState` makes the seed name it, so that an ev
 same start in every condition and at every batch size (paired statistics need that). And its first
 `reset()` builds the scene and hard-resets it twice (each a rebuild of the model and its renderer);
 `SeededInitState` makes both soft resets of the scene just built, which starts the episode from the
-same state, bit for bit, ~8 s of CPU sooner per env.
+same state, bit for bit, ~8 s of CPU sooner per env. Every reset draws both cameras at the reset, at the
+init state and at each of its ten settle steps (28 renders, ~0.25 s each under llvmpipe) and returns
+the images of the last settle step only; `SeededInitState` draws those of the last two settle steps
+(6 renders) and the same observations come out, bit for bit, about 5 s of CPU sooner per reset.
 """
 
 from __future__ import annotations
@@ -32,9 +35,11 @@ import functools
 import importlib.metadata
 import importlib.util
 import os
+import threading
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import yaml
 
 LIBERO_ASSETS_REPO = "lerobot/libero-assets"
@@ -164,7 +169,8 @@ class SeededInitState(gym.Wrapper):
     """`reset(seed=s)` starts from the task's init state `s % n` (n init states: 50 per LIBERO task),
     whatever resets came before; `reset()` without a seed keeps LeRobot's reset counter. LeRobot's
     `LiberoEnv` tells episodes apart by the counter alone, so two evaluations whose episodes reach the
-    env slots in different orders would start "seed N" from different states.
+    env slots in different orders would start "seed N" from different states. A reset draws only the
+    images it returns (`_only_the_last_settle_steps_drawn`).
 
     The first reset builds the scene (LeRobot's `_ensure_env`: robosuite's constructor compiles it,
     then a hard reset compiles it again) and resets it (a hard reset: a third compile); here both
@@ -180,7 +186,10 @@ class SeededInitState(gym.Wrapper):
         if seed is not None and libero.init_states and libero._init_states is not None:
             libero.init_state_id = seed % len(libero._init_states)
         first, self._first_reset = self._first_reset, False
-        with _built_and_reset_soft(libero) if first else contextlib.nullcontext():
+        with (
+            _built_and_reset_soft(libero) if first else contextlib.nullcontext(),
+            _only_the_last_settle_steps_drawn(libero),
+        ):
             return self.env.reset(seed=seed, options=options)
 
 
@@ -196,3 +205,57 @@ def _built_and_reset_soft(libero):
         libero.hard_reset = hard_reset
         if libero._env is not None:
             libero._env.env.hard_reset = hard_reset
+
+
+# Set in this thread while robosuite's camera renders draw nothing (`_renders_skippable`).
+_undrawn = threading.local()
+
+
+@functools.cache
+def _renders_skippable() -> None:
+    """robosuite's `MjSim.render`, returning a black RGB frame of the size asked, drawn by nobody,
+    while `_undrawn.active` is set in this thread (depth and segmentation renders are always drawn).
+    Rendering reads the simulator and writes nothing of it, so the physics runs as it would."""
+    from robosuite.utils.binding_utils import MjSim
+
+    draw = MjSim.render
+
+    @functools.wraps(draw)
+    def render(self, width=None, height=None, *, depth=False, segmentation=False, **kwargs):
+        if getattr(_undrawn, "active", False) and width and height and not (depth or segmentation):
+            return np.zeros((height, width, 3), np.uint8)
+        return draw(self, width, height, depth=depth, segmentation=segmentation, **kwargs)
+
+    MjSim.render = render
+
+
+@contextlib.contextmanager
+def _only_the_last_settle_steps_drawn(libero):
+    """LeRobot's `LiberoEnv.reset` with its discarded camera images not drawn.
+
+    The reset steps the scene `num_steps_wait` times with a no-op action for it to settle, and
+    robosuite draws each camera at the reset, at the init state and at every settle step; the
+    observation it returns holds the images last sampled, which a camera samples once per control
+    step. So the last two settle steps are drawn (whatever the sampling phase, the last sample is
+    in one of them) and the renders before them return black frames nobody reads."""
+    libero._ensure_env()
+    inner, settle_steps = libero._env, libero.num_steps_wait
+    if settle_steps < 2:
+        yield
+        return
+    _renders_skippable()
+    settle, taken = inner.step, 0
+
+    def settle_step(action):
+        nonlocal taken
+        taken += 1
+        _undrawn.active = taken <= settle_steps - 2
+        return settle(action)
+
+    inner.step = settle_step
+    _undrawn.active = True
+    try:
+        yield
+    finally:
+        _undrawn.active = False
+        del inner.step
