@@ -23,9 +23,9 @@ same start in every condition and at every batch size (paired statistics need th
 `reset()` builds the scene and hard-resets it twice (each a rebuild of the model and its renderer);
 `SeededInitState` makes both soft resets of the scene just built, which starts the episode from the
 same state, bit for bit, ~8 s of CPU sooner per env. Every reset draws both cameras at the reset, at the
-init state and at each of its ten settle steps (28 renders, ~0.25 s each under llvmpipe) and returns
-the images of the last settle step only; `SeededInitState` draws those of the last two settle steps
-(6 renders) and the same observations come out, bit for bit, about 5 s of CPU sooner per reset.
+init state and at each of its ten settle steps (28 renders, 0.13-0.25 s each under llvmpipe) and
+returns the images sampled last; `SeededInitState` draws the last two settle steps only (4 renders)
+and the same observations come out, bit for bit, about 4 s of CPU sooner per reset at 128x128.
 """
 
 from __future__ import annotations
