@@ -38,6 +38,14 @@ from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
 from lerobot_resample.pipeline.augment import work_dir
 from lerobot_resample.pipeline.mix import mix
 from lerobot_resample.policies.coverage_critic.sample_cache import SampleSpec, draw_policy_samples
+from lerobot_resample.policies.normalizer_stats import (
+    NORMALIZER_STEP,
+    POSTPROCESSOR,
+    PREPROCESSOR,
+    UNNORMALIZER_STEP,
+    normalized_features,
+    normalizer_stats,
+)
 
 from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli, save_untrained_policy
 
@@ -164,6 +172,55 @@ def test_mix_gives_a_dataset_lerobot_reads_and_fine_tunes(recovery, demo_dataset
     )
     assert tuned.returncode == 0, tuned.stderr[-3000:]
     assert (tmp_path / "tuned" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_a_fine_tune_on_a_mix_keeps_the_base_policys_normaliser_stats(
+    recovery, demo_dataset, tiny_diffusion, tmp_path
+):
+    """LeRobot's fine-tune gives the policy the mix's stats; `--stats=policy` (the default with
+    --policy.path) makes those the base's own, `--stats=dataset` (the negative control) does not."""
+    out, _ = recovery
+    cfg, _ = demo_dataset
+    refused = run_cli(*mix_args(cfg, out, tmp_path / "refused"), "--stats=policy")
+    assert refused.returncode == 2 and "give --policy.path" in refused.stderr
+    assert not (tmp_path / "refused").exists()
+    features = normalized_features(PreTrainedConfig.from_pretrained(tiny_diffusion))
+    sides = [(PREPROCESSOR, NORMALIZER_STEP), (POSTPROCESSOR, UNNORMALIZER_STEP)]
+    base = [normalizer_stats(tiny_diffusion, "base", *side) for side in sides]
+    tuned = {}
+    for stats in ("policy", "dataset"):
+        mixed = tmp_path / f"mix_{stats}"
+        flags = [f"--policy.path={tiny_diffusion}", *([f"--stats={stats}"] if stats == "dataset" else [])]
+        result = run_cli(*mix_args(cfg, out, mixed), "--ratio=0.3", *flags)
+        assert result.returncode == 0, result.stderr[-3000:]
+        assert f"stats of the {stats}" in result.stdout
+        record = json.loads((mixed / "meta" / "resample_mix.json").read_text())["stats"]
+        assert record["source"] == stats and record["features"] == (features if stats == "policy" else [])
+
+        class _Mix:
+            repo_id, root = "local/mix", mixed
+
+        run = lerobot_train(
+            _Mix,
+            tmp_path / f"tuned_{stats}",
+            f"--policy.path={tiny_diffusion}",
+            "--policy.push_to_hub=false",
+            steps=1,
+        )
+        assert run.returncode == 0, run.stderr[-3000:]
+        checkpoint = tmp_path / f"tuned_{stats}" / "checkpoints" / "last" / "pretrained_model"
+        tuned[stats] = [normalizer_stats(checkpoint, "tuned", *side) for side in sides]
+    for own, kept in zip(base, tuned["policy"], strict=True):
+        for key in set(features) & own.keys():
+            assert kept[key].keys() == own[key].keys()
+            for stat in own[key]:
+                np.testing.assert_array_equal(kept[key][stat], own[key][stat], err_msg=f"{key}.{stat}")
+    moved = [
+        key
+        for key in features
+        if any(not np.array_equal(tuned["dataset"][0][key][s], base[0][key][s]) for s in ("min", "max"))
+    ]
+    assert moved, "the plain mix's min/max equal the demos': the negative control tests nothing"
 
 
 def test_a_mix_cut_by_trainable_frames_counts_the_fine_tuned_policys_windows(

@@ -68,6 +68,36 @@ def test_resume_adds_episodes_and_equals_one_uninterrupted_run(tmp_path):
         )
 
 
+def test_resume_refuses_a_link_out_of_the_dataset_and_copies_one_inside_as_a_link(tmp_path):
+    root = tmp_path / "a"
+    collect(_cfg(root, n=1))
+    outside = tmp_path / "secret.txt"
+    outside.write_text("not the dataset's\n")
+    planted = root / "meta" / "notes.txt"
+    planted.symlink_to(outside)
+    result = run_cli(
+        "lerobot-resample",
+        "collect",
+        "--env.type=metaworld_state",
+        "--env.task=reach-v3",
+        "--dataset.repo_id=local/t",
+        f"--dataset.root={root}",
+        "--dataset.num_episodes=2",
+        "--resume=true",
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "meta/notes.txt is a symbolic link to" in result.stderr and "outside the dataset" in result.stderr
+    assert outside.read_text() == "not the dataset's\n" and planted.is_symlink()
+    assert LeRobotDataset("local/t", root=root).meta.total_episodes == 1  # nothing added
+    assert not (tmp_path / ".a.partial").exists()
+    # Negative control: a link that stays inside is copied as a link, and the resume goes on.
+    planted.unlink()
+    planted.symlink_to("info.json")
+    assert collect(_cfg(root, n=2, resume=True)).kept == 2
+    assert planted.is_symlink() and planted.resolve() == (root / "meta" / "info.json").resolve()
+    assert outside.read_text() == "not the dataset's\n"
+
+
 def test_overwrite_replaces_and_a_stale_partial_folder_is_discarded(tmp_path):
     root = tmp_path / "ds"
     collect(_cfg(root, n=2))

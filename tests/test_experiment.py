@@ -7,13 +7,17 @@ import draccus
 import numpy as np
 import pytest
 import yaml
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
 from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
 from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant
 from lerobot_resample.datasets.outputs import DatasetRef
+from lerobot_resample.datasets.provenance import episode_origins
 from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
 from lerobot_resample.experiment.report import check_paired_starts, label_disagreement, variant_claims
+from lerobot_resample.policies.normalizer_stats import normalized_features, normalizer_stats
 
 from .conftest import SMALL_DIFFUSION, run_cli
 from .test_robustness import lock_held_elsewhere
@@ -109,6 +113,7 @@ name: micro
 output_dir: {{root}}
 tasks: [pick-place-v3]
 seeds: [0]
+conditions: [base, refine, naive, random, resample, more_demos, dagger]
 episode_length: 60
 demos: 4
 base_policy: {json.dumps([f for f in SMALL_DIFFUSION if not f.startswith(("--policy.device", "--policy.push"))])}
@@ -169,6 +174,8 @@ def test_experiment_runs_every_condition_on_the_shared_evaluation_seeds(micro_ex
         "resample",
         "naive@0.3",
         "resample_k2alpha0",
+        "more_demos",
+        "dagger",
     }
     for name, entry in run["conditions"].items():
         assert (
@@ -273,6 +280,34 @@ def test_variants_and_sweep_points_run_with_their_own_flags_data_and_critic(micr
         "/critic/" in critic_of["resample"] and "/critic_resample_k2alpha0/" in critic_of["resample_k2alpha0"]
     )
     assert micro_argv(out, "mix_resample_k2alpha0")[-1] == ratios["resample"]
+
+
+def test_the_positive_controls_add_expert_data_at_the_strategies_budget_with_the_bases_stats(
+    micro_experiment,
+):
+    out, _, _ = micro_experiment
+    run_dir = out / "pick-place-v3" / "seed0"
+    ratio = next(a for a in micro_argv(out, "mix_naive") if a.startswith("--ratio="))
+    base = run_dir / "base" / "checkpoints" / "last" / "pretrained_model"
+    features = normalized_features(PreTrainedConfig.from_pretrained(base))
+    base_stats = normalizer_stats(base, "base")
+    for control in ("more_demos", "dagger"):
+        argv = micro_argv(out, f"mix_{control}")
+        assert ratio in argv and "--stats=policy" in argv  # the strategies' budget, the base's stats
+        mixed = LeRobotDatasetMetadata(f"local/pick_place_v3_mix_{control}", root=run_dir / f"mix_{control}")
+        for key in features:
+            for stat in ("min", "max"):
+                np.testing.assert_array_equal(mixed.stats[key][stat], base_stats[key][stat])
+        origins = episode_origins(LeRobotDataset(mixed.repo_id, root=mixed.root))
+        added = origins[origins.episode_index >= 4]  # after the 4 demos
+        assert len(added) >= 1
+        if control == "more_demos":
+            # Scripted demos from seeds no other stage resets at (the demos' own start at 0).
+            assert set(added.strategy) == {"demo"} and added.rollout_seed.min() >= 500
+            assert "--seed=500" in micro_argv(out, "collect_more_demos")
+        else:
+            assert set(added.strategy) == {"naive"} and added.rollout_seed.min() >= 100_000
+            assert {"--relabel=expert", "--require_success=false"} <= set(micro_argv(out, "augment_dagger"))
 
 
 def test_the_report_table_and_plots_are_written(micro_experiment):
@@ -439,7 +474,9 @@ def test_a_variant_without_critic_args_branches_with_the_demo_critic_and_its_swe
     assert critic_of["resample_k2"] == critic_of["resample"] and "/critic/" in critic_of["resample"]
     mix = plan.mix_stage("pick-place-v3", 0, "resample_k2@0.3", "resample_k2", 0.3)
     assert any(a.endswith("/recovery_resample_k2") for a in mix.argv) and mix.argv[-1] == "--ratio=0.300000"
-    assert mix.inputs == ["pick-place-v3/seed0/augment_resample_k2"]
+    # Its recovery data, and the base whose normaliser stats it carries (finetune_stats: base).
+    assert mix.inputs == ["pick-place-v3/seed0/augment_resample_k2", "pick-place-v3/seed0/base"]
+    assert "--stats=policy" in mix.argv
 
 
 def test_label_disagreement_weights_each_relabelled_episode_by_its_frames():
@@ -507,10 +544,12 @@ def test_fair_mixes_take_rollout_order_and_count_the_fine_tuned_policys_trainabl
 
 
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_example_experiment_config_parses_and_validates(path, demo_dataset):
+def test_every_example_experiment_config_parses_and_validates(path, demo_dataset, untrained_diffusion):
     cfg = draccus.parse(ExperimentConfig, config_path=str(path), args=[])
     if cfg.recorded_demos:  # LIBERO's: its demos are downloaded, not shipped; any dataset stands in
         cfg.demos_dataset = DatasetRef(cfg.demos_dataset.repo_id, str(demo_dataset[0].dataset.root))
+    if cfg.base_checkpoint is not None:  # a screen's second schedule: the first's base, trained by it
+        cfg.base_checkpoint = str(untrained_diffusion)
     cfg.validate()
     assert cfg.name == path.stem  # results land under the name of the file that made them
 

@@ -713,6 +713,29 @@ def test_mix_refuses_a_second_writer(demo_dataset, tmp_path):
     assert run_cli("lerobot-resample", "mix", *args).returncode == 0  # free once the holder is gone
 
 
+def test_a_lock_file_planted_as_a_symlink_is_refused_and_its_target_left_whole(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    out = tmp_path / "mixed"
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me\n")
+    args = [
+        f"--demos.repo_id={cfg.dataset.repo_id}",
+        f"--demos.root={cfg.root}",
+        f"--recovery.repo_id={cfg.dataset.repo_id}",
+        f"--recovery.root={cfg.root}",
+        "--output.repo_id=local/mixed",
+        f"--output.root={out}",
+    ]
+    lock = tmp_path / ".mixed.lock"
+    lock.symlink_to(target)
+    result = run_cli("lerobot-resample", "mix", *args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"its lock file {lock} is a symbolic link" in result.stderr
+    assert target.read_text() == "keep me\n" and not out.exists() and lock.is_symlink()
+    lock.unlink()  # negative control: the same command with no planted link writes the mix
+    assert run_cli("lerobot-resample", "mix", *args).returncode == 0 and target.read_text() == "keep me\n"
+
+
 def test_only_our_refusals_exit_2_and_every_other_error_keeps_its_traceback():
     def refuse():
         raise Refusal("--flag=x is wrong: use y.")

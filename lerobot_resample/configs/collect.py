@@ -74,6 +74,7 @@ class CollectConfig:
             f"{frames} frames at most, twice for the staging copy",
         )
         if self.resume and outputs.is_dataset(self.root):
+            outputs.check_links_inside(self.root, "--dataset.root")  # resuming copies it
             previous = outputs.read_sidecar(self.root, COLLECT_SIDECAR)
             if previous is None:
                 raise Refusal(

@@ -24,11 +24,22 @@ from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.names import check_folder, check_name
 
 STRATEGIES = ("naive", "random", "resample")
+# Positive controls, conditions that must beat `refine` if added data can help at all in the
+# protocol: `more_demos` (more scripted-expert demos, from seeds no other stage uses) and `dagger`
+# (the base's own rollouts, failures included, every state labelled by the scripted expert), each
+# mixed at the strategies' trainable-frame budget.
+CONTROLS = ("more_demos", "dagger")
+# `more_demos` collects from the training seed's demo seed + this offset (below the next seed's).
+MORE_DEMOS_SEED_OFFSET = 500
 # With `demos_per_seed`, training seed s collects its demos from seed DEMO_SEED_STRIDE * s on.
 DEMO_SEED_STRIDE = 1000
 # Source rollouts of training seed s's `augment` reset from AUGMENT_SEED + 10 000 * s on.
 AUGMENT_SEED = 100_000
-CONDITIONS = ("base", "refine", *STRATEGIES)
+# The paper's ablation (the default conditions), and every condition a config may list.
+ABLATION = ("base", "refine", *STRATEGIES)
+CONDITIONS = (*ABLATION, *CONTROLS)
+# Whose normaliser stats a fine-tune on a mix starts from (`finetune_stats`).
+FINETUNE_STATS = ("base", "dataset")
 
 # The env flags every stage's command gets from the plan itself.
 PLAN_ENV_FLAGS = ["--env.type", "--env.task", "--env.task_ids", "--env.episode_length"]
@@ -77,8 +88,8 @@ class ExperimentConfig:
     tasks: list[str] = field(default_factory=lambda: ["pick-place-v3"])
     # Training seeds (base policy, critic, augment and fine-tunes each get their own).
     seeds: list[int] = field(default_factory=lambda: [0])
-    # Among base, refine, naive, random, resample; base is required.
-    conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
+    # Among base, refine, naive, random, resample and the controls more_demos, dagger; base is required.
+    conditions: list[str] = field(default_factory=lambda: list(ABLATION))
     # Time limit of every episode, in env steps.
     episode_length: int = 500
     # Extra `--env.<field>=<value>` flags of every stage that builds the env (collect, augment, eval),
@@ -151,6 +162,11 @@ class ExperimentConfig:
     # optimizer and its warmup and schedule, which can set back a converged base policy: e.g.
     # `--policy.optimizer_lr=1e-5`). Empty keeps the stage keys of earlier runs.
     finetune_args: list[str] = field(default_factory=list)
+    # Whose normaliser stats every fine-tune on a mix keeps: `base` (the base policy's own, written
+    # into the mix by `mix --stats=policy`; `refine` trains on the demos they came from) or
+    # `dataset` (the mix's own, which LeRobot's fine-tune otherwise loads: every run made before
+    # this field, whose stage keys it keeps where the mix had no --policy.path).
+    finetune_stats: str = "base"
     # Evaluation episodes per condition, on shared seeds.
     eval_episodes: int = 50
     # Evaluation episodes run in lockstep (`eval --batch_size`); 1 keeps the stage keys of runs
@@ -186,6 +202,19 @@ class ExperimentConfig:
         if unknown or "base" not in self.conditions:
             raise Refusal(
                 f"--conditions must include 'base' and be among {list(CONDITIONS)}, got {self.conditions}."
+            )
+        if self.finetune_stats not in FINETUNE_STATS:
+            raise Refusal(f"--finetune_stats must be one of {FINETUNE_STATS}, got {self.finetune_stats!r}.")
+        controls = [c for c in self.conditions if c in CONTROLS]
+        if controls and not has_scripted_expert(self.env_type):
+            raise Refusal(
+                f"--conditions {controls} need a scripted expert, which --env_type={self.env_type} has not: "
+                "drop them."
+            )
+        if "more_demos" in self.conditions and self.demos > MORE_DEMOS_SEED_OFFSET // 2:
+            raise Refusal(
+                f"--demos={self.demos} with the more_demos control: at most {MORE_DEMOS_SEED_OFFSET // 2} "
+                f"(its demos are collected from {MORE_DEMOS_SEED_OFFSET} seeds past the demos' first)."
             )
         bad = [n for n in self.variants if not re.fullmatch(r"[a-z0-9_]+", n)]
         if bad:
@@ -360,6 +389,15 @@ class ExperimentConfig:
     @property
     def strategies(self) -> list[str]:
         return [s for s in STRATEGIES if s in self.conditions]
+
+    @property
+    def controls(self) -> list[str]:
+        return [c for c in CONTROLS if c in self.conditions]
+
+    @property
+    def more_demos_episodes(self) -> int:
+        """Episodes the `more_demos` control collects: enough for the augment budget's share."""
+        return math.ceil(self.demos * self.augment_budget / (1 - self.augment_budget)) + 1
 
     def variant(self, condition: str) -> Variant | None:
         """The variant a condition name stands for (None for the main strategies)."""

@@ -6,13 +6,10 @@ from typing import ClassVar
 from lerobot.datasets import LeRobotDatasetMetadata
 
 from ..datasets import outputs
-from ..datasets.mixing import (
-    FRAME_COUNTS,
-    MIX_ORDERS,
-    check_compatible,
-)
+from ..datasets.mixing import FRAME_COUNTS, MIX_ORDERS, STATS_SOURCES, check_compatible, check_stats_fit
 from ..datasets.outputs import AUGMENT_SIDECAR, DatasetRef, OutputRef
 from ..errors import Refusal
+from ..policies.normalizer_stats import policy_stats_for
 from ..utils.inputs import check_checkpoint, check_dataset_files
 from ..utils.paths import PathFlags
 
@@ -41,6 +38,11 @@ class MixConfig(PathFlags):
     recovery_tasks: list[int] | None = None
     # Filled from --policy.path: the policy that will be fine-tuned on the mix (its config is read).
     policy_path: str | None = None
+    # The mix's `meta/stats.json` for the features --policy.path normalises: `policy` (that policy's
+    # own normaliser stats, so `lerobot-train --policy.path` fine-tunes from exactly the base: it
+    # replaces a pretrained policy's stats with the dataset's) or `dataset` (demos + recovery, as
+    # LeRobot computes them). Unset: `policy` with --policy.path, else `dataset`.
+    stats: str | None = None
     # Replace a dataset that --output.root already holds.
     overwrite: bool = False
     # With --output.push_to_hub: write the card, list every file and tag a push creates, send nothing.
@@ -60,8 +62,15 @@ class MixConfig(PathFlags):
                 "--count=trainable reads the fine-tuned policy's training window: give --policy.path "
                 "(the checkpoint lerobot-train will fine-tune on the mix), or use --count=frames."
             )
+        if self.stats not in (None, *STATS_SOURCES):
+            raise Refusal(f"--stats must be one of {STATS_SOURCES}, got {self.stats!r}.")
+        if self.stats == "policy" and not self.policy_path:
+            raise Refusal(
+                "--stats=policy writes the fine-tuned policy's normaliser stats into the mix: give "
+                "--policy.path (the checkpoint lerobot-train will fine-tune on the mix), or use --stats=dataset."
+            )
         if self.policy_path:
-            check_checkpoint(self.policy_path, "--policy.path")
+            policy_cfg = check_checkpoint(self.policy_path, "--policy.path")
         self.output.check_push()
         self.output.check("output")
         metas = {}
@@ -74,6 +83,9 @@ class MixConfig(PathFlags):
             check_dataset_files(ref.path, f"{flag}.root")
             metas[flag] = LeRobotDatasetMetadata(ref.repo_id, root=ref.path)
         check_compatible(metas["--demos"], metas["--recovery"])
+        if self.stats_source == "policy":
+            stats = policy_stats_for(self.policy_path, policy_cfg, "--policy.path")
+            check_stats_fit(stats, metas["--demos"].features, "--policy.path")
         if self.recovery_tasks is not None or self.order == "tasks":
             self._check_recovery_tasks()
         outputs.check_apart(
@@ -86,6 +98,11 @@ class MixConfig(PathFlags):
             },
         )
         self.check_output()
+
+    @property
+    def stats_source(self) -> str:
+        """Where the mix's stats of the policy's features come from: `policy` or `dataset`."""
+        return self.stats or ("policy" if self.policy_path else "dataset")
 
     def _check_recovery_tasks(self) -> None:
         """--recovery_tasks and --order=tasks need recovery episodes that name their task; some of

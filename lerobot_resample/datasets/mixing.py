@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata, aggregate_datasets
 from lerobot.datasets.dataset_tools import add_features, delete_episodes
+from lerobot.datasets.io_utils import load_stats, write_stats
 from lerobot.utils.constants import DEFAULT_FEATURES
 
 from ..errors import Refusal
@@ -46,6 +47,35 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
 
 MIX_ORDERS = ("score", "rollout", "tasks")
 FRAME_COUNTS = ("frames", "trainable")
+# Where a mix's stats of the fine-tuned policy's features come from (`mix --stats`).
+STATS_SOURCES = ("policy", "dataset")
+
+
+def check_stats_fit(stats: dict[str, dict[str, np.ndarray]], features: dict, flag: str) -> None:
+    """Each feature's given stats have the shape the dataset stores it in (images: per channel)."""
+    wrong = []
+    for key, values in stats.items():
+        if key not in features:
+            wrong.append(f"{key} (not a feature of the demos)")
+            continue
+        shape = tuple(features[key]["shape"])
+        want = shape[-1:] if features[key]["dtype"] in ("image", "video") else shape
+        per_dim = [np.asarray(v) for stat, v in values.items() if stat != "count"]  # count: one number
+        if any(v.shape[-len(want) :] != want for v in per_dim):
+            wrong.append(f"{key} { ({k: np.asarray(v).shape for k, v in values.items()}) } vs {want}")
+    if wrong:
+        raise Refusal(
+            f"{flag}: its normaliser stats do not fit the demos' features ({'; '.join(wrong)}): give the "
+            "checkpoint trained on these demos, or --stats=dataset."
+        )
+
+
+def use_given_stats(root: Path, stats: dict[str, dict[str, np.ndarray]]) -> None:
+    """Make the dataset at `root` carry `stats` for their features in `meta/stats.json` (the other
+    features keep theirs), which is what `lerobot-train` gives the normaliser of a policy it trains."""
+    merged = load_stats(root) or {}
+    merged.update({key: dict(values) for key, values in stats.items()})
+    write_stats(merged, root)
 
 
 def dropped_last_frames(policy_cfg) -> int:

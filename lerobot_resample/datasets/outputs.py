@@ -218,6 +218,32 @@ def commit_staged(stage: Path, root: Path) -> None:
         shutil.rmtree(old)
 
 
+def check_links_inside(src: Path, flag: str) -> None:
+    """Every symbolic link in the folder `src` points inside it, by a relative path.
+
+    Raises:
+        Refusal: a link leaves `src`, or names an absolute path (which a moved copy would still
+            follow), naming `flag` and the link.
+    """
+    top = src.resolve()
+    entries = (Path(folder, name) for folder, dirs, files in os.walk(src) for name in [*dirs, *files])
+    for link in sorted(p for p in entries if p.is_symlink()):
+        target = os.readlink(link)
+        if os.path.isabs(target) or not (link.parent / target).resolve().is_relative_to(top):
+            raise Refusal(
+                f"{flag}={src}: {link.relative_to(src)} is a symbolic link to {target}, outside the dataset: "
+                "replace it by the file itself, or remove it."
+            )
+
+
+def copy_dataset(src: Path, dst: Path, flag: str) -> None:
+    """Copy the dataset folder `src` to `dst` without following symbolic links: a link is copied as
+    the link it is, and one that leaves the dataset is refused before anything is copied
+    (`check_links_inside`): following it would copy, or let a later write reach, a file outside."""
+    check_links_inside(src, flag)
+    shutil.copytree(src, dst, symlinks=True)
+
+
 def write_sidecar(root: Path, name: str, content: dict[str, Any]) -> None:
     atomic_write(root / "meta" / name, json.dumps(content, indent=2))
 

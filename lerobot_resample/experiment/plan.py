@@ -6,10 +6,20 @@ Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `aug
 
 from pathlib import Path
 
-from ..configs.experiment import AUGMENT_SEED, DEMO_SEED_STRIDE, ExperimentConfig, variant_strategy
+from ..configs.experiment import (
+    AUGMENT_SEED,
+    DEMO_SEED_STRIDE,
+    MORE_DEMOS_SEED_OFFSET,
+    ExperimentConfig,
+    variant_strategy,
+)
 from ..envs import task_instruction
 from ..utils.paths import LAST_CHECKPOINT
 from .stages import Stage
+
+# The `dagger` control's augment: the base's plain rollouts, failures kept, every frame labelled by
+# the scripted expert at its state.
+DAGGER_ARGS = ["--strategy=naive", "--relabel=expert", "--require_success=false"]
 
 
 class Plan:
@@ -92,21 +102,42 @@ class Plan:
     # ---- stages ------------------------------------------------------------------------
 
     def collect_stage(self, task: str, seed: int) -> Stage:
-        cfg = self.cfg
-        return Stage(
+        return self._collect(
+            task,
             self.demos_stage_name(task, seed),
+            self.repo(task, "demos"),
+            self.demos(task, seed),
+            self.cfg.demos,
+            self.demo_seed(seed),
+        )
+
+    def more_demos_stage(self, task: str, seed: int) -> Stage:
+        """The `more_demos` control's data: scripted demos like the training seed's own, from seeds
+        MORE_DEMOS_SEED_OFFSET past theirs (no other stage resets there)."""
+        return self._collect(
+            task,
+            f"{task}/seed{seed}/collect_more_demos",
+            self.repo(task, "recovery_more_demos"),
+            self.recovery(task, seed, "more_demos"),
+            self.cfg.more_demos_episodes,
+            self.demo_seed(seed) + MORE_DEMOS_SEED_OFFSET,
+        )
+
+    def _collect(self, task: str, name: str, repo: str, root: Path, episodes: int, first_seed: int) -> Stage:
+        return Stage(
+            name,
             [
                 "lerobot-resample",
                 "collect",
                 *self.env_flags(task),
-                f"--dataset.repo_id={self.repo(task, 'demos')}",
-                f"--dataset.root={self.demos(task, seed)}",
-                f"--dataset.num_episodes={cfg.demos}",
-                f"--noise_std={cfg.demo_noise_std}",
-                f"--seed={self.demo_seed(seed)}",
+                f"--dataset.repo_id={repo}",
+                f"--dataset.root={root}",
+                f"--dataset.num_episodes={episodes}",
+                f"--noise_std={self.cfg.demo_noise_std}",
+                f"--seed={first_seed}",
                 "--resume=true",
             ],
-            [self.demos(task, seed)],
+            [root],
             resumable=True,
         )
 
@@ -238,6 +269,9 @@ class Plan:
         cfg = self.cfg
         variant = cfg.variant(condition)
         strategy = variant_strategy(condition) if variant is not None else condition
+        dagger = condition == "dagger"
+        if dagger:
+            strategy = "naive"
         out = self.recovery(task, seed, condition)
         critic = self.critic(task, seed, condition=condition)
         inputs = [*self.demo_inputs(task, seed), *self.base_inputs(task, seed)]
@@ -258,13 +292,14 @@ class Plan:
                 f"--output.repo_id={self.repo(task, 'recovery_' + condition)}",
                 f"--output.root={out}",
                 *self.device_flags("--device"),
-                f"--strategy={strategy}",
+                *([f"--strategy={strategy}"] if not dagger else []),
                 f"--n_episodes={cfg.augment_episodes}",
                 f"--target_ratio={cfg.augment_budget}",
                 f"--seed={AUGMENT_SEED + 10_000 * seed}",
                 "--resume=true",
                 *cfg.augment_args,
                 *(variant.augment_args if variant is not None else []),
+                *(DAGGER_ARGS if dagger else []),
             ],
             [out],
             inputs,
@@ -273,7 +308,13 @@ class Plan:
         )
 
     def mix_stage(self, task: str, seed: int, condition: str, strategy: str, ratio: float) -> Stage:
+        """`strategy` names the recovery data: a strategy, a variant or a control."""
         out = self.mix(task, seed, condition)
+        data_stage = (
+            self.more_demos_stage(task, seed).name
+            if strategy == "more_demos"
+            else f"{task}/seed{seed}/augment_{strategy}"
+        )
         return Stage(
             f"{task}/seed{seed}/mix_{condition}",
             [
@@ -285,6 +326,7 @@ class Plan:
                 f"--recovery.root={self.recovery(task, seed, strategy)}",
                 f"--output.repo_id={self.repo(task, 'mix_' + condition)}",
                 f"--output.root={out}",
+                *self.stats_flags(task, seed),
                 f"--ratio={ratio:.6f}",
                 *self.fair_mix_flags(task, seed),
                 *(
@@ -294,8 +336,25 @@ class Plan:
                 ),
             ],
             [out],
-            [f"{task}/seed{seed}/augment_{strategy}"],
+            # The base whose config (fair mixes) or stats (--stats=policy) the mix reads.
+            [data_stage, *(self.base_inputs(task, seed) if self.names_base_in_mix else [])],
         )
+
+    @property
+    def names_base_in_mix(self) -> bool:
+        return self.cfg.fair_mixes or self.cfg.finetune_stats == "base"
+
+    def stats_flags(self, task: str, seed: int) -> list[str]:
+        """`finetune_stats`: the base's normaliser stats in the mix (`--stats=policy`, which reads
+        them from `--policy.path`), or the mix's own; nothing where that is mix's default already
+        (no --policy.path), which keeps the stage keys of earlier runs."""
+        if self.cfg.finetune_stats == "dataset":
+            return ["--stats=dataset"] if self.cfg.fair_mixes else []
+        given = self.cfg.fair_mixes  # fair_mix_flags give the base as --policy.path
+        return [
+            "--stats=policy",
+            *([] if given else [f"--policy.path={self.checkpoint(task, seed, 'base')}"]),
+        ]
 
     def fair_mix_flags(self, task: str, seed: int) -> list[str]:
         """With `fair_mixes`: rollout order, and the ratio in frames the fine-tuned policy (the base's

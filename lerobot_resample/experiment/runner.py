@@ -132,19 +132,42 @@ class Experiment:
             self.attempt(plan.critic_stage(task, seed, after=True))
 
     def recovery_conditions(self, task: str, seed: int, side: ThreadPoolExecutor) -> list[Future]:
-        """Critic, each strategy's (and variant's) augment side by side, then each condition's mix,
-        fine-tune and evaluation chain submitted to `side`."""
+        """Critic, each strategy's (and variant's) augment side by side, the controls' data beside
+        them, then each condition's mix, fine-tune and evaluation chain submitted to `side`."""
+        cfg = self.cfg
+        controls = {
+            c: side.submit(self.attempt, self.control_data_stage(task, seed, c)) for c in cfg.controls
+        }
+        chains, ratio = self.strategy_conditions(task, seed, side)
+        for control, data in controls.items():
+            chains.append(side.submit(self.control_chain, task, seed, control, data, ratio))
+        return chains
+
+    def control_data_stage(self, task: str, seed: int, control: str) -> Stage:
+        if control == "more_demos":
+            return self.plan.more_demos_stage(task, seed)
+        return self.plan.augment_stage(task, seed, control)
+
+    def control_chain(self, task: str, seed: int, control: str, data: Future, ratio: float) -> None:
+        """A positive control, once its data is there: mixed at the strategies' shared budget."""
+        if data.result():
+            self.finetune_and_eval(task, seed, control, control, ratio)
+
+    def strategy_conditions(
+        self, task: str, seed: int, side: ThreadPoolExecutor
+    ) -> tuple[list[Future], float]:
+        """The strategies' (and variants') chains, and the mix ratio they share (`ratio` without any)."""
         cfg, plan = self.cfg, self.plan
         strategies = cfg.strategies
         if not strategies:
-            return []
+            return [], cfg.ratio
         needs_critic = any(s != "naive" for s in strategies)
         if needs_critic and not all(self.attempt(stage) for stage in plan.critic_stages(task, seed)):
             strategies = [s for s in strategies if s == "naive"]
         ran = side.map(lambda s: self.attempt(plan.augment_stage(task, seed, s)), strategies)
         augmented = [s for s, ok in zip(strategies, list(ran), strict=True) if ok]
         if not augmented:
-            return []
+            return [], cfg.ratio
         ran = side.map(lambda c: self.augment_variant(task, seed, c, augmented), cfg.variant_conditions)
         variants = [c for c, ok in zip(cfg.variant_conditions, list(ran), strict=True) if ok]
         # With fair mixes the variants' recovery data share the budget too (a variant is then compared
@@ -157,7 +180,7 @@ class Experiment:
                 chains.append(
                     side.submit(self.finetune_and_eval, task, seed, ratio_condition(source, r), source, r)
                 )
-        return chains
+        return chains, ratio
 
     def augment_variant(self, task: str, seed: int, condition: str, augmented: list[str]) -> bool:
         """Augment a variant's recovery data (training its own critic first if it has one)."""

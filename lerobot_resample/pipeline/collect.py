@@ -126,7 +126,7 @@ def _summary(root: Path, record: dict, seconds: float) -> CollectSummary:
 def _open_dataset(cfg: CollectConfig, stage: Path, resuming: bool) -> tuple[LeRobotDataset, dict]:
     """The dataset being written in `stage` (a copy of the output when resuming) and its record."""
     if resuming:
-        shutil.copytree(cfg.root, stage)
+        outputs.copy_dataset(cfg.root, stage, "--dataset.root")
         dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=stage)
         return dataset, outputs.read_sidecar(cfg.root, COLLECT_SIDECAR)
     dataset = LeRobotDataset.create(

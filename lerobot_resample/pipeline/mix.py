@@ -16,9 +16,11 @@ from ..datasets.mixing import (
     parts_root,
     select_recovery_episodes,
     trainable_frames,
+    use_given_stats,
 )
 from ..datasets.outputs import AUGMENT_SIDECAR, COLLECT_SIDECAR, MIX_SIDECAR
-from ..datasets.provenance import demo_origins, recovery_origin
+from ..datasets.provenance import demo_origins, origin, recovery_origin
+from ..policies.normalizer_stats import policy_stats_for
 from ..utils.inputs import check_checkpoint
 from ..utils.locks import OutputLock
 
@@ -39,6 +41,8 @@ class MixSummary:
     demo_trainable_frames: int | None = None
     recovery_trainable_frames: int | None = None
     achieved_trainable_ratio: float | None = None
+    # Whose stats the mix carries for the fine-tuned policy's features (`--stats`).
+    stats: str = "dataset"
 
     def __str__(self) -> str:
         note = (
@@ -57,7 +61,7 @@ class MixSummary:
             f"mix: {self.demo_frames} demo + {self.recovery_frames} recovery frames "
             f"({self.recovery_episodes} of {self.available_episodes} episodes, {self.order} order): recovery "
             f"share {self.achieved_ratio:.3f}{trainable}; target {self.target_ratio:.3f} of {self.count} "
-            f"(reached {reached:.3f}){note} -> {self.root}"
+            f"(reached {reached:.3f}){note}; stats of the {self.stats} -> {self.root}"
         )
 
 
@@ -89,8 +93,10 @@ def _mix(cfg: MixConfig) -> MixSummary:
     lengths = [int(n) for n in recovery.meta.episodes["length"]]
     scores = [p.get("score") for p in provenance] if provenance else [None] * len(lengths)
     demo_lengths = [int(n) for n in demos.episodes["length"]]
-    drop = (
-        dropped_last_frames(check_checkpoint(cfg.policy_path, "--policy.path")) if cfg.policy_path else None
+    policy_cfg = check_checkpoint(cfg.policy_path, "--policy.path") if cfg.policy_path else None
+    drop = dropped_last_frames(policy_cfg) if policy_cfg is not None else None
+    policy_stats = (
+        policy_stats_for(cfg.policy_path, policy_cfg, "--policy.path") if cfg.stats_source == "policy" else {}
     )
     if cfg.count == "trainable":
         sizes, demo_size = trainable_frames(lengths, drop), sum(trainable_frames(demo_lengths, drop))
@@ -105,9 +111,14 @@ def _mix(cfg: MixConfig) -> MixSummary:
 
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    origins = (_demo_origins(cfg.demos.path, demos), _recovery_origins(augment_record, len(lengths)))
+    origins = (
+        _demo_origins(cfg.demos.path, demos),
+        _recovery_origins(cfg.recovery.path, augment_record, len(lengths)),
+    )
     with outputs.removed_if_disk_fills(root, "--output.root", stage, parts_root(stage)):
         mix_datasets(demos_dataset, recovery, chosen, cfg.output.repo_id, stage, origins)
+        if cfg.stats_source == "policy":
+            use_given_stats(stage, policy_stats)
 
     recovery_frames = sum(lengths[i] for i in chosen)
     trainable = {}
@@ -129,6 +140,7 @@ def _mix(cfg: MixConfig) -> MixSummary:
         achieved_ratio=recovery_frames / (recovery_frames + demos.total_frames),
         count=cfg.count,
         order=cfg.order,
+        stats=cfg.stats_source,
         **trainable,
     )
     record = {
@@ -136,6 +148,8 @@ def _mix(cfg: MixConfig) -> MixSummary:
         "demos": asdict(cfg.demos),
         "recovery": asdict(cfg.recovery),
         "recovery_tasks": cfg.recovery_tasks,
+        # Whose stats meta/stats.json holds for the features the fine-tuned policy normalises.
+        "stats": {"source": cfg.stats_source, "features": sorted(policy_stats), "policy": cfg.policy_path},
         "recovery_episodes": [
             {
                 "source_episode": i,
@@ -164,16 +178,25 @@ def _of_tasks(provenance: list[dict], tasks: list[int] | None) -> list[int]:
     return [i for i, e in enumerate(provenance) if tasks is None or e.get("task_id") in tasks]
 
 
+def _collect_seeds(root: Path, n_episodes: int) -> list[int | None]:
+    """The `collect` seed of each episode where `collect` wrote the dataset, else None each."""
+    record = outputs.read_sidecar(root, COLLECT_SIDECAR)
+    seeds = [e["seed"] for e in record["episodes"]] if record else []
+    return seeds if len(seeds) == n_episodes else [None] * n_episodes
+
+
 def _demo_origins(root: Path, demos: LeRobotDatasetMetadata) -> np.ndarray:
     """Per-frame origins of the demos: their `collect` seeds where `collect` wrote them."""
     lengths = [int(n) for n in demos.episodes["length"]]
-    record = outputs.read_sidecar(root, COLLECT_SIDECAR)
-    seeds = [e["seed"] for e in record["episodes"]] if record else []
-    return demo_origins(lengths, seeds if len(seeds) == len(lengths) else [None] * len(lengths))
+    return demo_origins(lengths, _collect_seeds(root, len(lengths)))
 
 
-def _recovery_origins(augment_record: dict, n_episodes: int) -> np.ndarray:
-    """One origin per recovery episode, from `augment`'s sidecar: (n_episodes, 4)."""
+def _recovery_origins(root: Path, augment_record: dict, n_episodes: int) -> np.ndarray:
+    """One origin per added episode, (n_episodes, 4): from `augment`'s sidecar, or, for more
+    demonstrations `collect` wrote (the experiment's `more_demos` control), demo origins."""
+    if not augment_record and outputs.read_sidecar(root, COLLECT_SIDECAR):
+        seeds = _collect_seeds(root, n_episodes)
+        return np.stack([origin("demo", seed, None, i) for i, seed in enumerate(seeds)])
     strategy = (augment_record.get("config") or {}).get("strategy", "resample")
     episodes = augment_record.get("episodes") or [{}] * n_episodes
     return np.stack([recovery_origin(strategy, e, i) for i, e in enumerate(episodes)])

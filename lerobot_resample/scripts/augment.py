@@ -36,6 +36,7 @@ def augment_main(cfg: AugmentConfig) -> AugmentSummary:
             recovery=cfg.output,
             output=OutputRef(cfg.mix_ref.repo_id, cfg.mix_ref.root),
             ratio=cfg.mix.ratio,
+            policy_path=cfg.policy_path,  # its normaliser stats go into the mix (MixConfig.stats)
             overwrite=cfg.overwrite,
         )
         print(refuse_or_exit(mix, mix_cfg))

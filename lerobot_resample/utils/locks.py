@@ -10,10 +10,13 @@ The lock is `fcntl.flock` on that file. It belongs to the open file, so the kern
 however the holder ends, `kill -9` included: a lock left by a dead run is free for the next one,
 with no pid to trust. A run that ends normally removes the file; a taker checks that the file it
 locked is still the one at the path (a run that opened it just before it was removed retries).
+The lock is opened without following a symbolic link: a link planted at its path is refused, and
+its target is never truncated.
 """
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 from pathlib import Path
@@ -67,8 +70,14 @@ class OutputLock:
     def _open(self, flag: str) -> int:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            return os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            # O_NOFOLLOW: a link planted at the lock's path would have us truncate its target.
+            return os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
         except OSError as err:
+            if err.errno == errno.ELOOP:
+                raise Refusal(
+                    f"{flag}={self.root}: its lock file {self.path} is a symbolic link, which no run of ours "
+                    "makes: remove the link, or choose another folder."
+                ) from None
             raise Refusal(
                 f"{flag}={self.root}: cannot write in {self.path.parent} ({err.strerror}): choose a "
                 "folder this user can write to."
@@ -76,7 +85,7 @@ class OutputLock:
 
     def _is_at_path(self, fd: int) -> bool:
         try:
-            return os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            return os.lstat(self.path).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
             return False
 
