@@ -709,3 +709,45 @@ def test_a_libero_suite_experiment_runs_per_task_critics_cross_task_mixes_and_pe
     assert results["tasks"]["libero_spatial_task1"]["pooled"]["base"]["n_episodes"] == 1
     report = (tmp_path / "report" / "libero_micro.md").read_text()
     assert "| condition | libero_spatial_task0 | libero_spatial_task1 | libero_spatial |" in report
+
+
+class _RunsAShellCommand:
+    """A pickle that runs `touch <marker>` when it is loaded."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+def test_lerobots_init_state_loader_reads_arrays_and_refuses_a_pickle_that_runs_code(tmp_path, monkeypatch):
+    """LeRobot's `get_task_init_states` torch.loads with weights_only=False; after our fixes its
+    `torch.load` unpickles arrays only, under either LIBERO distribution."""
+    import types
+
+    import lerobot.envs.libero as lerobot_libero
+    import torch
+
+    apply_offline_fixes()
+    marker = tmp_path / "ran"
+    folder = tmp_path / "init_states" / "libero_spatial"
+    folder.mkdir(parents=True)
+    states = np.arange(12.0).reshape(3, 4)
+    torch.save(states, folder / "good.pruned_init")
+    torch.save(_RunsAShellCommand(marker), folder / "planted.pruned_init")
+    monkeypatch.setattr(lerobot_libero, "get_libero_path", lambda key: str(tmp_path / key))
+
+    def suite(name):
+        task = types.SimpleNamespace(init_states_file=f"{name}.pruned_init", problem_folder="libero_spatial")
+        return types.SimpleNamespace(tasks=[task])
+
+    np.testing.assert_array_equal(lerobot_libero.get_task_init_states(suite("good"), 0), states)
+    with pytest.raises(Refusal, match="hold objects other than arrays"):
+        lerobot_libero.get_task_init_states(suite("planted"), 0)
+    assert not marker.exists()
+    # Negative control: the same file loaded as LeRobot's own code would, without the fix, runs it.
+    torch.load(folder / "planted.pruned_init", weights_only=False)
+    assert marker.exists()

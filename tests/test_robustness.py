@@ -424,6 +424,80 @@ def test_damaged_checkpoints_and_the_wrong_kind_of_model_are_refused_naming_the_
     assert not (tmp_path / "eval").exists()
 
 
+def _edited_processor(src: Path, dst: Path, name: str, edit) -> Path:
+    """A copy of checkpoint `src` whose processor file `name` went through `edit(pipeline_dict)`."""
+    shutil.copytree(src, dst)
+    pipeline = json.loads((dst / name).read_text())
+    edit(pipeline)
+    (dst / name).write_text(json.dumps(pipeline))
+    return dst
+
+
+def test_a_checkpoint_runs_no_code_of_its_processor_files_and_their_damage_is_refused(
+    untrained_diffusion, demo_dataset, tmp_path
+):
+    cfg, _ = demo_dataset
+    marker = tmp_path / "ran"
+    pre, post = "policy_preprocessor.json", "policy_postprocessor.json"
+    shell = {"class": "os.system", "config": {"command": f"touch {marker}"}}
+    hostile = {
+        "a class path": (
+            pre,
+            lambda p: p["steps"].insert(0, shell),
+            f"{pre} step 0 names the class 'os.system'",
+        ),
+        "an unknown name": (
+            post,
+            lambda p: p["steps"].append({"registry_name": "no_such_step"}),
+            "registry name 'no_such_step', not one of LeRobot's registered processor steps",
+        ),
+        "a state file outside": (
+            pre,
+            lambda p: next(s for s in p["steps"] if "state_file" in s).update(
+                state_file="../../x.safetensors"
+            ),
+            "is not a file of the checkpoint",
+        ),
+        "no steps": (post, lambda p: p.update(steps="none"), f"{post} holds no list of processor steps"),
+    }
+    out = tmp_path / "eval"
+    for case, (name, edit, message) in hostile.items():
+        policy = _edited_processor(untrained_diffusion, tmp_path / case.replace(" ", "_"), name, edit)
+        for command in (
+            ["eval", f"--policy.path={policy}", f"--output_dir={out}", "--eval.n_episodes=1"],
+            [
+                "train-critic",
+                f"--dataset.repo_id={cfg.dataset.repo_id}",
+                f"--dataset.root={cfg.root}",
+                f"--policy.path={policy}",
+                f"--output_dir={out}",
+            ],
+        ):
+            result = run_cli("lerobot-resample", *command)
+            assert result.returncode == 2 and "Traceback" not in result.stderr, (case, result.stderr)
+            assert message in result.stderr.strip().splitlines()[-1], (case, result.stderr)
+            assert f"--policy.path={policy}" in result.stderr
+        assert not marker.exists() and not out.exists()
+    missing = tmp_path / "missing"
+    shutil.copytree(untrained_diffusion, missing)
+    (missing / post).unlink()
+    result = run_cli("lerobot-resample", "eval", f"--policy.path={missing}", f"--output_dir={out}")
+    assert result.returncode == 2 and f"{post} is missing" in result.stderr, result.stderr
+    # Negative control: the untouched checkpoint evaluates, and runs nothing either.
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={untrained_diffusion}",
+        f"--output_dir={out}",
+        "--eval.n_episodes=1",
+        "--env.type=metaworld_state",
+        "--env.task=pick-place-v3",
+        "--env.episode_length=20",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert not marker.exists()
+
+
 @pytest.mark.parametrize("strategy", ["resample", "random"])
 def test_the_same_augment_twice_writes_byte_identical_data(
     strategy, demo_dataset, tiny_diffusion, tiny_critic, tmp_path

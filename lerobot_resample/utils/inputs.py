@@ -20,6 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.device_utils import is_torch_device_available
+from safetensors import safe_open
 
 from ..errors import Refusal
 
@@ -47,6 +48,7 @@ def check_checkpoint(
     for weights in sorted(root.glob("*.safetensors")) or [root / "model.safetensors"]:
         check_safetensors(weights, flag, path)
     cfg = PreTrainedConfig.from_pretrained(root, cli_overrides=list(overrides or []))
+    check_processor_files(root, cfg, flag, path)
     if critic and cfg.type != CRITIC_TYPE:
         raise Refusal(f"{flag}={path} is a {cfg.type!r} policy, not a {CRITIC_TYPE}.")
     if not critic and cfg.type == CRITIC_TYPE:
@@ -55,6 +57,85 @@ def check_checkpoint(
             "and the base policy it was trained against as --policy.path)."
         )
     return cfg
+
+
+# The processor pipelines LeRobot's `make_pre_post_processors` loads from a checkpoint.
+PROCESSOR_FILES = ("policy_preprocessor.json", "policy_postprocessor.json")
+# Steps whose safetensors state holds per-feature statistics (`<feature>.<stat>`).
+STATS_STEPS = ("normalizer_processor", "unnormalizer_processor")
+
+
+def check_processor_files(root: Path, cfg: PreTrainedConfig, flag: str, given: str | Path) -> None:
+    """The checkpoint's processor files, read as data before LeRobot builds anything of them.
+
+    LeRobot's processor loader imports and calls whatever class path a step names (`{"class":
+    "os.system", "config": {"command": ...}}` runs a command), so the trust boundary is here: every
+    step must be one of LeRobot's registered steps (by `registry_name`, which LeRobot looks up
+    in its registry instead of importing), its config a mapping, its state file a safetensors file of
+    the checkpoint itself, and the stats of a normaliser step of the shapes the config gives its
+    features.
+
+    Raises:
+        Refusal: a missing or unreadable processor file, a step outside the registry, a state file
+            outside the checkpoint or damaged, or stats of another shape, naming the file and step.
+    """
+    from lerobot.policies import factory  # noqa: F401  (imports every policy's processor steps)
+    from lerobot.processor.pipeline import ProcessorStepRegistry
+
+    registered = set(ProcessorStepRegistry.list())
+    fix = "use the checkpoint lerobot-train saved, with its own processor files"
+    for name in PROCESSOR_FILES:
+        file = root / name
+        if not file.is_file():
+            raise Refusal(
+                f"{flag}={given}: {name} is missing (LeRobot loads the policy's processors from it); {fix}."
+            )
+        pipeline = _read_json(file, flag, given, fix)
+        steps = pipeline.get("steps") if isinstance(pipeline, dict) else None
+        if not isinstance(steps, list) or not all(isinstance(step, dict) for step in steps):
+            raise Refusal(f"{flag}={given}: {name} holds no list of processor steps; {fix}.")
+        for i, step in enumerate(steps):
+            where = f"{flag}={given}: {name} step {i}"
+            registry_name = step.get("registry_name")
+            if registry_name not in registered:
+                named = (
+                    f"registry name {registry_name!r}" if registry_name else f"class {step.get('class')!r}"
+                )
+                raise Refusal(
+                    f"{where} names the {named}, not one of LeRobot's registered processor steps (a class "
+                    f"path is imported and called when the checkpoint loads): refused; {fix}."
+                )
+            if not isinstance(step.get("config", {}), dict):
+                raise Refusal(f"{where} ({registry_name}): its config is not a mapping; {fix}.")
+            state = step.get("state_file")
+            if state is None:
+                continue
+            if not isinstance(state, str) or Path(state).name != state or not state.endswith(".safetensors"):
+                raise Refusal(
+                    f"{where} ({registry_name}): state file {state!r} is not a file of the checkpoint; {fix}."
+                )
+            check_safetensors(root / state, flag, given)
+            if registry_name in STATS_STEPS:
+                _check_stats_shapes(root / state, cfg, f"{where} ({registry_name})", fix)
+
+
+def _check_stats_shapes(state: Path, cfg: PreTrainedConfig, where: str, fix: str) -> None:
+    """Each non-image feature's stats in a normaliser state have the config's feature width."""
+    features = {**cfg.input_features, **cfg.output_features}
+    with safe_open(str(state), "np") as f:
+        shapes = {key: tuple(f.get_slice(key).get_shape()) for key in f.keys()}  # noqa: SIM118
+    wrong = []
+    for key, shape in shapes.items():
+        feature, stat = key.rsplit(".", 1) if "." in key else (key, "")
+        spec = features.get(feature)
+        if spec is None or stat == "count" or spec.type.name == "VISUAL":
+            continue
+        if shape[-1:] != tuple(spec.shape)[-1:]:
+            wrong.append(f"{key} {shape} vs {feature} {tuple(spec.shape)}")
+    if wrong:
+        raise Refusal(
+            f"{where}: stats of other shapes than config.json's features ({'; '.join(wrong[:3])}); {fix}."
+        )
 
 
 def check_device(device: str, flag: str) -> None:
