@@ -10,13 +10,19 @@ import yaml
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
+from lerobot_resample.algorithm.labellers import noise_distance
 from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
 from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant
 from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.datasets.provenance import episode_origins
 from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
 from lerobot_resample.experiment.plan import Plan
-from lerobot_resample.experiment.report import check_paired_starts, label_disagreement, variant_claims
+from lerobot_resample.experiment.report import (
+    check_paired_starts,
+    expert_agreement_on_demos,
+    label_disagreement,
+    variant_claims,
+)
 from lerobot_resample.policies.normalizer_stats import normalized_features, normalizer_stats
 
 from .conftest import SMALL_DIFFUSION, run_cli
@@ -308,6 +314,31 @@ def test_the_positive_controls_add_expert_data_at_the_strategies_budget_with_the
         else:
             assert set(added.strategy) == {"naive"} and added.rollout_seed.min() >= 100_000
             assert {"--relabel=expert", "--require_success=false"} <= set(micro_argv(out, "augment_dagger"))
+
+
+def test_every_condition_reports_how_much_of_the_bases_failures_its_data_covers(micro_experiment):
+    out, _, _ = micro_experiment
+    _, run = micro_run(out)
+    assert set(run["critic_report"]) >= {"auroc_demo_vs_noisy", "c_policy", "c_random"}
+    for name, entry in run["conditions"].items():
+        assert 0.0 <= entry["failure_coverage"] <= 1.0, name
+        assert ("recovery_episodes" in entry) == (name not in ("base", "refine")), name
+    # base and refine train on the demos alone: the same coverage.
+    assert run["conditions"]["base"]["failure_coverage"] == run["conditions"]["refine"]["failure_coverage"]
+    agreement = run["conditions"]["dagger"]["expert_agreement"]
+    assert agreement["frames"] > 0 and agreement["demo_noise"] == pytest.approx(noise_distance(0.1, 4))
+
+
+def test_the_scripted_expert_agrees_with_the_demos_it_made_within_their_noise(demo_dataset):
+    cfg, _ = demo_dataset
+    agreement = expert_agreement_on_demos(
+        "metaworld_state", "pick-place-v3", cfg.dataset.repo_id, cfg.root, noise_std=0.1
+    )
+    # Clipping to the action space shortens some of the noise: at most the noise's mean length.
+    assert 0.5 * agreement["demo_noise"] < agreement["on_demos"] <= 1.05 * agreement["demo_noise"]
+    # Negative control: another task's expert at the same states disagrees far beyond the noise.
+    other = expert_agreement_on_demos("metaworld_state", "push-v3", cfg.dataset.repo_id, cfg.root, 0.1)
+    assert other["on_demos"] > 2 * agreement["demo_noise"]
 
 
 def test_the_report_table_and_plots_are_written(micro_experiment):

@@ -6,7 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lerobot_resample.algorithm.labellers import label_agreement, noise_distance
 from lerobot_resample.evaluation.stats import (
+    covered_share,
     mcnemar_exact,
     median_bandwidth,
     mmd2_unbiased,
@@ -161,3 +163,24 @@ def test_pooled_comparisons_keep_each_pair_inside_its_own_file_and_drop_unshared
     for run in reduced["runs"]:
         del run["conditions"]["naive"]
     assert "naive" not in pool([outcomes(headline, "a"), outcomes(reduced, "b")])
+
+
+def test_covered_share_counts_the_targets_near_some_training_row():
+    rng = np.random.default_rng(0)
+    training = rng.normal(size=(200, 3))
+    near = training[:50] + 0.01  # each within 0.02 of a training row
+    far = training[:50] + 10.0
+    assert covered_share(near, training, radius=0.1) == 1.0
+    assert covered_share(far, training, radius=0.1) == 0.0  # negative control
+    assert covered_share(np.concatenate([near, far]), training, radius=0.1) == 0.5
+    with pytest.raises(ValueError):
+        covered_share(np.zeros((0, 3)), training, radius=0.1)
+
+
+def test_label_agreement_of_the_demonstrator_is_its_noise_and_a_wrong_labeller_is_far():
+    rng = np.random.default_rng(1)
+    expert = rng.uniform(-0.5, 0.5, size=(20_000, 4))
+    demos = expert + rng.normal(0.0, 0.1, size=expert.shape)
+    assert label_agreement(expert, demos) == pytest.approx(noise_distance(0.1, 4), rel=0.02)
+    assert noise_distance(0.1, 1) == pytest.approx(0.1 * np.sqrt(2 / np.pi))
+    assert label_agreement(np.zeros_like(demos), demos) > 3 * noise_distance(0.1, 4)  # negative control

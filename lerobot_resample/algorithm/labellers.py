@@ -19,6 +19,7 @@ and returns the operator's action; `act` reads the device once per env step. Reg
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Protocol
 
@@ -93,3 +94,16 @@ def make_labeller(name: str, env_cfg: EnvConfig, low: np.ndarray, high: np.ndarr
 def relabelled(labeller: Labeller, raw_observations: list[dict]) -> np.ndarray:
     """(T, A) labels of a stored episode's observations."""
     return np.stack([labeller.label(obs) for obs in raw_observations])
+
+
+def label_agreement(labels: np.ndarray, actions: np.ndarray) -> float:
+    """Mean Euclidean distance between a labeller's (T, A) labels and the (T, A) actions taken at the
+    same states: on a demo set's own states, how far the labeller is from the demonstrator."""
+    return float(np.linalg.norm(np.asarray(labels) - np.asarray(actions), axis=1).mean())
+
+
+def noise_distance(noise_std: float, dim: int) -> float:
+    """The mean length of isotropic Gaussian noise N(0, noise_std^2 I_dim) (a chi distribution's
+    mean): what `label_agreement` is, without clipping, for a labeller that *is* the demonstrator
+    whose actions carry that noise."""
+    return float(noise_std * math.sqrt(2) * math.exp(math.lgamma((dim + 1) / 2) - math.lgamma(dim / 2)))

@@ -88,3 +88,11 @@ def nearest_distances(
             d[exclude[0][start : start + block, None] == exclude[1][None, :]] = np.inf
         out[start : start + block] = np.sqrt(np.maximum(d.min(1), 0.0))
     return out
+
+
+def covered_share(targets: np.ndarray, training: np.ndarray, radius: float) -> float:
+    """Share of the `targets` rows within `radius` of some row of `training`: how much of a set of
+    states (the base policy's failed rollouts) a training set has data near."""
+    if len(targets) == 0:
+        raise ValueError("covered_share needs at least one target row.")
+    return float(np.mean(nearest_distances(targets, training) <= radius))

@@ -18,6 +18,7 @@ demos vs base-policy rollouts, so values within a run compare):
   data cover what the policy actually visits better than the demos alone? the paper's argument).
 """
 
+import functools
 import json
 import math
 from dataclasses import asdict
@@ -25,13 +26,18 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.datasets import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+from ..algorithm.labellers import label_agreement, make_labeller, noise_distance, relabelled
 from ..algorithm.scoring import SCORE_MODES, coverage_traces, selection_diagnostics
 from ..configs.experiment import condition_names, variant_strategy
 from ..datasets.frames import read_frame_columns
 from ..datasets.outputs import AUGMENT_SIDECAR
+from ..envs import make_single_env
 from ..evaluation.rollouts import INFO, load_rollouts
 from ..evaluation.stats import (
+    covered_share,
     mcnemar_exact,
     median_bandwidth,
     mmd2_unbiased,
@@ -98,13 +104,71 @@ class DemoDistance:
         self.mean, self.std = _pooled_scale(demos, base_rollouts)
         self.demos, self.episodes = (demos - self.mean) / self.std, episodes
 
-    def of(self, x: np.ndarray) -> float:
-        return float(np.median(nearest_distances((x - self.mean) / self.std, self.demos)))
+    def scaled(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.mean) / self.std
 
-    def demos_to_other_demos(self) -> float:
+    def of(self, x: np.ndarray) -> float:
+        return float(np.median(nearest_distances(self.scaled(x), self.demos)))
+
+    @functools.cached_property
+    def demo_spacing(self) -> float:
+        """The median distance from a demo frame to the nearest frame of another demo."""
         return float(
             np.median(nearest_distances(self.demos, self.demos, exclude=(self.episodes, self.episodes)))
         )
+
+    def covered(self, targets: np.ndarray, training: np.ndarray) -> float:
+        """Share of `targets` within the demo-to-demo distance of some `training` frame."""
+        return covered_share(self.scaled(targets), self.scaled(training), self.demo_spacing)
+
+
+# The base's failed-rollout frames the coverage diagnostic measures, at most (evenly spaced).
+FAILED_FRAMES = 2000
+# What each run's results keep of its critic's held-out report (`train-critic`'s critic_report.json).
+CRITIC_REPORT_FIELDS = (
+    "auroc_demo_vs_noisy",
+    "paired_win_demo_vs_noisy",
+    "c_demo",
+    "c_policy",
+    "c_noisy",
+    "c_random",
+)
+
+
+def expert_agreement_on_demos(env_type: str, task: str, repo_id: str, root: Path, noise_std: float) -> dict:
+    """The scripted expert (the `dagger` control's labeller) at the demos' own states against the
+    demos' actions, next to what that distance is for the demonstrator itself (its action noise): a
+    labeller is trusted only where the two agree. Meta-World's raw observation is `agent_pos` and
+    `environment_state`, stored as `observation.state` and `observation.environment_state`."""
+    env_cfg = EnvConfig.get_choice_class(env_type)(task=task)
+    env = make_single_env(env_cfg)
+    low, high = env.action_space.low, env.action_space.high
+    env.close()
+    columns = read_frame_columns(LeRobotDataset(repo_id, root=root), [OBS_STATE, OBS_ENV_STATE, ACTION])
+    states = [
+        {"agent_pos": s, "environment_state": e}
+        for s, e in zip(columns[OBS_STATE], columns[OBS_ENV_STATE], strict=True)
+    ]
+    labels = relabelled(make_labeller("expert", env_cfg, low, high), states)
+    return {
+        "on_demos": label_agreement(labels, columns[ACTION]),
+        "demo_noise": noise_distance(noise_std, columns[ACTION].shape[1]),
+        "frames": len(states),
+    }
+
+
+def failed_rollout_frames(eval_dir: Path, keys: list[str]) -> np.ndarray:
+    """The frames of an evaluation's failed episodes (`keys` concatenated), at most FAILED_FRAMES."""
+    rollouts = load_rollouts(eval_dir)
+    info = json.loads((eval_dir / INFO).read_text())
+    failed = [e["episode_ix"] for e in info["per_episode"] if not e["success"]]
+    rows = np.flatnonzero(np.isin(rollouts["episode_index"], failed))
+    rows = (
+        rows[np.unique(np.linspace(0, len(rows) - 1, min(len(rows), FAILED_FRAMES)).astype(int))]
+        if len(rows)
+        else rows
+    )
+    return np.concatenate([rollouts[k][rows].reshape(len(rows), -1) for k in keys], axis=1)
 
 
 def _mix_recovery_frames(
@@ -201,16 +265,19 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
         probe = MMDProbe(demos, _rollout_samples(base_eval, keys))
         obs_keys = [k for k in keys if k.startswith("observation.")]
         base_obs = _rollout_samples(base_eval, obs_keys)
-        distance = DemoDistance(
-            *_dataset_frames(plan.demos_repo(task), plan.demos(task, seed), obs_keys), base_obs
-        )
+        demo_frames, demo_episodes = _dataset_frames(plan.demos_repo(task), plan.demos(task, seed), obs_keys)
+        distance = DemoDistance(demo_frames, demo_episodes, base_obs)
         out["demo_distance"] = {
-            "demos_to_other_demos": distance.demos_to_other_demos(),
+            "demos_to_other_demos": distance.demo_spacing,
             "base_rollouts": distance.of(base_obs),
         }
+        failed = failed_rollout_frames(base_eval, obs_keys)
         critic = plan.critic(task, seed) / LAST_CHECKPOINT
         if critic.is_dir():
             out["critic_along_base_rollouts"] = _critic_along_rollouts(critic, base_eval)
+    report = plan.critic(task, seed) / "critic_report.json"
+    if report.is_file():  # held out: AUROC demo vs noisy, and c of random actions vs the policy's own
+        out["critic_report"] = {k: json.loads(report.read_text()).get(k) for k in CRITIC_REPORT_FIELDS}
     for condition in condition_names(cfg):
         eval_dir = plan.eval_dir(task, seed, condition)
         if not (eval_dir / INFO).is_file():
@@ -233,10 +300,21 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
             disagreement = label_disagreement(mix_info["recovery_episodes"])
             if disagreement is not None:
                 entry["label_disagreement"] = disagreement
+            entry["recovery_episodes"] = mix_info["summary"]["recovery_episodes"]
             if probe is not None:
                 entry["recovery_demo_distance"] = distance.of(
                     _mix_recovery_frames(plan, task, seed, condition, obs_keys, mix_info)
                 )
+        if probe is not None and len(failed):
+            # How much of the base's failed-rollout states the condition's training data lies near.
+            training = (
+                _dataset_frames(
+                    plan.repo(task, "mix_" + condition), plan.mix(task, seed, condition), obs_keys
+                )[0]
+                if mix_sidecar.is_file()
+                else demo_frames
+            )
+            entry["failure_coverage"] = distance.covered(failed, training)
         if probe is not None:
             entry["mmd_policy"] = probe.to_demos(_rollout_samples(eval_dir, keys))
             if mix_sidecar.is_file():
@@ -246,6 +324,10 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
                 entry["mmd_data"] = probe.to_base_rollouts(mix_data)
             else:
                 entry["mmd_data"] = probe.to_base_rollouts(demos)
+        if condition == "dagger":
+            entry["expert_agreement"] = expert_agreement_on_demos(
+                cfg.env_type, task, plan.demos_repo(task), plan.demos(task, seed), cfg.demo_noise_std
+            )
         out["conditions"][condition] = entry
     check_paired_starts(out["conditions"])
     return out
