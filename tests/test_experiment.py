@@ -1,6 +1,10 @@
 """`eval` and `experiment` end to end on real Meta-World with real (tiny) LeRobot policies."""
 
 import json
+import os
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 import draccus
@@ -25,7 +29,7 @@ from lerobot_resample.experiment.report import (
 )
 from lerobot_resample.policies.normalizer_stats import normalized_features, normalizer_stats
 
-from .conftest import SMALL_DIFFUSION, run_cli
+from .conftest import SMALL_DIFFUSION, VENV_BIN, run_cli
 from .test_robustness import lock_held_elsewhere
 
 EXAMPLES = SHIPPED_CONFIGS
@@ -668,3 +672,58 @@ def test_a_given_base_checkpoint_replaces_the_base_stage_and_its_inputs(tmp_path
         assert f"--policy.path={given}" in stage.argv, stage.name
     trained = Plan(ExperimentConfig(output_dir=str(tmp_path / "out")))  # negative control: a base stage
     assert trained.critic_stage(task, 0).inputs == [f"{task}/seed0/base"]
+
+
+RESUMABLE = f"""
+name: resumable
+output_dir: {{root}}
+tasks: [reach-v3]
+seeds: [0]
+conditions: [base]
+episode_length: 60
+demos: 2
+base_policy: {json.dumps([f for f in SMALL_DIFFUSION if not f.startswith(("--policy.device", "--policy.push"))])}
+base_steps: 60
+checkpoint_every: 10
+batch_size: 8
+critic_holdout_episodes: 1
+eval_episodes: 1
+"""
+
+
+@pytest.mark.slow
+def test_a_base_stage_killed_mid_training_resumes_from_its_last_checkpoint(tmp_path):
+    config = tmp_path / "resumable.yaml"
+    out = tmp_path / "out"
+    config.write_text(RESUMABLE.format(root=out))
+    base = out / "reach-v3" / "seed0" / "base"
+    argv = [str(VENV_BIN / "lerobot-resample"), "experiment", f"--config_path={config}"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(
+        argv, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + 600
+    while not (base / "checkpoints" / "000020" / "pretrained_model" / "train_config.json").is_file():
+        assert proc.poll() is None and time.monotonic() < deadline, (
+            "the base never reached its 2nd checkpoint"
+        )
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the experiment, its launchers and the training
+    proc.wait()
+    first = (base / "checkpoints" / "000010" / "pretrained_model" / "model.safetensors").stat().st_mtime_ns
+    assert not (base / "checkpoints" / "000060").exists()
+
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    marker = json.loads((out / "stages" / "reach-v3__seed0__base.json").read_text())
+    assert marker["resumed"] is True and marker["resume_argv"][-1] == "--resume=true"
+    assert (base / "checkpoints" / "000060" / "pretrained_model" / "model.safetensors").is_file()
+    # The checkpoints before the kill are the first run's, not retrained.
+    assert (
+        base / "checkpoints" / "000010" / "pretrained_model" / "model.safetensors"
+    ).stat().st_mtime_ns == first
+    log = (out / "logs" / "reach-v3__seed0__base.log").read_text()
+    assert log.count("lerobot-train") >= 2 and "--resume=true" in log
+    assert (out / "reach-v3" / "seed0" / "eval" / "base" / INFO).is_file()  # the experiment finished
+    # Negative control: a stage that was never interrupted says nothing of a resume.
+    assert "resumed" not in json.loads((out / "stages" / "reach-v3__seed0__eval_base.json").read_text())

@@ -127,6 +127,9 @@ class ExperimentConfig:
     base_checkpoint: str | None = None
     # Batch size of the base policy and the fine-tunes.
     batch_size: int = 32
+    # Every training stage (base, fine-tunes) saves a checkpoint every this many steps, so that one
+    # interrupted (a cut-off, kill -9) resumes from its last through LeRobot's `--resume=true`.
+    checkpoint_every: int = 1000
     # Training steps of the coverage critic.
     critic_steps: int = 10000
     # Demo episodes the critic report holds out (the critic trains on the rest).
@@ -268,6 +271,7 @@ class ExperimentConfig:
             "jobs",
             "batch_size",
             "episode_length",
+            "checkpoint_every",
         ):
             if getattr(self, flag) < 1:
                 raise Refusal(f"--{flag} must be >= 1, got {getattr(self, flag)}.")

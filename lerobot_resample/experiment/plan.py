@@ -17,6 +17,9 @@ from ..envs import task_instruction
 from ..utils.paths import LAST_CHECKPOINT
 from .stages import Stage
 
+# The training config lerobot-train saves with each checkpoint, which `--resume=true` reads.
+LAST_TRAIN_CONFIG = LAST_CHECKPOINT / "train_config.json"
+
 # The `dagger` control's augment: the base's plain rollouts, failures kept, every frame labelled by
 # the scripted expert at its state.
 DAGGER_ARGS = ["--strategy=naive", "--relabel=expert", "--require_success=false"]
@@ -163,7 +166,7 @@ class Plan:
                 "--policy.push_to_hub=false",
                 f"--batch_size={self.cfg.batch_size}",
                 f"--steps={steps}",
-                f"--save_freq={steps}",
+                f"--save_freq={min(steps, self.cfg.checkpoint_every)}",
                 f"--log_freq={max(1, steps // 10)}",
                 f"--seed={seed}",
                 "--num_workers=0",
@@ -173,6 +176,10 @@ class Plan:
             ],
             [out],
             inputs,
+            resumable=True,
+            # An interrupted training continues from its last checkpoint, through LeRobot's own resume.
+            resume_argv=["lerobot-train", f"--config_path={out / LAST_TRAIN_CONFIG}", "--resume=true"],
+            resume_from=out / LAST_TRAIN_CONFIG,
         )
 
     def base_stage(self, task: str, seed: int) -> Stage:

@@ -53,6 +53,10 @@ class Stage:
     resumable: bool = False
     # Flags that say how the command runs, not what it makes (`--ray.*`): not part of the key.
     run_flags: list[str] = field(default_factory=list)
+    # A command that continues an interrupted run instead of `argv` (`lerobot-train --resume=true`
+    # on its last checkpoint's config), run when `resume_from` exists; not part of the key.
+    resume_argv: list[str] | None = None
+    resume_from: Path | None = None
 
 
 def stage_record(argv: list[str]) -> dict:
@@ -131,14 +135,21 @@ class StageRunner:
             return self.marker(stage.name)
         self._marker_path(stage.name).unlink(missing_ok=True)
         started = self._marker_path(stage.name).with_suffix(".started")
-        if not (stage.resumable and started.is_file() and started.read_text() == key):
+        continuing = stage.resumable and started.is_file() and started.read_text() == key
+        resumed = continuing and stage.resume_from is not None and Path(stage.resume_from).is_file()
+        if not continuing or (stage.resume_argv is not None and not resumed):
             for path in stage.outputs:
                 _remove(Path(path))
         started.write_text(key)
         log = self.logs / f"{stage.name.replace('/', '__')}.log"
-        logging.info("stage %s: running (log: %s)", stage.name, log)
+        argv = stage.resume_argv if resumed else stage.argv
+        logging.info("stage %s: %s (log: %s)", stage.name, "resuming" if resumed else "running", log)
         seconds, max_rss_mb, code = _run_measured(
-            [str(bin_dir() / stage.argv[0]), *stage.argv[1:], *stage.run_flags], log, self.env, self.launchers
+            [str(bin_dir() / argv[0]), *argv[1:], *stage.run_flags],
+            log,
+            self.env,
+            self.launchers,
+            append=resumed,
         )
         if code != 0:
             tail = "".join(log.read_text(errors="replace").splitlines(keepends=True)[-15:])
@@ -150,6 +161,8 @@ class StageRunner:
             "seconds": seconds,
             "max_rss_mb": max_rss_mb,
             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            # Continued from its last checkpoint after an interruption (`seconds`: the last run only).
+            **({"resumed": True, "resume_argv": stage.resume_argv} if resumed else {}),
         }
         atomic_write(self._marker_path(stage.name), json.dumps(marker, indent=2))
         started.unlink(missing_ok=True)
@@ -234,10 +247,13 @@ class Launchers:
                 proc.wait()
 
 
-def _run_measured(argv: list[str], log: Path, env: dict, launchers: Launchers) -> tuple[float, float, int]:
-    """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code."""
+def _run_measured(
+    argv: list[str], log: Path, env: dict, launchers: Launchers, append: bool = False
+) -> tuple[float, float, int]:
+    """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code; the log
+    starts with the command line (after the interrupted run's log, with `append`)."""
     start = time.perf_counter()
-    with open(log, "w") as out:
+    with open(log, "a" if append else "w") as out:
         out.write(" ".join(argv) + "\n\n")
     if Path(argv[0]).name in FORKED_SCRIPTS:
         code, max_rss_mb = launchers.run(argv, log, log)
