@@ -27,10 +27,10 @@ from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR, DatasetRef, Outpu
 from lerobot_resample.envs import MetaworldStateEnvConfig
 from lerobot_resample.errors import NothingKept, Refusal
 from lerobot_resample.pipeline.collect import collect
+from lerobot_resample.pipeline.evaluate import evaluate
 from lerobot_resample.pipeline.train_critic import train_critic
 from lerobot_resample.policies.coverage_critic import CoverageCriticConfig
 from lerobot_resample.scripts.common import refuse_or_exit
-from lerobot_resample.scripts.evaluate import evaluate
 from lerobot_resample.utils.locks import OutputLock, lock_path
 
 from .conftest import VENV_BIN, collect_demos, edited_checkpoint, run_cli

@@ -1,7 +1,9 @@
 """The experiment's stage cache, on real subprocesses."""
 
 import json
+import logging
 import threading
+import time
 
 import pytest
 
@@ -60,27 +62,41 @@ def test_a_resumable_stage_keeps_its_partial_output_only_for_the_same_command(tm
     assert json.loads((tmp_path / "exp" / "stages" / "t__r.json").read_text())["argv"] == other.argv
 
 
-def test_two_runners_reaching_one_stage_run_it_once(tmp_path):
-    """Experiments on different seeds share the demos stage: the second waits, then skips it."""
-    log = tmp_path / "runs.txt"
-    append_slowly = [
+def test_two_runners_reaching_one_stage_run_it_once(tmp_path, caplog):
+    """Experiments on different seeds share the demos stage: the second waits, then skips it. The
+    stage runs until the test lets it finish, and that happens only once the second runner has said
+    it is waiting, so the wait itself is tested."""
+    log, go = tmp_path / "runs.txt", tmp_path / "go"
+    append_when_let = [
         "python",
         "-c",
-        f"import pathlib, time; time.sleep(1.5); f = pathlib.Path({str(log)!r}); "
-        "f.write_text(f.read_text() + 'ran\\n' if f.exists() else 'ran\\n')",
+        f"import pathlib, time\nwhile not pathlib.Path({str(go)!r}).exists(): time.sleep(0.05)\n"
+        f"f = pathlib.Path({str(log)!r}); f.write_text(f.read_text() + 'ran\\n' if f.exists() else 'ran\\n')",
     ]
-    stage = Stage("t/shared", append_slowly, [log])
+    stage = Stage("t/shared", append_when_let, [log])
     markers = []
     runs = [
         threading.Thread(target=lambda: markers.append(StageRunner(tmp_path / "exp").run(stage)))
         for _ in range(2)
     ]
-    for run in runs:
-        run.start()
+    caplog.set_level(logging.INFO)
+    runs[0].start()
+    started = tmp_path / "exp" / "stages" / "t__shared.started"
+    _wait_for(started.is_file)
+    runs[1].start()
+    _wait_for(lambda: "another run of this experiment is running it, waiting" in caplog.text)
+    go.touch()
     for run in runs:
         run.join()
     assert log.read_text() == "ran\n"
     assert markers[0] == markers[1] and markers[0]["key"] == StageRunner(tmp_path / "exp").key(stage)
+
+
+def _wait_for(condition, seconds: float = 60) -> None:
+    deadline = time.monotonic() + seconds
+    while not condition():
+        assert time.monotonic() < deadline, "the condition never held"
+        time.sleep(0.02)
 
 
 def test_a_stage_key_follows_what_the_command_makes_and_the_version_not_its_spelling(tmp_path, monkeypatch):

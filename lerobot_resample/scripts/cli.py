@@ -84,6 +84,7 @@ def main() -> None:
     from lerobot.utils.utils import init_logging
 
     from ..configs.config_path import config_file_problem, with_shipped_config
+    from ..utils.paths import parsing_command_line
 
     init_logging()
     register_third_party_plugins()
@@ -95,7 +96,8 @@ def main() -> None:
         sys.exit(2)
     module_name, entry, _ = COMMANDS[command]
     try:
-        getattr(importlib.import_module(module_name), entry)()
+        with parsing_command_line():
+            getattr(importlib.import_module(module_name), entry)()
     except ParsingError as err:
         # A config's own __post_init__ check (e.g. --env.task) reaches us wrapped by draccus; draccus's
         # own refusal of a flag has no cause. Anything else raised while parsing keeps its traceback.

@@ -11,37 +11,13 @@ same seeds and the success of each is printed before the overall one. The flags 
 
 import logging
 import sys
-from pathlib import Path
 
 from lerobot.configs import parser
-from lerobot.configs.policies import PreTrainedConfig
 
 from ..configs.evaluate import EvalConfig
-from ..datasets import outputs
 from ..distributed.pool import WorkerFailed
-from ..evaluation.rollouts import evaluate_policy
-from ..utils.locks import OutputLock
+from ..pipeline.evaluate import evaluate
 from .common import refuse_or_exit, validate_or_exit
-
-
-def evaluate(cfg: EvalConfig, policy_cfg: PreTrainedConfig | None = None) -> dict:
-    """Runs the episodes, writes `eval_info.json` and `rollouts.npz`, returns the info dict.
-
-    Raises:
-        Refusal: bad settings (naming the flag), or another run is writing `--output_dir`.
-    """
-    policy_cfg = policy_cfg or cfg.validate()
-    out = Path(cfg.output_dir)
-    with OutputLock(out, "--output_dir"), outputs.removed_if_disk_fills(out, "--output_dir"):
-        return evaluate_policy(
-            policy_cfg,
-            cfg.env,
-            cfg.eval.n_episodes,
-            cfg.seed,
-            out,
-            cfg.eval.batch_size,
-            cfg.ray,
-        )
 
 
 @parser.wrap()

@@ -6,11 +6,14 @@ parse `--policy.path` as a field of a nested config); a config lists such names 
 table, for every command that loads a checkpoint. A repeated path flag counts its last value, like
 every other draccus flag (LeRobot's own lookup keeps the first). LeRobot's parser also drops the other
 `--policy.<field>` flags before draccus; they are kept in `path_overrides`, to apply to the
-checkpoint's config as `lerobot-eval` does (`--policy.device=cuda`).
+checkpoint's config as `lerobot-eval` does (`--policy.device=cuda`). Only the command line's
+parse reads `sys.argv` (`parsing_command_line`): a config built by a Python caller is what it says.
 """
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import ClassVar
 
@@ -21,6 +24,21 @@ from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETR
 LAST_CHECKPOINT = Path(CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR)
 
 
+# Set while a `lerobot-resample` command parses its flags (`parsing_command_line`): only then does
+# a config read `--<name>.path` from `sys.argv`; a config a program builds keeps the fields it gets.
+_PARSING_COMMAND_LINE: ContextVar[bool] = ContextVar("parsing_command_line", default=False)
+
+
+@contextmanager
+def parsing_command_line() -> Iterator[None]:
+    """The configs built inside read their path flags from the command line (the CLI's entry)."""
+    token = _PARSING_COMMAND_LINE.set(True)
+    try:
+        yield
+    finally:
+        _PARSING_COMMAND_LINE.reset(token)
+
+
 class PathFlags:
     """Mixin for a draccus config dataclass: `PATH_FLAGS = {"policy": "policy_path"}` makes
     `--policy.path=X` fill the field `policy_path`."""
@@ -28,7 +46,9 @@ class PathFlags:
     PATH_FLAGS: ClassVar[dict[str, str]] = {}
 
     def __post_init__(self):
-        self.path_overrides: dict[str, list[str]] = {}
+        self.path_overrides: dict[str, list[str]] = {flag: [] for flag in self.PATH_FLAGS}
+        if not _PARSING_COMMAND_LINE.get():  # a Python caller's config: its fields are what it said
+            return
         for flag, field_name in self.PATH_FLAGS.items():
             setattr(self, field_name, last_path_arg(flag) or getattr(self, field_name))
             self.path_overrides[flag] = parser.get_cli_overrides(flag) or []
