@@ -952,3 +952,42 @@ def test_a_shipped_experiment_config_is_found_by_name_from_any_directory(tmp_pat
     assert result.returncode == 2 and "holds no settings" in result.stderr, result.stderr
     result = run_cli("lerobot-resample", "experiment", "--config_path=quik", cwd=tmp_path)
     assert result.returncode == 2 and "no such file (the package ships ablation," in result.stderr
+
+
+@pytest.mark.skipif(
+    __import__("torch").cuda.is_available(), reason="the refusal is for a machine without CUDA"
+)
+def test_policy_device_cuda_without_cuda_is_refused_not_run_on_the_cpu(
+    demo_dataset, untrained_diffusion, tmp_path
+):
+    cfg, _ = demo_dataset
+    env = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=20"]
+    policy = [f"--policy.path={untrained_diffusion}", "--policy.device=cuda"]
+    for command in (
+        ["eval", *policy, *env, "--eval.n_episodes=1", f"--output_dir={tmp_path / 'eval'}"],
+        [
+            "augment",
+            f"--dataset.repo_id={cfg.dataset.repo_id}",
+            f"--dataset.root={cfg.root}",
+            *policy,
+            *env,
+            "--strategy=naive",
+            "--output.repo_id=local/out",
+            f"--output.root={tmp_path / 'out'}",
+        ],
+    ):
+        result = run_cli("lerobot-resample", *command)
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert "--policy.device=cuda: this machine has no cuda device" in result.stderr
+    assert not (tmp_path / "eval").exists() and not (tmp_path / "out").exists()
+    # Negative control: the CPU, spelt the same way, runs.
+    result = run_cli(
+        "lerobot-resample",
+        "eval",
+        f"--policy.path={untrained_diffusion}",
+        "--policy.device=cpu",
+        *env,
+        "--eval.n_episodes=1",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]

@@ -36,7 +36,7 @@ from ..envs.compatibility import (
 from ..errors import Refusal
 from ..policies.coverage_critic.sample_cache import policy_fingerprint
 from ..policies.support import check_rollout_support
-from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
+from ..utils.inputs import check_checkpoint, check_dataset_files, check_device, requested_device
 from ..utils.paths import LAST_CHECKPOINT, PathFlags
 
 STRATEGIES = ("resample", "naive", "random")
@@ -154,6 +154,17 @@ class AugmentConfig(PathFlags):
         "ray",
     )
 
+    def _take_policy_device(self) -> None:
+        """`--policy.device` (lerobot-train's and lerobot-eval's spelling) and `--device` are one
+        setting: the policy's and the critic's device, a device this machine has."""
+        given = requested_device(self.path_overrides.get("policy", []))
+        if given is not None and self.device not in ("cpu", given):
+            raise Refusal(
+                f"--device={self.device} and --policy.device={given} name one setting twice: give one."
+            )
+        self.device = given or self.device
+        check_device(self.device, "--device")
+
     def validate(self) -> LeRobotDatasetMetadata:
         """Every check that needs no rollout and loads no model; returns the demos' metadata.
 
@@ -248,7 +259,7 @@ class AugmentConfig(PathFlags):
             raise Refusal(f"--n_episodes must be >= 1, got {self.n_episodes}.")
         if self.seed < 0:
             raise Refusal(f"--seed must be >= 0 (source rollout i resets with seed + i), got {self.seed}.")
-        check_device(self.device, "--device")
+        self._take_policy_device()
         for flag in ("deterministic_noise_std", "random_noise_std"):
             value = getattr(self, flag)
             if not (math.isfinite(value) and value >= 0):

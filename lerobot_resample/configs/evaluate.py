@@ -14,7 +14,7 @@ from ..envs.compatibility import check_policy_fits_env
 from ..errors import Refusal
 from ..evaluation.rollouts import EVAL_SEED, INFO, eval_output_bytes
 from ..policies.support import check_rollout_support
-from ..utils.inputs import check_checkpoint
+from ..utils.inputs import check_checkpoint, requested_device
 from ..utils.names import check_folder
 from ..utils.paths import PathFlags
 
@@ -73,6 +73,7 @@ class EvalConfig(PathFlags):
             f"the rollouts of {self.eval.n_episodes} episodes at most",
         )
         check_rollout_support(self.policy_path, "--policy.path")
+        requested_device(self.path_overrides["policy"])
         policy_cfg = check_checkpoint(
             self.policy_path, "--policy.path", overrides=self.path_overrides["policy"]
         )

@@ -148,6 +148,20 @@ def check_device(device: str, flag: str) -> None:
         raise Refusal(f"{flag}={device}: this machine has no {device} device; use {flag}=cpu.")
 
 
+def requested_device(path_overrides: list[str]) -> str | None:
+    """The device a `--policy.device=X` flag asks for (`--device=X` among a path flag's overrides),
+    checked: LeRobot's config falls back to the CPU with a warning where the device is missing, so
+    `--policy.device=cuda` on a machine without CUDA would run on the CPU and exit 0.
+
+    Raises:
+        Refusal: a device this machine does not have, naming --policy.device.
+    """
+    given = [o.split("=", 1)[1] for o in path_overrides if o.startswith("--device=")]
+    if given:
+        check_device(given[-1], "--policy.device")
+    return given[-1] if given else None
+
+
 def check_safetensors(file: Path, flag: str, given: str | Path) -> None:
     """The file is as long as its header says: 8 bytes of header length, the JSON header, then
     the tensors up to the largest end offset it lists."""
