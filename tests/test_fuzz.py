@@ -61,6 +61,8 @@ ENUMS = {
     "device",
     "order",
     "count",
+    "stats",
+    "finetune_stats",
     "env_type",
     "critic.terminal_value",
     "critic.bootstrap",
@@ -146,6 +148,10 @@ BAD_LISTS = {
 }
 
 
+# Output repo ids our own path rules allow but the Hub refuses (what an output may be pushed as).
+HUB_REJECTED = ["user/name-", "user/a--b", "user/" + "a" * 300]
+
+
 def bad_values(flag: str, kind: type, command: str) -> list:
     """The generated bad values of one flag, by its name and type."""
     leaf = flag.split(".")[-1]
@@ -153,7 +159,7 @@ def bad_values(flag: str, kind: type, command: str) -> list:
     if flag in ENUMS:
         return ["bogus", *(["cuda"] if leaf == "device" and not torch.cuda.is_available() else [])]
     if leaf == "repo_id":
-        return ESCAPES
+        return ESCAPES + (HUB_REJECTED if flag in ("output.repo_id", "mix.repo_id") else [])
     if flag == "name":
         return NAME_ESCAPES
     if flag in BAD_LISTS:
@@ -179,7 +185,7 @@ def with_value(cfg, flag: str, value):
 
 
 def _rebuild(cfg) -> bool:
-    # Configs whose __post_init__ reads sys.argv (PathFlags) keep their instance; nested ones rebuild.
+    # Configs with path flags (PathFlags) keep their instance, the fields set on it; nested ones rebuild.
     return not hasattr(cfg, "PATH_FLAGS")
 
 

@@ -402,9 +402,9 @@ class AugmentConfig(PathFlags):
         return bool(self.critic_path) or (self.strategy == "resample" and self.selection == "critic")
 
     @property
-    def mix_ref(self) -> DatasetRef:
+    def mix_ref(self) -> OutputRef:
         root = self.mix.root or str(self.output.path.parent / f"{self.output.path.name}_mix")
-        return DatasetRef(self.mix.repo_id or f"{self.output.repo_id}_mix", root)
+        return OutputRef(self.mix.repo_id or f"{self.output.repo_id}_mix", root)
 
     def frame_budget(self, demo_frames: int) -> int | None:
         if self.max_frames is not None:

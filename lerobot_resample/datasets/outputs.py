@@ -23,7 +23,7 @@ from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from ..errors import Refusal
 from ..utils.files import atomic_write
-from ..utils.names import check_folder, check_repo_id
+from ..utils.names import check_folder, check_hub_repo_id, check_repo_id
 
 # Sidecars under meta/: how `collect`, `augment` and `mix` made the dataset.
 COLLECT_SIDECAR = "resample_collect.json"
@@ -66,6 +66,11 @@ class OutputRef(DatasetRef):
     push_to_hub: bool = False
     # The Hub repo's visibility; unset: the Hub's default (an organisation's own setting).
     private: bool | None = None
+
+    def check(self, name: str, why: str = "") -> None:
+        """As `DatasetRef.check`, and a repo id the Hub accepts: what is written may be pushed."""
+        super().check(name, why)
+        check_hub_repo_id(self.repo_id, f"--{name}.repo_id")
 
     def check_push(self) -> None:
         """A push goes to a Hub dataset id, not to the offline `local/` namespace."""

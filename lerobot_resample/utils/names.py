@@ -8,6 +8,8 @@ is refused, naming its flag, before anything is written.
 
 import re
 
+from huggingface_hub.utils import HFValidationError, validate_repo_id
+
 from ..errors import Refusal
 
 # One path component: starts with a letter or digit, then letters, digits, '_', '-', '.'.
@@ -21,6 +23,16 @@ def check_repo_id(repo_id: str, flag: str) -> None:
     """A Hub-style `<owner>/<name>` that stays one folder deep under `$HF_LEROBOT_HOME`."""
     if not _REPO_ID.fullmatch(repo_id) or ".." in repo_id:
         raise Refusal(f"{flag}={repo_id!r} is not a repo id: write <owner>/<name>, each part of {_ALLOWED}.")
+
+
+def check_hub_repo_id(repo_id: str, flag: str) -> None:
+    """A repo id the Hub accepts, as `huggingface_hub` validates it (no `--` or `..`, no `-` or `.`
+    at either end of a part, at most 96 characters): a dataset written under another can never be
+    pushed, and a dry run would promise a repo the Hub refuses."""
+    try:
+        validate_repo_id(repo_id)
+    except HFValidationError as err:
+        raise Refusal(f"{flag}={repo_id!r} is not a repo id the Hub accepts: {err}") from None
 
 
 def check_name(name: str, flag: str) -> None:
