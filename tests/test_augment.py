@@ -616,6 +616,34 @@ def test_augment_refuses_a_dataset_from_another_env(demo_dataset, tmp_path):
         aug.validate()
 
 
+def test_augment_refuses_demos_recorded_at_another_fps_through_the_cli(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    shutil.copytree(cfg.root, tmp_path / "demos")
+    info_path = tmp_path / "demos" / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    info["fps"] = 30  # Meta-World steps at 80
+    info_path.write_text(json.dumps(info))
+    args = [
+        "augment",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={tmp_path / 'demos'}",
+        "--strategy=naive",
+        "--policy.path=unused",
+        "--output.repo_id=local/recovery",
+        f"--output.root={tmp_path / 'out'}",
+        *FAST,
+    ]
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "was recorded at 30 fps, --env.type=metaworld_state steps at 80 fps" in result.stderr
+    assert not (tmp_path / "out").exists()
+    # Negative control: the same demos at their own fps get past the check (to the missing policy).
+    info["fps"] = 80
+    info_path.write_text(json.dumps(info))
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 2 and "fps" not in result.stderr and "--policy.path=unused" in result.stderr
+
+
 # Throw-away env types for refusals that need an env of a particular kind (registries are
 # process-global: the names are unique to this module).
 

@@ -26,7 +26,15 @@ def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) 
     """The dataset holds the features the env records (so new episodes can join it), its cameras
     stored as images or as video. Per-frame outcome columns (`next.reward`, `next.done`,
     `next.success`) the dataset lacks, as many published datasets do (LeRobot's LIBERO ones among
-    them), are not required: recovery episodes are then written without them too."""
+    them), are not required: recovery episodes are then written without them too. The dataset's fps
+    is the env's: recovery episodes are written at the demos' fps, so demos recorded at another rate
+    would be joined by episodes whose timestamps say the wrong time."""
+    env_fps = getattr(env_cfg, "fps", None)
+    if env_fps is not None and meta.fps != env_fps:
+        raise Refusal(
+            f"--dataset.root={meta.root} was recorded at {meta.fps} fps, --env.type={env_cfg.type} steps at "
+            f"{env_fps} fps: use demonstrations recorded in this env (or the env settings they came from)."
+        )
     have = {k: v for k, v in meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     expected = {
         k: v for k, v in dataset_features_for_env(env_cfg).items() if k in have or k not in OUTCOME_FEATURES
