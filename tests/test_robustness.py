@@ -991,3 +991,24 @@ def test_policy_device_cuda_without_cuda_is_refused_not_run_on_the_cpu(
         f"--output_dir={tmp_path / 'eval'}",
     )
     assert result.returncode == 0, result.stderr[-3000:]
+
+
+@pytest.mark.parametrize(
+    "flag, message",
+    [
+        ("--policy.n_action_steps=0", "--policy.n_action_steps=0 must be in [1, 15]"),
+        ("--policy.n_action_steps=100", "--policy.n_action_steps=100 must be in [1, 15]"),
+        ("--policy.num_inference_steps=0", "--policy.num_inference_steps=0 must be in [1, 100]"),
+    ],
+)
+def test_policy_step_counts_beyond_what_the_policy_runs_are_refused(
+    untrained_diffusion, tmp_path, flag, message
+):
+    env = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=10"]
+    args = ["eval", f"--policy.path={untrained_diffusion}", *env, "--eval.n_episodes=1"]
+    result = run_cli("lerobot-resample", *args, flag, f"--output_dir={tmp_path / 'eval'}")
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert message in result.stderr and not (tmp_path / "eval").exists()
+    # Negative control: the largest action queue the policy has runs.
+    ok = run_cli("lerobot-resample", *args, "--policy.n_action_steps=15", f"--output_dir={tmp_path / 'ok'}")
+    assert ok.returncode == 0, ok.stderr[-3000:]

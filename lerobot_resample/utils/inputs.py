@@ -49,6 +49,7 @@ def check_checkpoint(
         check_safetensors(weights, flag, path)
     cfg = PreTrainedConfig.from_pretrained(root, cli_overrides=list(overrides or []))
     check_processor_files(root, cfg, flag, path)
+    check_policy_limits(cfg, flag)
     if critic and cfg.type != CRITIC_TYPE:
         raise Refusal(f"{flag}={path} is a {cfg.type!r} policy, not a {CRITIC_TYPE}.")
     if not critic and cfg.type == CRITIC_TYPE:
@@ -57,6 +58,28 @@ def check_checkpoint(
             "and the base policy it was trained against as --policy.path)."
         )
     return cfg
+
+
+def check_policy_limits(cfg: PreTrainedConfig, flag: str) -> None:
+    """The policy's step counts (as its checkpoint has them, or `--policy.<field>` overrides) within
+    what it can run: an action queue of at least one step and no longer than the chunk it predicts,
+    at least one denoising step and at most the steps it was trained with. LeRobot's configs do not
+    check these, and the policy fails (or silently replans every step) deep in its first rollout."""
+    prefix = "--policy." if flag == "--policy.path" else f"{flag.removesuffix('.path')}."
+    n_action = getattr(cfg, "n_action_steps", None)
+    if n_action is not None:
+        predicted = getattr(cfg, "chunk_size", None)
+        if predicted is None and getattr(cfg, "horizon", None) is not None:
+            predicted = cfg.horizon - getattr(cfg, "n_obs_steps", 1) + 1  # diffusion: the steps after now
+        if n_action < 1 or (predicted is not None and n_action > predicted):
+            bound = f"[1, {predicted}] (the steps of the chunk it predicts)" if predicted else ">= 1"
+            raise Refusal(f"{prefix}n_action_steps={n_action} must be in {bound}.")
+    steps = getattr(cfg, "num_inference_steps", None)
+    if steps is not None:
+        trained = getattr(cfg, "num_train_timesteps", None)
+        if steps < 1 or (trained is not None and steps > trained):
+            bound = f"[1, {trained}] (its training's diffusion steps)" if trained else ">= 1"
+            raise Refusal(f"{prefix}num_inference_steps={steps} must be in {bound}.")
 
 
 # The processor pipelines LeRobot's `make_pre_post_processors` loads from a checkpoint.
