@@ -5,6 +5,8 @@ raises a `Refusal` (`errors.py`) that names the flag to change, so a mismatch is
 of failing inside a rollout.
 """
 
+import logging
+
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, DEFAULT_FEATURES
@@ -13,6 +15,7 @@ from ..datasets.frames import OUTCOME_FEATURES, dataset_features_for_env, policy
 from ..datasets.outputs import COLLECT_SIDECAR, read_sidecar
 from ..datasets.provenance import PROVENANCE
 from ..errors import Refusal
+from .experts import has_scripted_expert
 
 # How a camera is stored does not change what it records: frames as images or as video.
 CAMERA_DTYPES = ("image", "video")
@@ -26,15 +29,23 @@ def check_dataset_matches_env(meta: LeRobotDatasetMetadata, env_cfg: EnvConfig) 
     """The dataset holds the features the env records (so new episodes can join it), its cameras
     stored as images or as video. Per-frame outcome columns (`next.reward`, `next.done`,
     `next.success`) the dataset lacks, as many published datasets do (LeRobot's LIBERO ones among
-    them), are not required: recovery episodes are then written without them too. The dataset's fps
-    is the env's: recovery episodes are written at the demos' fps, so demos recorded at another rate
-    would be joined by episodes whose timestamps say the wrong time."""
+    them), are not required: recovery episodes are then written without them too.
+
+    Recovery episodes are written at the demos' fps, so demos recorded at another rate than the env
+    steps would be joined by episodes whose timestamps say the wrong time: refused for the env types
+    whose recordings are made at the env's fps (`collect`'s, by their scripted expert), a warning
+    for the others (LeRobot's published LIBERO datasets are at 10 fps, its LIBERO env says 20)."""
     env_fps = getattr(env_cfg, "fps", None)
     if env_fps is not None and meta.fps != env_fps:
-        raise Refusal(
+        message = (
             f"--dataset.root={meta.root} was recorded at {meta.fps} fps, --env.type={env_cfg.type} steps at "
-            f"{env_fps} fps: use demonstrations recorded in this env (or the env settings they came from)."
+            f"{env_fps} fps"
         )
+        if has_scripted_expert(env_cfg.type):
+            raise Refusal(
+                f"{message}: use demonstrations recorded in this env (or the env settings they came from)."
+            )
+        logging.warning("%s; the recovery episodes are written at the demos' %s fps.", message, meta.fps)
     have = {k: v for k, v in meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     expected = {
         k: v for k, v in dataset_features_for_env(env_cfg).items() if k in have or k not in OUTCOME_FEATURES
