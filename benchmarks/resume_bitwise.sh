@@ -4,9 +4,8 @@
 set -u
 cd "$(dirname "$0")/.."
 source .venv/bin/activate
-cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1
-R=/tmp/resume_bitwise; rm -rf $R; mkdir -p $R
+R=${OUT:-/tmp/resume_bitwise}; rm -rf $R; mkdir -p $R
 python -c "from tests.test_experiment import RESUMABLE; open('$R/whole.yaml','w').write(RESUMABLE.format(root='$R/whole')); open('$R/cut.yaml','w').write(RESUMABLE.format(root='$R/cut'))"
 lerobot-resample experiment --config_path=$R/whole.yaml > $R/whole.log 2>&1
 setsid lerobot-resample experiment --config_path=$R/cut.yaml > $R/cut1.log 2>&1 &
