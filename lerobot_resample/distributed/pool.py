@@ -18,7 +18,7 @@ import logging
 import os
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from typing import Any
+from typing import Any, NoReturn
 
 from ..errors import Refusal
 from .config import RayConfig
@@ -105,7 +105,7 @@ class RayPool:
             try:
                 self.pids[actor] = ray.get(setup)
             except ray.exceptions.RayTaskError as err:
-                raise WorkerFailed(f"A Ray worker could not set up: {_cause(err)}") from None
+                _raise_worker_error(err, "A Ray worker could not set up")
         return actors
 
     def imap(
@@ -132,9 +132,9 @@ class RayPool:
             try:
                 result = ray.get(ref)
             except ray.exceptions.RayTaskError as err:
-                raise WorkerFailed(
-                    f"A Ray worker (pid {self.pids.get(actor)}) failed on {self.what} {index}: {_cause(err)}"
-                ) from None
+                _raise_worker_error(
+                    err, f"A Ray worker (pid {self.pids.get(actor)}) failed on {self.what} {index}"
+                )
             except ray.exceptions.RayActorError:
                 retry.appendleft(index)
                 idle.append(self._replace(actor, index))
@@ -209,6 +209,16 @@ def connect(cfg: RayConfig) -> bool:
                 f"the Ray cluster has {there:g}: ask for fewer workers, or add nodes."
             )
     return started
+
+
+def _raise_worker_error(err, what: str) -> NoReturn:
+    """A worker's error as the driver's: a refusal (bad input found on the worker's side) stays a
+    refusal, one line; anything else is a `WorkerFailed` chained to Ray's error, whose traceback
+    holds the worker's own, so a bug on a worker reads as a bug."""
+    cause = getattr(err, "cause", None)
+    if isinstance(cause, Refusal):
+        raise Refusal(str(cause)) from None
+    raise WorkerFailed(f"{what}: {_cause(err)}") from err
 
 
 def _cause(err) -> str:

@@ -10,12 +10,10 @@ same seeds and the success of each is printed before the overall one. The flags 
 """
 
 import logging
-import sys
 
 from lerobot.configs import parser
 
 from ..configs.evaluate import EvalConfig
-from ..distributed.pool import WorkerFailed
 from ..pipeline.evaluate import evaluate
 from .common import refuse_or_exit, validate_or_exit
 
@@ -23,11 +21,8 @@ from .common import refuse_or_exit, validate_or_exit
 @parser.wrap()
 def eval_main(cfg: EvalConfig) -> dict:
     policy_cfg = validate_or_exit(cfg)
-    try:
-        info = refuse_or_exit(evaluate, cfg, policy_cfg)
-    except WorkerFailed as err:  # a Ray worker raised: its error, not a traceback of the pool
-        logging.error(str(err))
-        sys.exit(1)
+    # A refusal on a Ray worker is one line (exit 2); a worker's bug keeps its traceback (`WorkerFailed`).
+    info = refuse_or_exit(evaluate, cfg, policy_cfg)
     agg = info["overall"]
     logging.info("eval: %d/%d successes", agg["successes"], agg["n_episodes"])
     if len(info["per_task"]) > 1:
