@@ -305,6 +305,12 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
     assert (out / "coverage_separation.png").stat().st_size > 1000
     critic = CoverageCriticPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
     assert critic.config.n_policy_samples == 3
+    # A pushed critic names no folder of this machine: its config.json forgets the sample cache,
+    # which the run's own train_config.json keeps (the negative control: the path was there to forget).
+    saved = (out / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text()
+    cache_dir = str(out.parent / "cache")
+    assert json.loads(saved)["sample_cache"] is None and cache_dir not in saved
+    assert cache_dir in (out / "checkpoints" / "last" / "pretrained_model" / "train_config.json").read_text()
 
 
 @pytest.mark.parametrize(

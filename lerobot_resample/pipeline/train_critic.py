@@ -86,6 +86,16 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
             return _train_critic(cfg, meta)
 
 
+def _forget_the_cache_path(output_dir: Path) -> None:
+    """Each saved critic's `config.json` without the sample cache's path: a critic scores without it
+    (only training reads the cache), and a pushed critic would name a folder of this machine. The
+    run's `train_config.json` keeps it, for `lerobot-train --resume` on this machine."""
+    for config in sorted(output_dir.glob("checkpoints/*/pretrained_model/config.json")):
+        fields = json.loads(config.read_text())
+        fields["sample_cache"] = None
+        config.write_text(json.dumps(fields, indent=4))
+
+
 def _train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata):
     policy_path = Path(cfg.base_policy_path)
     cache = build_or_load_cache(
@@ -100,6 +110,7 @@ def _train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata):
     episodes = cfg.episodes(meta)
     n_train = len(episodes) - cfg.holdout_episodes
     train_pipeline(cfg, cache, episodes[:n_train], meta)
+    _forget_the_cache_path(Path(cfg.output_dir))
 
     checkpoint = Path(cfg.output_dir) / LAST_CHECKPOINT
     critic = CoverageCriticPolicy.from_pretrained(checkpoint)
