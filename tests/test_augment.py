@@ -887,7 +887,12 @@ def test_augment_that_keeps_nothing_says_so_without_a_traceback(
     result = run_cli("lerobot-resample", *args)  # a policy trained for 6 steps never succeeds
     assert result.returncode == 1
     assert "No recovery episode was kept" in result.stderr and "Traceback" not in result.stderr
-    assert not (tmp_path / "out").exists()
+    assert "--require_success=false" in result.stderr  # the way out it has not tried yet
+    assert not (tmp_path / "out").exists() and not work_dir(tmp_path / "out").exists()
+    # It left nothing that blocks a retry with other settings (no "interrupted run" refusal).
+    retry = run_cli("lerobot-resample", *args, "--require_success=false")
+    assert retry.returncode == 0, retry.stderr[-3000:]
+    assert (tmp_path / "out" / "meta" / "info.json").is_file()
 
 
 def _expert_actions(task: str, data: pd.DataFrame) -> np.ndarray:

@@ -204,11 +204,19 @@ def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSumm
     records = _run_rollouts(cfg, ctx, journal, budget)
     summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
     if summary.kept == 0:
+        # A run that keeps nothing leaves nothing either: its journal would make the next try (another
+        # policy, other settings) look like this run interrupted.
+        journal.remove()
+        relax = (
+            "or relax validity (--require_success=false; actions must stay within the env's action space)"
+            if cfg.require_success
+            else "or use a policy whose branches stay within the env's action space"
+        )
         raise NothingKept(
             f"No recovery episode was kept in {len(records)} rollouts ({summary.triggers} triggers, "
             f"{summary.candidates} candidates; {summary.rejected_invalid} branches rejected by validity, "
-            f"{summary.rejected_short} as too short): check the trigger cues (--trigger.*), or relax validity "
-            "(--require_success=false; actions must stay within the env's action space). Nothing was written."
+            f"{summary.rejected_short} as too short): check the trigger cues (--trigger.*), {relax}. "
+            "Nothing was written."
         )
     _write_dataset(cfg, ctx, journal, records, summary)
     journal.remove()
