@@ -445,6 +445,19 @@ def test_recovery_provenance_survives_every_lerobot_edit_dataset_operation(recov
     assert len(parts) == 2
     split_origins = pd.concat([origins_at(p) for p in parts])
     assert (split_origins.strategy == "resample").sum() == n_recovered
+    # LeRobot's split by fractions cuts in episode order: every recovery episode lands in the last
+    # split (the negative control); the episode lists the mix's record suggests keep them in train.
+    assert (origins_at(tmp_path / "split" / "train").strategy == "resample").sum() == 0
+    suggested = record["splits"]["train_0.8"]
+    edit(
+        "--repo_id=local/mix",
+        f"--root={mixed}",
+        f"--new_root={tmp_path / 'stratified'}",
+        "--operation.type=split",
+        f"--operation.splits={json.dumps(suggested)}",
+    )
+    train = origins_at(tmp_path / "stratified" / "train")
+    assert (train.strategy == "resample").sum() >= 1 and (train.strategy == "demo").sum() >= 1
 
     edit(
         "--new_repo_id=local/merged",

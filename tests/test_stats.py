@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from lerobot_resample.algorithm.labellers import label_agreement, noise_distance
+from lerobot_resample.datasets.mixing import stratified_split
 from lerobot_resample.evaluation.stats import (
     covered_share,
     mcnemar_exact,
@@ -184,3 +185,13 @@ def test_label_agreement_of_the_demonstrator_is_its_noise_and_a_wrong_labeller_i
     assert label_agreement(expert, demos) == pytest.approx(noise_distance(0.1, 4), rel=0.02)
     assert noise_distance(0.1, 1) == pytest.approx(0.1 * np.sqrt(2 / np.pi))
     assert label_agreement(np.zeros_like(demos), demos) > 3 * noise_distance(0.1, 4)  # negative control
+
+
+def test_a_stratified_split_gives_every_split_its_share_of_demos_and_of_added_episodes():
+    splits = stratified_split(10, 4, {"train": 0.75, "val": 0.25})
+    assert sorted(splits["train"] + splits["val"]) == list(range(14))
+    assert [i for i in splits["train"] if i >= 10] and [i for i in splits["val"] if i >= 10]
+    assert len([i for i in splits["val"] if i < 10]) in (2, 3)
+    # One added episode goes to the largest split; a split with a share keeps one demo.
+    one = stratified_split(3, 1, {"train": 0.9, "val": 0.1})
+    assert one == {"train": [0, 1, 3], "val": [2]}

@@ -10,6 +10,7 @@ target; with too few, all are used and the share reached is reported. The mix is
 `resample.origin` column, `datasets.provenance`) and `aggregate_datasets`.
 """
 
+import math
 import shutil
 from pathlib import Path
 
@@ -138,6 +139,41 @@ def task_balanced_order(sizes: list[int], tasks: list[int | None]) -> list[int]:
         if not queues[task]:
             del queues[task]
     return order
+
+
+# The splits a mix's record spells out for `lerobot-edit-dataset split` (name -> fractions).
+SUGGESTED_SPLITS = {"train_0.8": {"train": 0.8, "val": 0.2}, "train_0.9": {"train": 0.9, "val": 0.1}}
+
+
+def stratified_split(
+    demo_episodes: int, added_episodes: int, fractions: dict[str, float]
+) -> dict[str, list[int]]:
+    """Episode indices of a mix (its demos first, then the added episodes) per split, each split
+    taking its fraction of the demos *and* of the added episodes (at least one of each where there
+    are enough), each group in episode order. LeRobot's `split` by fractions cuts in episode order, which puts
+    every recovery episode of a mix in the last split; these lists, passed to it, do not."""
+    groups = [list(range(demo_episodes)), list(range(demo_episodes, demo_episodes + added_episodes))]
+    splits = {name: [] for name in fractions}
+    for group in groups:
+        counts = _counts(len(group), list(fractions.values()))
+        start = 0
+        for name, count in zip(fractions, counts, strict=True):
+            splits[name] += group[start : start + count]
+            start += count
+    return {name: sorted(indices) for name, indices in splits.items()}
+
+
+def _counts(n: int, fractions: list[float]) -> list[int]:
+    """`n` items cut by `fractions` (largest remainders), every fraction > 0 getting one if n allows."""
+    raw = [n * f for f in fractions]
+    counts = [math.floor(x) for x in raw]
+    for i in sorted(range(len(raw)), key=lambda i: counts[i] - raw[i])[: n - sum(counts)]:
+        counts[i] += 1
+    for i, f in enumerate(fractions):  # a split with a share gets one item, from the largest
+        if f > 0 and counts[i] == 0 and max(counts) > 1:
+            counts[counts.index(max(counts))] -= 1
+            counts[i] = 1
+    return counts
 
 
 def parts_root(root: Path) -> Path:

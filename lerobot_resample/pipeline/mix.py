@@ -11,10 +11,12 @@ from ..configs.mix import MixConfig
 from ..datasets import outputs
 from ..datasets.hub import CARD, dataset_card, mix_card_text, portable, push
 from ..datasets.mixing import (
+    SUGGESTED_SPLITS,
     dropped_last_frames,
     mix_datasets,
     parts_root,
     select_recovery_episodes,
+    stratified_split,
     trainable_frames,
     use_given_stats,
 )
@@ -159,6 +161,11 @@ def _mix(cfg: MixConfig) -> MixSummary:
             for j, i in enumerate(chosen)
         ],
         "augment": augment_record.get("config"),
+        # Episode lists for `lerobot-edit-dataset split` that keep recovery data in every split.
+        "splits": {
+            name: stratified_split(demos.total_episodes, len(chosen), fractions)
+            for name, fractions in SUGGESTED_SPLITS.items()
+        },
     }
     record = portable(record)
     outputs.write_sidecar(stage, MIX_SIDECAR, record)
