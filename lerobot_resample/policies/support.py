@@ -35,8 +35,9 @@ def _hub(what: str, also: str = "") -> Support:
 
 PALIGEMMA = "the tokenizer of the gated model google/paligemma-3b-pt-224 (fixed in LeRobot's {}.py)"
 PI_SIZE = (
-    ", and even its smallest build (gemma_300m for both experts) has 1.83 B parameters (measured: 113 s "
-    "and 9.1 GB to build on a 2-core CPU), too big to test here"
+    ", and even its smallest build (gemma_300m for both experts) has 1.83 B parameters (about 9 GB of "
+    "memory to build): run it where that memory and the gated tokenizer (a Hub login with access to "
+    "google/paligemma-3b-pt-224) are available, with a LeRobot release this plugin supports for it"
 )
 
 POLICY_SUPPORT: dict[str, Support] = {
