@@ -1012,3 +1012,42 @@ def test_policy_step_counts_beyond_what_the_policy_runs_are_refused(
     # Negative control: the largest action queue the policy has runs.
     ok = run_cli("lerobot-resample", *args, "--policy.n_action_steps=15", f"--output_dir={tmp_path / 'ok'}")
     assert ok.returncode == 0, ok.stderr[-3000:]
+
+
+def test_mix_refuses_recovery_data_whose_features_share_names_but_not_shapes(demo_dataset, tmp_path):
+    cfg, _ = demo_dataset
+    other = tmp_path / "other"
+    shutil.copytree(cfg.root, other)
+    info = json.loads((other / "meta" / "info.json").read_text())
+    info["features"]["observation.environment_state"]["shape"] = [18]
+    (other / "meta" / "info.json").write_text(json.dumps(info))
+    args = [
+        f"--demos.repo_id={cfg.dataset.repo_id}",
+        f"--demos.root={cfg.root}",
+        f"--recovery.repo_id={cfg.dataset.repo_id}",
+        f"--recovery.root={other}",
+        "--output.repo_id=local/mixed",
+        f"--output.root={tmp_path / 'mixed'}",
+    ]
+    result = run_cli("lerobot-resample", "mix", *args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "observation.environment_state float32[35] vs float32[18]" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other"]  # no mix, no .partial.parts
+
+
+def test_train_critic_refuses_a_cache_dir_that_is_a_file(demo_dataset, untrained_diffusion, tmp_path):
+    cfg, _ = demo_dataset
+    cache = tmp_path / "cache"
+    cache.write_text("a file\n")
+    result = run_cli(
+        "lerobot-resample",
+        "train-critic",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={untrained_diffusion}",
+        f"--output_dir={tmp_path / 'critic'}",
+        f"--cache_dir={cache}",
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert f"--cache_dir={cache} is a file" in result.stderr
+    assert cache.read_text() == "a file\n" and not (tmp_path / "critic").exists()

@@ -69,6 +69,8 @@ class TrainCriticConfig(PathFlags):
         self.dataset.check("dataset", " (the demonstrations the critic learns)")
         check_folder(self.output_dir, "--output_dir")
         check_folder(self.cache_dir, "--cache_dir")
+        if Path(self.cache_dir).exists() and not Path(self.cache_dir).is_dir():
+            raise Refusal(f"--cache_dir={self.cache_dir} is a file: name a folder for the sample cache.")
         if not self.base_policy_path:
             raise Refusal(
                 "--policy.path=<base policy checkpoint> is required: the critic is trained against its samples."

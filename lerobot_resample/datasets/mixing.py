@@ -35,6 +35,13 @@ def check_compatible(demos: LeRobotDatasetMetadata, recovery: LeRobotDatasetMeta
     b = {k: v for k, v in recovery.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
     if a.keys() != b.keys():
         problems.append(f"features {sorted(a.keys() ^ b.keys())} in only one of them")
+    reshaped = [
+        f"{k} {a[k]['dtype']}{list(a[k]['shape'])} vs {b[k]['dtype']}{list(b[k]['shape'])}"
+        for k in sorted(a.keys() & b.keys())
+        if (a[k]["dtype"], tuple(a[k]["shape"])) != (b[k]["dtype"], tuple(b[k]["shape"]))
+    ]
+    if reshaped:
+        problems.append(f"features of other shapes or types ({'; '.join(reshaped)})")
     foreign = sorted(set(recovery.tasks.index) - set(demos.tasks.index))
     if foreign:
         problems.append(f"--recovery's tasks {foreign} are not among the demos' {sorted(demos.tasks.index)}")
