@@ -1051,3 +1051,35 @@ def test_train_critic_refuses_a_cache_dir_that_is_a_file(demo_dataset, untrained
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert f"--cache_dir={cache} is a file" in result.stderr
     assert cache.read_text() == "a file\n" and not (tmp_path / "critic").exists()
+
+
+def test_a_candidate_count_that_cannot_fit_in_memory_is_refused_before_any_rollout(
+    demo_dataset, untrained_diffusion, tmp_path
+):
+    cfg, _ = demo_dataset
+    args = [
+        "augment",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={untrained_diffusion}",
+        "--strategy=random",
+        "--output.repo_id=local/out",
+        f"--output.root={tmp_path / 'out'}",
+        "--env.type=metaworld_state",
+        "--env.task=pick-place-v3",
+        "--num_candidates=100000000",
+        "--validity_checks=1",
+    ]
+    result = run_cli("lerobot-resample", *args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "--num_candidates=100000000 x --horizon=32 needs about" in result.stderr
+    assert "use --num_candidates=" in result.stderr and not (tmp_path / "out").exists()
+    # Negative control: the default K on the same demos passes the memory check.
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    from lerobot_resample.configs.augment import AugmentConfig
+
+    meta = LeRobotDatasetMetadata(cfg.dataset.repo_id, root=cfg.root)
+    AugmentConfig(strategy="random")._check_candidate_memory(meta)
+    with pytest.raises(Refusal, match="--num_candidates=100000000"):
+        AugmentConfig(strategy="random", num_candidates=100_000_000)._check_candidate_memory(meta)

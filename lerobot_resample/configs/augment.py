@@ -9,6 +9,7 @@ baselines naive and random).
 
 import dataclasses
 import math
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -201,11 +202,30 @@ class AugmentConfig(PathFlags):
             self.output.path, resume=self.resume, overwrite=self.overwrite, flag="--output.root"
         )
         self._check_free_space(meta, trigger)
+        self._check_candidate_memory(meta)
         if self.mix.ratio is not None:
             outputs.check_output_root(
                 self.mix_ref.path, resume=None, overwrite=self.overwrite, flag="--mix.root"
             )
         return meta
+
+    def _check_candidate_memory(self, meta: LeRobotDatasetMetadata) -> None:
+        """The K candidate branches of one trigger fit in memory: each holds H steps of observations
+        and actions, and the policy's batched call takes K observations at float32 (an estimate
+        that leaves out the policy's own activations, so it errs low). Refused when over half of
+        the memory this machine has free, naming --num_candidates."""
+        if self.strategy == "naive":
+            return
+        frame = outputs.frame_bytes(meta.features)
+        needed = self.num_candidates * (self.horizon + 4) * frame
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        if needed > free // 2:
+            per = (self.horizon + 4) * frame
+            raise Refusal(
+                f"--num_candidates={self.num_candidates} x --horizon={self.horizon} needs about "
+                f"{needed / 2**30:.1f} GiB for one trigger's branches ({per / 2**10:.0f} KiB each), over half "
+                f"the {free / 2**30:.1f} GiB free: use --num_candidates={max(1, free // 2 // per)} or fewer."
+            )
 
     def _check_free_space(self, meta: LeRobotDatasetMetadata, trigger: InteractionConfig) -> None:
         """Room for the most frames this run can keep, twice (the journal, then the dataset)."""
