@@ -1083,3 +1083,57 @@ def test_a_candidate_count_that_cannot_fit_in_memory_is_refused_before_any_rollo
     AugmentConfig(strategy="random")._check_candidate_memory(meta)
     with pytest.raises(Refusal, match="--num_candidates=100000000"):
         AugmentConfig(strategy="random", num_candidates=100_000_000)._check_candidate_memory(meta)
+
+
+def test_a_path_flag_through_a_symlink_loop_or_to_nothing_is_refused_naming_it(
+    demo_dataset, untrained_diffusion, tmp_path
+):
+    cfg, _ = demo_dataset
+    loop, dangling = tmp_path / "loop", tmp_path / "dangling"
+    (tmp_path / "other").symlink_to(loop)
+    loop.symlink_to(tmp_path / "other")
+    dangling.symlink_to(tmp_path / "nothing_here")
+    demos = [f"--dataset.repo_id={cfg.dataset.repo_id}", f"--dataset.root={cfg.root}"]
+    env = ["--env.type=metaworld_state", "--env.task=pick-place-v3"]
+    commands = {
+        "mix": [
+            f"--demos.repo_id={cfg.dataset.repo_id}",
+            f"--demos.root={cfg.root}",
+            f"--recovery.repo_id={cfg.dataset.repo_id}",
+            f"--recovery.root={cfg.root}",
+            "--output.repo_id=local/o",
+            f"--output.root={tmp_path / 'out'}",
+        ],
+        "eval": [f"--policy.path={untrained_diffusion}", *env, f"--output_dir={tmp_path / 'out'}"],
+        "augment": [
+            *demos,
+            f"--policy.path={untrained_diffusion}",
+            *env,
+            "--strategy=naive",
+            "--output.repo_id=local/o",
+            f"--output.root={tmp_path / 'out'}",
+        ],
+        "train-critic": [
+            *demos,
+            f"--policy.path={untrained_diffusion}",
+            f"--output_dir={tmp_path / 'out'}",
+            f"--cache_dir={tmp_path / 'cache'}",
+        ],
+        "collect": [*env, "--dataset.repo_id=local/o", f"--dataset.root={tmp_path / 'out'}"],
+    }
+    cases = 0
+    for command, args in commands.items():
+        for i, arg in enumerate(args):
+            flag, _, value = arg.partition("=")
+            if not value.startswith("/"):
+                continue
+            for bad in (loop, dangling):
+                cases += 1
+                result = run_cli("lerobot-resample", command, *args[:i], f"{flag}={bad}", *args[i + 1 :])
+                assert result.returncode == 2 and "Traceback" not in result.stderr, (
+                    command,
+                    flag,
+                    result.stderr,
+                )
+                assert f"{flag}={bad}" in result.stderr and "symbolic link" in result.stderr, (command, flag)
+    assert cases >= 20 and not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()

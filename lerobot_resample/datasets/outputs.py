@@ -23,7 +23,7 @@ from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from ..errors import Refusal
 from ..utils.files import atomic_write
-from ..utils.names import check_folder, check_hub_repo_id, check_repo_id
+from ..utils.names import check_folder, check_hub_repo_id, check_repo_id, check_resolvable
 
 # Sidecars under meta/: how `collect`, `augment` and `mix` made the dataset.
 COLLECT_SIDECAR = "resample_collect.json"
@@ -144,10 +144,12 @@ def check_apart(output_flag: str, output: Path, inputs: dict[str, str | Path | N
         output: the output folder.
         inputs: each input's flag and path (None: not given).
     """
+    check_resolvable(output, output_flag)
     out = output.resolve()
     for flag, path in inputs.items():
         if path is None:
             continue
+        check_resolvable(path, flag)
         given = Path(path).resolve()
         if out == given or given in out.parents or out in given.parents:
             relation = "is" if out == given else ("is inside" if given in out.parents else "holds")

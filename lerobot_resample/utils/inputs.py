@@ -23,6 +23,7 @@ from lerobot.utils.device_utils import is_torch_device_available
 from safetensors import safe_open
 
 from ..errors import Refusal
+from .names import check_resolvable
 
 CRITIC_TYPE = "coverage_critic"
 
@@ -41,6 +42,8 @@ def check_checkpoint(
         Refusal: no checkpoint there, a damaged file, or the other kind of model.
     """
     kind = "coverage critic" if critic else "policy"
+    if path:
+        check_resolvable(path, flag)
     if not path or not Path(path, "config.json").is_file():
         raise Refusal(f"{flag}={path} is not a {kind} checkpoint (no config.json).")
     root = Path(path)

@@ -6,7 +6,9 @@ file under its report folder, a task's name is a run folder that a stage's clean
 is refused, naming its flag, before anything is written.
 """
 
+import os
 import re
+from pathlib import Path
 
 from huggingface_hub.utils import HFValidationError, validate_repo_id
 
@@ -42,8 +44,28 @@ def check_name(name: str, flag: str) -> None:
 
 
 def check_folder(folder: str, flag: str) -> None:
-    """A folder flag that names a folder: an empty one would write into the working directory."""
+    """A folder flag that names a folder: an empty one would write into the working directory, and
+    one through a symbolic link loop or a dangling link resolves nowhere (`check_resolvable`)."""
     if not folder.strip():
         raise Refusal(
             f"{flag} is empty: name a folder (an empty one would write into the working directory)."
+        )
+    check_resolvable(folder, flag)
+
+
+def check_resolvable(path: str | Path, flag: str) -> None:
+    """A path flag that resolves: no symbolic link loop on the way, and not a link to nothing.
+
+    Raises:
+        Refusal: naming the flag and the link, before anything reads or writes through it.
+    """
+    try:
+        Path(path).resolve()
+    except (RuntimeError, OSError) as err:  # Python 3.12 raises RuntimeError for a loop
+        raise Refusal(
+            f"{flag}={path} goes through a symbolic link loop ({err}): point it at a real folder."
+        ) from None
+    if Path(path).is_symlink() and not Path(path).exists():
+        raise Refusal(
+            f"{flag}={path} is a symbolic link to nothing ({os.readlink(path)}): point it at a real folder."
         )
