@@ -60,17 +60,21 @@ STATS_SOURCES = ("policy", "dataset")
 
 
 def check_stats_fit(stats: dict[str, dict[str, np.ndarray]], features: dict, flag: str) -> None:
-    """Each feature's given stats have the shape the dataset stores it in (images: per channel)."""
+    """Each feature's given stats have the shape the dataset stores it in (images: one per channel,
+    as (C,) or (C, 1, 1)); `count` is one number."""
     wrong = []
     for key, values in stats.items():
         if key not in features:
             wrong.append(f"{key} (not a feature of the demos)")
             continue
         shape = tuple(features[key]["shape"])
-        want = shape[-1:] if features[key]["dtype"] in ("image", "video") else shape
-        per_dim = [np.asarray(v) for stat, v in values.items() if stat != "count"]  # count: one number
-        if any(v.shape[-len(want) :] != want for v in per_dim):
-            wrong.append(f"{key} { ({k: np.asarray(v).shape for k, v in values.items()}) } vs {want}")
+        per_dim = [np.asarray(v) for stat, v in values.items() if stat != "count"]
+        if features[key]["dtype"] in ("image", "video"):
+            fits = all(v.size in (shape[0], shape[-1]) for v in per_dim)
+        else:
+            fits = all(v.shape[-len(shape) :] == shape for v in per_dim)
+        if not fits:
+            wrong.append(f"{key} {sorted({v.shape for v in per_dim})} vs {shape}")
     if wrong:
         raise Refusal(
             f"{flag}: its normaliser stats do not fit the demos' features ({'; '.join(wrong)}): give the "
