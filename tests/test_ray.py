@@ -188,7 +188,7 @@ def test_a_worker_that_raises_stops_the_run_with_its_error(
         augment(aug, ctx)
     assert "config.json" in str(err.value) or "JSON" in str(err.value)
     # Not a refusal: a bug keeps its traceback, the worker's own among it (Ray's error, chained).
-    assert err.value.__cause__ is not None and "Traceback" in str(err.value.__cause__)
+    assert err.value.__cause__ is not None and "PoolWorker.setup" in str(err.value.__cause__)
     assert not (tmp_path / "out").exists()
 
 
