@@ -19,6 +19,7 @@ from safetensors import safe_open
 
 from ..envs.compatibility import shape_mismatches
 from ..errors import Refusal
+from ..utils.inputs import check_processor_stats
 
 WEIGHTS = "model.safetensors"
 
@@ -81,6 +82,7 @@ def load_policy(cfg: PreTrainedConfig, flag: str, **make_policy_kwargs):
         ) from None
     check_weights_complete(policy, path / WEIGHTS, flag)
     policy.eval()
+    check_processor_stats(path, cfg, flag)
     pre, post = make_pre_post_processors(cfg, pretrained_path=str(path))
     return policy, pre, post
 

@@ -97,13 +97,12 @@ def check_processor_files(root: Path, cfg: PreTrainedConfig, flag: str, given: s
     LeRobot's processor loader imports and calls whatever class path a step names (`{"class":
     "os.system", "config": {"command": ...}}` runs a command), so the trust boundary is here: every
     step must be one of LeRobot's registered steps (by `registry_name`, which LeRobot looks up
-    in its registry instead of importing), its config a mapping, its state file a safetensors file of
-    the checkpoint itself, and the stats of a normaliser step of the shapes the config gives its
-    features.
+    in its registry instead of importing), its config a mapping, its state file a whole safetensors
+    file of the checkpoint itself. (The stats' shapes: `check_processor_stats`, before loading.)
 
     Raises:
-        Refusal: a missing or unreadable processor file, a step outside the registry, a state file
-            outside the checkpoint or damaged, or stats of another shape, naming the file and step.
+        Refusal: a missing or unreadable processor file, a step outside the registry, or a state
+            file outside the checkpoint or damaged, naming the file and step.
     """
     from lerobot.policies import factory  # noqa: F401  (imports every policy's processor steps)
     from lerobot.processor.pipeline import ProcessorStepRegistry
@@ -141,8 +140,18 @@ def check_processor_files(root: Path, cfg: PreTrainedConfig, flag: str, given: s
                     f"{where} ({registry_name}): state file {state!r} is not a file of the checkpoint; {fix}."
                 )
             check_safetensors(root / state, flag, given)
-            if registry_name in STATS_STEPS:
-                _check_stats_shapes(root / state, cfg, f"{where} ({registry_name})", fix)
+
+
+def check_processor_stats(root: Path, cfg: PreTrainedConfig, flag: str) -> None:
+    """The stats of the checkpoint's normaliser steps have the config's feature widths (images
+    aside), checked just before LeRobot builds the processors: after the checks of the config
+    against the data and the env, whose messages say more about a model trained on other data."""
+    fix = "use the checkpoint lerobot-train saved, with its own processor files"
+    for name in PROCESSOR_FILES:
+        for i, step in enumerate(json.loads((root / name).read_text())["steps"]):
+            if step.get("registry_name") in STATS_STEPS and step.get("state_file"):
+                where = f"{flag}={root}: {name} step {i} ({step['registry_name']})"
+                _check_stats_shapes(root / step["state_file"], cfg, where, fix)
 
 
 def _check_stats_shapes(state: Path, cfg: PreTrainedConfig, where: str, fix: str) -> None:
