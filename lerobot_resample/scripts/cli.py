@@ -84,10 +84,12 @@ def main() -> None:
     from lerobot.utils.utils import init_logging
 
     from ..configs.config_path import config_file_problem, with_shipped_config
+    from ..datasets.column_views import answer_delta_queries_from_column_views
     from ..utils.paths import parsing_command_line
 
     init_logging()
     register_third_party_plugins()
+    answer_delta_queries_from_column_views()
     if command == "experiment":
         sys.argv[1:] = with_shipped_config(sys.argv[1:])
     problem = config_file_problem(sys.argv[1:])
