@@ -423,6 +423,9 @@ def test_eval_refuses_a_batch_size_below_one(tmp_path):
         ({"recovery_tasks": [1]}, "--recovery_tasks and --eval_task_ids choose among --task_ids"),
         ({"env_args": ["--env.task=x"]}, r"--env_args holds env flags of the stages.*got \[.--env.task=x.\]"),
         ({"env_args": ["--policy.device=cpu"]}, r"--env_args holds.*got \[.--policy.device=cpu.\]"),
+        # Parsed with the env type's own config before any stage, not in the first stage that builds it.
+        ({"env_args": ["--env.fps=abc"]}, r"--env_args \['--env.fps=abc'\] for --tasks pick-place-v3: `fps`"),
+        ({"env_args": ["--env.camera=x"]}, r"--env.camera is not a field of --env_type=metaworld_state"),
     ],
 )
 def test_experiment_refuses_bad_settings(tmp_path, settings, message):

@@ -152,6 +152,31 @@ def test_an_output_that_is_holds_or_sits_in_an_input_is_refused_whatever_overwri
     assert tree_digest(demos) == before  # the demos are untouched
 
 
+def test_an_output_inside_a_dataset_is_refused_a_default_root_under_hf_lerobot_home_too(
+    demo_dataset, tmp_path
+):
+    """`collect` has no input dataset, yet a default root under an `HF_LEROBOT_HOME` that points into
+    one would write among its files; a given root inside any dataset is refused the same way."""
+    cfg, _ = demo_dataset
+    demos = cfg.root
+    before = tree_digest(demos)
+    collect = ["lerobot-resample", "collect", "--env.type=metaworld_state", "--env.task=pick-place-v3"]
+    collect += ["--dataset.num_episodes=1", "--dataset.repo_id=local/more"]
+    home = demos / "meta"
+    defaulted = run_cli(*collect, env={"HF_LEROBOT_HOME": str(home)})
+    assert defaulted.returncode == 2 and "Traceback" not in defaulted.stderr, defaulted.stderr
+    assert f"(under HF_LEROBOT_HOME={home}, the default root) is inside the LeRobotDataset {demos}" in (
+        defaulted.stderr
+    )
+    given = run_cli(*collect, f"--dataset.root={demos / 'data' / 'more'}")
+    assert given.returncode == 2 and f"is inside the LeRobotDataset {demos}" in given.stderr, given.stderr
+    assert tree_digest(demos) == before
+    # Negative control: the same home beside the dataset collects.
+    beside = run_cli(*collect, env={"HF_LEROBOT_HOME": str(tmp_path / "home")})
+    assert beside.returncode == 0, beside.stderr
+    assert (tmp_path / "home" / "local" / "more" / "meta" / "info.json").is_file()
+
+
 def test_an_output_name_too_long_for_its_staging_folder_is_refused(tmp_path):
     root = tmp_path / ("d" * 250)
     result = run_cli(
@@ -183,6 +208,21 @@ def test_a_repeated_policy_path_keeps_its_last_value_like_every_other_flag(tmp_p
     assert str(tmp_path / "first") not in result.stderr
 
 
+@pytest.mark.parametrize("command", ["eval", "augment"])
+def test_a_policy_type_beside_a_policy_path_is_refused_naming_both(tmp_path, command):
+    flags = [f"--policy.path={tmp_path / 'policy'}", f"--output_dir={tmp_path / 'eval'}"]
+    if command == "augment":
+        flags = [flags[0], "--dataset.repo_id=local/demos", f"--output.root={tmp_path / 'out'}"]
+    result = run_cli("lerobot-resample", command, *flags, "--policy.type=act")
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert len([line for line in result.stderr.splitlines() if "ERROR" in line]) == 1, result.stderr
+    assert f"--policy.type=act with --policy.path={tmp_path / 'policy'}" in result.stderr
+    assert "Drop --policy.type" in result.stderr
+    # Negative control: without --policy.type the same command goes on to its next check.
+    without = run_cli("lerobot-resample", command, *flags)
+    assert without.returncode == 2 and "--policy.type" not in without.stderr, without.stderr
+
+
 def test_eval_into_a_file_is_refused_before_any_episode(tmp_path):
     target = tmp_path / "results.json"
     target.write_text("{}")
@@ -204,6 +244,7 @@ def damaged_copies(demos: Path, tmp_path: Path) -> dict[str, tuple[Path, str]]:
             "data/chunk-000/file-000.parquet is not a readable parquet file",
         ),
         ("nan", nan_action, "action holds non-finite values in 1 frames, the first in episode 2 frame 5"),
+        ("empty", empty_dataset, "holds no episodes (meta/info.json: total_episodes=0)"),
         (
             "totals",
             lambda d: edit_info(d, total_frames=7),
@@ -234,6 +275,13 @@ def nan_action(dataset: Path, episode: int = 2, frame: int = 5) -> None:
     actions[row][0] = float("nan")
     column = pa.array(actions, type=table.schema.field("action").type)
     pq.write_table(table.set_column(table.schema.get_field_index("action"), "action", column), file)
+
+
+def empty_dataset(dataset: Path) -> None:
+    """A dataset as LeRobot leaves one created but never given an episode: metadata, no frames."""
+    shutil.rmtree(dataset / "data")
+    shutil.rmtree(dataset / "meta" / "episodes")
+    edit_info(dataset, total_episodes=0, total_frames=0)
 
 
 def edit_info(dataset: Path, **fields) -> None:
@@ -274,6 +322,16 @@ def test_damaged_datasets_are_refused_naming_the_file_before_any_work(demo_datas
             "--strategy=naive",
         )
         assert augmented.returncode == 2 and message in augmented.stderr, augmented.stderr
+        triggers = run_cli(  # LeRobot's own loader would reach for the Hub, offline, for what is missing
+            "lerobot-resample",
+            "triggers",
+            "--env.type=metaworld_state",
+            "--env.task=pick-place-v3",
+            "--dataset.repo_id=local/pick_place",
+            f"--dataset.root={copy}",
+        )
+        assert triggers.returncode == 2 and "Traceback" not in triggers.stderr, triggers.stderr
+        assert f"--dataset.root={copy}" in triggers.stderr and message in triggers.stderr
         critic = TrainCriticConfig(
             dataset=DatasetRef("local/pick_place", str(copy)),
             base_policy_path=str(tmp_path / "no_policy"),

@@ -11,6 +11,7 @@ import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+import draccus
 from lerobot.envs.configs import EnvConfig
 
 from ..datasets import outputs
@@ -347,6 +348,8 @@ class ExperimentConfig:
                 f"each <flag>=<value>, none of {PLAN_ENV_FLAGS} (--env_type, --tasks, --task_ids and "
                 f"--episode_length set those), got {bad_env + fixed}."
             )
+        for task in self.tasks:
+            self._parse_env_args(task)
         if not self.task_ids:
             if self.recovery_tasks or self.eval_task_ids:
                 raise Refusal("--recovery_tasks and --eval_task_ids choose among --task_ids: set --task_ids.")
@@ -370,6 +373,25 @@ class ExperimentConfig:
             raise Refusal(
                 "--critic_after=true trains one critic on the mix; with --task_ids pass --critic_after=false."
             )
+
+    def _parse_env_args(self, task: str) -> None:
+        """`env_args` as the stages' env config will parse them, before any stage: a bad value
+        would otherwise fail only in the first stage that builds the env (an eval, hours in)."""
+        env_class = EnvConfig.get_choice_class(self.env_type)
+        known = {f.name for f in fields(env_class)}
+        for arg in self.env_args:
+            name = arg.split("=", 1)[0].removeprefix("--env.").split(".")[0]
+            if name not in known:
+                raise Refusal(
+                    f"--env_args: {arg.split('=', 1)[0]} is not a field of --env_type={self.env_type} "
+                    f"(its fields: {sorted(known - {'task', 'task_ids', 'episode_length', 'type'})})."
+                )
+        args = [f"--task={task}", *(arg.replace("--env.", "--", 1) for arg in self.env_args)]
+        try:
+            draccus.parse(config_class=env_class, args=args)
+        except draccus.utils.DraccusException as err:
+            cause = err.__cause__ if isinstance(err.__cause__, Refusal) else err
+            raise Refusal(f"--env_args {self.env_args} for --tasks {task}: {cause}") from None
 
     def _validate_names(self) -> None:
         """What becomes a path: the report's name, the run folders' task names, a known env type."""

@@ -15,6 +15,7 @@ from ..datasets.outputs import DatasetRef
 from ..envs import MetaworldStateEnvConfig, require_simulator
 from ..envs.compatibility import check_dataset_matches_env
 from ..errors import Refusal
+from ..utils.inputs import check_dataset_files
 
 
 @dataclass
@@ -33,6 +34,7 @@ class TriggersConfig:
         root = self.dataset.path
         if not outputs.is_dataset(root):
             raise Refusal(f"--dataset.root={root} holds no LeRobotDataset (no meta/info.json).")
+        check_dataset_files(root, "--dataset.root")  # LeRobot would look for what is missing on the Hub
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=root)
         check_dataset_matches_env(meta, self.env)
         self.trigger.validate()

@@ -117,6 +117,7 @@ def check_output_root(
             f"{flag}: the folder name {root.name[:40]}... is {len(root.name.encode())} bytes; its staging "
             f"folder beside it needs it at most {MAX_NAME_BYTES} bytes (a name ends at 255). Shorten it."
         )
+    check_not_inside_a_dataset(root, flag)
     if root.is_symlink():
         raise Refusal(
             f"{flag}={root} is a symbolic link (to {root.resolve()}): a finished output replaces the folder "
@@ -132,6 +133,22 @@ def check_output_root(
             f"{flag}={root} already holds a dataset. Pass {add}--overwrite=true to replace it, or "
             "choose another folder."
         )
+
+
+def check_not_inside_a_dataset(root: Path, flag: str) -> None:
+    """Refuse an output folder inside an existing LeRobotDataset (whichever command's input that is):
+    its files would sit among that dataset's. A default root under `$HF_LEROBOT_HOME` is held to the
+    rule of a given one."""
+    absolute = Path(os.path.abspath(root))
+    inside = next((parent for parent in absolute.parents if is_dataset(parent)), None)
+    if inside is None:
+        return
+    default = HF_LEROBOT_HOME in absolute.parents
+    where = f" (under HF_LEROBOT_HOME={HF_LEROBOT_HOME}, the default root)" if default else ""
+    raise Refusal(
+        f"{flag}={root}{where} is inside the LeRobotDataset {inside}: writing there would mix files "
+        f"into that dataset. Give {flag} a folder outside it."
+    )
 
 
 def check_apart(output_flag: str, output: Path, inputs: dict[str, str | Path | None]) -> None:

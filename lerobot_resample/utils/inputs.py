@@ -230,6 +230,10 @@ def check_dataset_files(root: Path, flag: str) -> None:
     info = _read_json(root / "meta" / "info.json", flag, root, fix)
     if not isinstance(info, dict) or "features" not in info:
         raise Refusal(f"{flag}={root}: meta/info.json lists no features; {fix}.")
+    if not info.get("total_episodes"):
+        raise Refusal(
+            f"{flag}={root} holds no episodes (meta/info.json: total_episodes=0): record some first."
+        )
     if not (root / "meta" / "stats.json").is_file():
         raise Refusal(
             f"{flag}={root} has no meta/stats.json (policies and mixes need the feature statistics): "

@@ -58,6 +58,24 @@ class PathFlags:
         return list(cls.PATH_FLAGS)
 
 
+def type_beside_path_problem(args: Sequence[str]) -> str | None:
+    """`--<name>.type` beside `--<name>.path` (LeRobot's parser refuses the pair with a traceback):
+    a checkpoint's type is the one its `config.json` names."""
+    for i in range(len(args)):
+        option = args[i].split("=", 1)[0]
+        if not (option.startswith("--") and option.endswith(".type")):
+            continue
+        name = option[2 : -len(".type")]
+        path = last_path_arg(name, args)
+        if path is not None:
+            given = parser.parse_arg(f"{name}.type", args[i : i + 2])
+            return (
+                f"--{name}.type={given} with --{name}.path={path}: a checkpoint's type is the one its "
+                f"config.json names. Drop --{name}.type (or --{name}.path, to train a new policy)."
+            )
+    return None
+
+
 def last_path_arg(field_name: str, args: Sequence[str] | None = None) -> str | None:
     """`--<field_name>.path`'s last value on the command line (`args`, default `sys.argv[1:]`),
     else the one a `--config_path` file gave, else None."""
