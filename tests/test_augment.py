@@ -518,6 +518,16 @@ def test_kill_9_then_rerun_equals_an_uninterrupted_run(demo_dataset, tiny_diffus
     assert 1 <= done_before < 4
     assert not resumed.exists()  # nothing that looks like a finished dataset
 
+    # A damaged record is refused when the journal is opened, before any rollout runs.
+    first = work_dir(resumed) / "rollout_000000.npz"
+    intact = first.read_bytes()
+    first.write_bytes(intact[: len(intact) // 2])
+    damaged = run_cli("lerobot-resample", *args)
+    assert damaged.returncode == 2 and "Traceback" not in damaged.stderr, damaged.stderr
+    assert f"{first}: the interrupted run's record of source rollout 0 is unreadable" in damaged.stderr
+    assert len(list(work_dir(resumed).glob("rollout_*.npz"))) == done_before and not resumed.exists()
+    first.write_bytes(intact)
+
     result = run_cli("lerobot-resample", *args)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Continuing an interrupted run" in result.stderr

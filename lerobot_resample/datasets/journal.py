@@ -10,6 +10,7 @@ so an interrupted run equals an uninterrupted one and never leaves a dataset tha
 
 import json
 import shutil
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,23 @@ class RolloutJournal:
             )
         self.dir.mkdir(parents=True, exist_ok=True)
         atomic_write(self.dir / CONFIG_FILE, json.dumps(config_record, indent=2, sort_keys=True))
+
+    def verify(self, features: dict[str, dict]) -> None:
+        """Every rollout on record reads back whole, as this run would have written it: its record, and
+        each kept episode's frames of every feature in `features` (name -> LeRobot feature), of the
+        recorded length and the feature's size. Checked when the journal is opened, so an altered or
+        damaged journal is refused before any rollout runs, not after the last one."""
+        for rollout in self.finished():
+            path = self._path(rollout)
+            try:
+                problem = _record_problem(path, features)
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+                problem = f"unreadable ({type(err).__name__}: {err})"
+            if problem:
+                raise Refusal(
+                    f"{path}: the interrupted run's record of source rollout {rollout} is {problem}. "
+                    "Pass --overwrite=true to start over (its finished rollouts run again)."
+                )
 
     def stored_config(self) -> dict | None:
         path = self.dir / CONFIG_FILE
@@ -74,3 +92,26 @@ class RolloutJournal:
 
     def remove(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _record_problem(path: Path, features: dict[str, dict]) -> str | None:
+    """What is wrong with one rollout file (None: nothing); raises what reading it raises."""
+    with np.load(path) as data:  # allow_pickle=False: an object array is refused, never unpickled
+        record = json.loads(data[RECORD_KEY].tobytes())
+        episodes = record.get("episodes") if isinstance(record, dict) else None
+        if not isinstance(episodes, list) or record.get("n_episodes") != len(episodes):
+            return "altered (its counts of kept episodes disagree)"
+        for j, episode in enumerate(episodes):
+            length = episode.get("length") if isinstance(episode, dict) else None
+            for key, feature in features.items():
+                name = f"{j}/{key}"
+                if name not in data.files:
+                    return f"missing episode {j}'s {key}"
+                frames = data[name]
+                size = int(np.prod(feature["shape"]))
+                if frames.dtype.kind not in "biuf" or len(frames) != length or frames[0].size != size:
+                    return (
+                        f"altered (episode {j}'s {key}: {frames.dtype} {frames.shape}, the record says "
+                        f"{length} frames of {size} values)"
+                    )
+    return None

@@ -199,7 +199,7 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
 
 def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:
     start = time.perf_counter()
-    journal = _open_journal(cfg, root)
+    journal = _open_journal(cfg, root, recovery_features(ctx.meta.features))
     budget = cfg.frame_budget(ctx.meta.total_frames)
     records = _run_rollouts(cfg, ctx, journal, budget)
     summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
@@ -235,11 +235,12 @@ def _completed_run(cfg: AugmentConfig, root: Path) -> AugmentSummary:
     return AugmentSummary(**{**previous["summary"], "root": str(root)})
 
 
-def _open_journal(cfg: AugmentConfig, root: Path) -> RolloutJournal:
+def _open_journal(cfg: AugmentConfig, root: Path, features: dict[str, dict]) -> RolloutJournal:
     journal = RolloutJournal(work_dir(root))
     if cfg.overwrite:
         journal.remove()
     journal.open(cfg.record())
+    journal.verify(features)
     finished = journal.finished()
     if finished:
         logging.info(
@@ -385,13 +386,18 @@ def _summarise(
     )
 
 
+def recovery_features(demo_features: dict[str, dict]) -> dict[str, dict]:
+    """The recovery dataset's features: the demos' columns, so the two can be mixed (outcome columns
+    the demos lack are left out). A mix given as demos carries the origin column; the recovery data's
+    origin is its sidecar."""
+    return {k: v for k, v in demo_features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
+
+
 def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summary: AugmentSummary) -> None:
     """Build the recovery dataset from the journal in staging; move it into place when final."""
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
-    # The demos' columns, so the two can be mixed: outcome columns the demos lack are left out. A mix
-    # given as demos carries the origin column; the recovery data's origin is its sidecar.
-    features = {k: v for k, v in ctx.meta.features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
+    features = recovery_features(ctx.meta.features)
     dataset = LeRobotDataset.create(
         cfg.output.repo_id,
         fps=ctx.meta.fps,
