@@ -144,8 +144,11 @@ BAD_LISTS = {
     "recovery_tasks": [[-1], [3]],  # the baseline's recovery episodes name no task (experiment: no task ids)
     "task_ids": [[-1], [0, 0], [0]],  # the experiment's env (Meta-World) has one task per env
     "eval_task_ids": [[-1], [0]],
-    "env_args": [["--env.task=x"], ["bogus"]],
+    # Env flags the env type's own config refuses: a value it cannot parse, a field it has not.
+    "env_args": [["--env.task=x"], ["bogus"], ["--env.fps=abc"], ["--env.camera=x"]],
 }
+# Every folder flag also gets a symbolic link that loops and one that points nowhere.
+LINKS = ["<loop>", "<dangling>"]
 
 
 # Output repo ids our own path rules allow but the Hub refuses (what an output may be pushed as).
@@ -165,9 +168,9 @@ def bad_values(flag: str, kind: type, command: str) -> list:
     if flag in BAD_LISTS:
         return BAD_LISTS[flag]
     if flag in INPUT_ROOTS or f"{flag}@{command}" in INPUT_ROOTS:
-        return ["<nowhere>", ""]
+        return ["<nowhere>", "", *LINKS]
     if leaf in ("root", "output_dir", "cache_dir", "report_dir"):
-        return ["<input>", ""]
+        return ["<input>", "", *LINKS]
     if int in base and bool not in base:
         return [-1]
     if float in base:
@@ -229,6 +232,11 @@ def commands(demo_dataset, tmp_path_factory):
     # What "<input>" stands for: an input of the command an output must stay apart from.
     # (`experiment` reads no folder: it makes its own data.)
     inputs = dict.fromkeys(configs, demos_cfg.root) | {"eval": no_policy, "experiment": None}
+    links = tmp / "links"
+    links.mkdir()
+    (links / "loop_a").symlink_to(links / "loop_b")
+    (links / "loop_b").symlink_to(links / "loop_a")
+    (links / "dangling").symlink_to(tmp / "gone")
     return configs, inputs, out, Path(demos_cfg.root)
 
 
@@ -259,7 +267,12 @@ def test_every_flag_refuses_its_bad_values_naming_the_flag_and_writing_nothing(c
         for value in values:
             if value == "<input>" and inputs[command] is None:
                 continue
-            placeholders = {"<input>": str(inputs[command]), "<nowhere>": str(out.parent / "nowhere")}
+            placeholders = {
+                "<input>": str(inputs[command]),
+                "<nowhere>": str(out.parent / "nowhere"),
+                "<loop>": str(out.parent / "links" / "loop_a" / "x"),
+                "<dangling>": str(out.parent / "links" / "dangling"),
+            }
             value = placeholders.get(value, value) if isinstance(value, str) else value
             if value == "" and flag in EMPTY_MEANS_DEFAULT:
                 continue
