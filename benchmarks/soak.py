@@ -14,6 +14,10 @@ kinds and for each: runs, killed, refused (another writer held the output, or ha
 failed, outputs checked, identical, absent, broken. Kills should fall while the runs write, not
 only while they start: `--kill_within` about as long as a round's runs take with everything at once.
 
+Before the rounds, a trust case: a hostile checkpoint (a processor step naming `os.system`), a hostile
+dataset (a link out of it) and a planted lock link, given to `eval`, `augment`, `collect --resume` and
+`mix`; each must be refused with no command run and no file outside the outputs changed.
+
 The policy that `augment` and `eval` run is `--policy_path`, or else one `lerobot-train` trains
 for two steps on the reference demos (its behaviour does not matter, only that runs are repeatable).
 """
@@ -244,6 +248,63 @@ def summary(counts: dict[str, Counter]) -> str:
     return " | ".join(f"{name}: " + ", ".join(f"{k} {c[k]}" for k in COUNTS) for name, c in parts)
 
 
+def tree_digest(root: Path) -> dict[str, bytes]:
+    """Every file under `root` (links as their targets' names, not followed) -> its content."""
+    return {
+        str(f.relative_to(root)): os.readlink(f).encode() if f.is_symlink() else f.read_bytes()
+        for f in sorted(root.rglob("*"))
+        if f.is_symlink() or f.is_file()
+    }
+
+
+def trust_case(workdir: Path, task: str, demos: Path, recovery: Path, policy: Path) -> str:
+    """A hostile checkpoint (a processor step that names `os.system`), a hostile dataset (a link out
+    of it) and a planted lock link, each given to the commands that read or write them: every run
+    must be refused (exit 2), no shell command may run (its marker file never appears) and no file
+    outside the outputs may change. Returns the summary line."""
+    base = workdir / "trust"
+    base.mkdir()
+    marker, planted = base / "a_command_ran", base / "planted.txt"
+    planted.write_text("not yours\n")
+    checkpoint = base / "hostile_policy"
+    shutil.copytree(policy, checkpoint)
+    pre = checkpoint / "policy_preprocessor.json"
+    pipeline = json.loads(pre.read_text())
+    pipeline["steps"].insert(0, {"class": "os.system", "config": {"command": f"touch {marker}"}})
+    pre.write_text(json.dumps(pipeline))
+    dataset = base / "hostile_demos"
+    shutil.copytree(demos, dataset)
+    (dataset / "meta" / "notes.txt").symlink_to(planted)
+    lock_target = base / "mix_out"
+    (base / f".{lock_target.name}.lock").symlink_to(planted)
+    runs = {
+        "eval, hostile checkpoint": eval_cmd(base / "eval_out", task, checkpoint),
+        "augment, hostile checkpoint": augment_cmd(base / "augment_out", task, demos, checkpoint),
+        "collect --resume, hostile dataset": [
+            *collect_cmd(dataset, task)[:-1],
+            "--dataset.num_episodes=4",
+            "--resume=true",
+        ],
+        "mix, planted lock link": mix_cmd(lock_target, demos, recovery),
+    }
+    watched = {path: tree_digest(path) for path in (checkpoint, dataset, demos, recovery)}
+    watched_planted = planted.read_bytes()
+    refused = 0
+    for name, cmd in runs.items():
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
+        if proc.returncode == 2 and "Traceback" not in proc.stderr:
+            refused += 1
+        else:
+            print(f"  trust: {name} exited {proc.returncode}:\n{proc.stderr[-1500:]}")
+    changed = [str(p) for p, before in watched.items() if tree_digest(p) != before]
+    changed += [str(planted)] if planted.read_bytes() != watched_planted else []
+    written = [str(p) for p in (base / "eval_out", base / "augment_out", lock_target) if p.exists()]
+    return (
+        f"trust: {len(runs)} hostile runs, {refused} refused, commands run {int(marker.exists())}, "
+        f"files changed outside the outputs {len(changed)} {changed or ''}, outputs written {len(written)}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -284,6 +345,7 @@ def main() -> None:
         root = args.workdir / f"reference_{name}"
         run(kinds[name].command(root))
         reference[name] = kinds[name].content(root)
+    print(trust_case(args.workdir, args.task, demos, recovery, policy))
     totals = {name: Counter() for name in names}
     for r in range(args.rounds):
         start = time.perf_counter()

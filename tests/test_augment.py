@@ -107,7 +107,8 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     assert "kept episodes" in result.stdout and "mean c, exploratory segment" in result.stdout
     source = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)
     rec = LeRobotDataset("local/recovery", root=out)
-    assert rec.meta.features == source.meta.features  # names included
+    # The demos' features (names included), and each frame's origin as a mix of it will carry.
+    assert {k: v for k, v in rec.meta.features.items() if k != PROVENANCE} == source.meta.features
     assert source.meta.features["action"]["names"] == ["delta_x", "delta_y", "delta_z", "gripper"]
     assert (rec.meta.fps, rec.meta.robot_type) == (source.meta.fps, source.meta.robot_type)
     assert list(rec.meta.tasks.index) == list(source.meta.tasks.index)
@@ -116,6 +117,13 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     episodes = sidecar["episodes"]
     assert len(episodes) == rec.meta.total_episodes >= 3  # 3 rollouts x up to 2 triggers
     lengths = list(rec.meta.episodes["length"])
+    origins = episode_origins(rec)  # the provenance lookup answers for augment's own output
+    assert list(origins.episode_index) == list(range(len(episodes)))
+    assert list(origins.strategy) == ["resample"] * len(episodes)
+    assert list(origins.rollout_seed) == [e["seed"] for e in episodes]
+    assert list(origins.trigger_step) == [e["trigger_step"] for e in episodes]
+    assert list(origins.source_episode) == list(range(len(episodes)))
+    assert PROVENANCE not in (rec.meta.stats or {})  # as in a mix: the column has no stats
     for prov, length in zip(episodes, lengths, strict=True):
         assert prov["strategy"] == "resample" and prov["length"] == length
         assert prov["seed"] >= 100_000 and prov["trigger_step"] >= 2

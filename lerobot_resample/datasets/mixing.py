@@ -213,7 +213,7 @@ def mix_datasets(
     """
     parts_dir = parts_root(root)
     shutil.rmtree(parts_dir, ignore_errors=True)
-    sources = [_with_origin_column(demos, origins[0], parts_dir / "demos")]
+    sources = [with_origin_column(demos, origins[0], parts_dir / "demos")]
     if chosen:
         lengths = [int(n) for n in recovery.meta.episodes["length"]]
         rows = np.concatenate([np.tile(origins[1][i], (lengths[i], 1)) for i in chosen])
@@ -222,14 +222,14 @@ def mix_datasets(
             recovery = delete_episodes(
                 recovery, dropped, output_dir=parts_dir / "recovery", repo_id=f"{recovery.repo_id}_selected"
             )
-        sources.append(_with_origin_column(recovery, rows, parts_dir / "recovery_origin"))
+        sources.append(with_origin_column(recovery, rows, parts_dir / "recovery_origin"))
     aggregate_datasets(
         [d.repo_id for d in sources], repo_id, roots=[Path(d.root) for d in sources], aggr_root=root
     )
     shutil.rmtree(parts_dir, ignore_errors=True)
 
 
-def _with_origin_column(dataset: LeRobotDataset, frame_origins: np.ndarray, out: Path) -> LeRobotDataset:
+def with_origin_column(dataset: LeRobotDataset, frame_origins: np.ndarray, out: Path) -> LeRobotDataset:
     """`dataset` with the `resample.origin` column, added by LeRobot's `add_features` at `out`.
 
     `add_features` writes no statistics for the column, and the mix's aggregation keeps it so for

@@ -3,6 +3,7 @@ rollouts journalled as they finish (here or on Ray), and the kept recovery episo
 LeRobotDataset in staging, then moved into place."""
 
 import logging
+import shutil
 import time
 from collections.abc import Iterator
 from contextlib import closing
@@ -27,7 +28,8 @@ from ..datasets import outputs
 from ..datasets.hub import CARD, dataset_card, push, recovery_card_text
 from ..datasets.journal import RolloutJournal
 from ..datasets.outputs import AUGMENT_SIDECAR
-from ..datasets.provenance import PROVENANCE
+from ..datasets.mixing import with_origin_column
+from ..datasets.provenance import PROVENANCE, recovery_origin
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..errors import NothingKept, Refusal
@@ -398,11 +400,13 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
     features = recovery_features(ctx.meta.features)
+    plain = journal.dir / "without_origins"  # the frames, before LeRobot's add_features adds the column
+    shutil.rmtree(plain, ignore_errors=True)
     dataset = LeRobotDataset.create(
         cfg.output.repo_id,
         fps=ctx.meta.fps,
         features=features,
-        root=stage,
+        root=plain,
         robot_type=ctx.meta.robot_type,
         use_videos=bool(ctx.meta.video_keys),
     )
@@ -415,6 +419,13 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
             dataset.save_episode()
             provenance.append({"episode_index": len(provenance), "rollout": i, **prov})
     dataset.finalize()
+    # Every frame's `resample.origin`, as a mix of it will carry (the provenance lookups read it).
+    frame_origins = [
+        np.tile(recovery_origin(cfg.strategy, episode, episode["episode_index"]), (episode["length"], 1))
+        for episode in provenance
+    ]
+    with_origin_column(LeRobotDataset(cfg.output.repo_id, root=plain), np.concatenate(frame_origins), stage)
+    shutil.rmtree(plain)
     record = {
         "config": cfg.record(),
         # The trigger settings the rollouts used: the preset filled in, the threshold calibrated.
