@@ -27,8 +27,8 @@ from ..configs.augment import AugmentConfig
 from ..datasets import outputs
 from ..datasets.hub import CARD, dataset_card, push, recovery_card_text
 from ..datasets.journal import RolloutJournal
-from ..datasets.outputs import AUGMENT_SIDECAR
 from ..datasets.mixing import with_origin_column
+from ..datasets.outputs import AUGMENT_SIDECAR
 from ..datasets.provenance import PROVENANCE, recovery_origin
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
