@@ -97,7 +97,7 @@ def launchers() -> Launchers:
 def run_forked(argv: list[str], cwd: Path | None, timeout: float) -> subprocess.CompletedProcess:
     with tempfile.TemporaryDirectory() as streams:
         out, err = Path(streams) / "stdout", Path(streams) / "stderr"
-        code, _ = launchers().run(argv, out, err, cwd=cwd, timeout=timeout)
+        code, _, _ = launchers().run(argv, out, err, cwd=cwd, timeout=timeout)
         if code == -signal.SIGKILL:
             raise subprocess.TimeoutExpired(argv, timeout)
         return subprocess.CompletedProcess(argv, code, out.read_text(), err.read_text())

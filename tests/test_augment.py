@@ -832,6 +832,27 @@ def test_baseline_strategies_write_their_episodes(
         assert all(e["trigger_step"] >= 2 and e["length"] >= 8 for e in episodes)
 
 
+def test_failure_targeted_sources_start_where_the_base_failed_its_probe(
+    demo_dataset, tiny_diffusion, critic_path, tmp_path
+):
+    """`--source=failures` probes the base on the augment seed range and branches only along rollouts
+    from the seeds whose probe failed (a two-step policy fails them all: the range's first seeds)."""
+    cfg, _ = demo_dataset
+    out = tmp_path / "targeted"
+    flags = ["--n_episodes=2", "--source=failures", "--probe_episodes=3", "--seed=500"]
+    result = run_cli("lerobot-resample", *augment_args(cfg, tiny_diffusion, critic_path, out, *flags))
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "the base failed from 3 of 3 probed initial states; 2 source rollouts" in result.stderr
+    sidecar = json.loads((out / "meta" / SIDECAR).read_text())
+    assert sidecar["source_seeds"] == [500, 501]
+    assert {e["seed"] for e in sidecar["episodes"]} <= {500, 501} and sidecar["episodes"]
+    refused = run_cli(
+        "lerobot-resample",
+        *augment_args(cfg, tiny_diffusion, critic_path, tmp_path / "r", *flags, "--ray.num_workers=2"),
+    )
+    assert refused.returncode == 2 and "--source=failures probes one task's base rollouts" in refused.stderr
+
+
 def test_branches_shorter_than_min_episode_frames_are_not_kept(
     demo_dataset, tiny_diffusion, critic_path, tmp_path
 ):

@@ -58,6 +58,7 @@ ENUMS = {
     "relabel",
     "recovery_driver",
     "random_mode",
+    "source",
     "device",
     "order",
     "count",

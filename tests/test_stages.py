@@ -19,6 +19,7 @@ def test_a_stage_runs_once_then_skips_and_reruns_when_it_or_its_input_changes(tm
     a, b = tmp_path / "a.txt", tmp_path / "b.txt"
     first = runner.run(Stage("t/a", write(a, "1"), [a]))
     assert a.read_text() == "1" and first["seconds"] > 0 and first["max_rss_mb"] > 1
+    assert first["cpu_s"] >= 0  # a plain process: its own and its children's user + system time
     runner.run(Stage("t/b", write(b, "x"), [b], inputs=["t/a"]))
     b.write_text("touched")
     # Same command and same input: skipped, the output is left alone.
@@ -127,7 +128,9 @@ def test_lerobot_commands_run_forked_from_one_launcher_each_with_its_own_exit_co
     try:
         done = runner.run(Stage("t/help", ["lerobot-resample", "mix", "--help"], []))
         assert (
-            done["max_rss_mb"] > 100 and "--ratio" in (tmp_path / "exp" / "logs" / "t__help.log").read_text()
+            done["max_rss_mb"] > 100
+            and done["cpu_s"] > 0
+            and "--ratio" in (tmp_path / "exp" / "logs" / "t__help.log").read_text()
         )
         with pytest.raises(StageFailed, match=r"(?s)exit 2.*--ratio is a fraction of frames in \[0, 1\)"):
             runner.run(Stage("t/refused", ["lerobot-resample", "mix", "--ratio=7"], []))

@@ -1,6 +1,7 @@
 """The exploration loop of RESample (paper Alg. 1): source rollouts, branches at triggers, selection.
 
-Source rollout `i` runs the policy from `reset(seed=seed + i)`. At interaction-critical states
+Source rollout `i` runs the policy from `reset(seed=seed + i)` (or, with `--source=failures`, from
+the i-th seed where the base failed: `sources.py`). At interaction-critical states
 (`triggers.py`) it snapshots simulator and policy together, draws K candidate chunks in one
 batched call, executes each for H_e steps (the exploratory segment) and lets the policy recover
 for H - H_e steps (the recovery segment), all from the same snapshot (`candidates.py`). The
@@ -63,6 +64,8 @@ class ExplorationSettings:
     recovery_driver: str  # "policy" or "expert": who drives the branch after its exploratory segment
     seed: int  # source rollout i resets with seed + i
     env: object  # the run's `EnvConfig`, for frames and the scripted expert
+    # Source rollout i resets with source_seeds[i] instead (`sources.failure_sources`).
+    source_seeds: tuple[int, ...] | None = None
 
 
 @dataclass
@@ -103,7 +106,7 @@ class Explorer:
 
     def rollout(self, index: int) -> tuple[dict, list[dict]]:
         cfg, brancher = self.cfg, self.brancher
-        seed = cfg.seed + index
+        seed = cfg.seed + index if cfg.source_seeds is None else cfg.source_seeds[index]
         torch.manual_seed(seed)  # the policy's sampling noise
         rng = np.random.default_rng(seed)
         brancher.timers = Timers()  # this rollout's time split, stored in its record

@@ -41,6 +41,8 @@ from ..utils.inputs import check_checkpoint, check_dataset_files, check_device, 
 from ..utils.paths import LAST_CHECKPOINT, PathFlags
 
 STRATEGIES = ("resample", "naive", "random")
+# Where source rollouts start (`--source`): every seed of the range, or where the base fails.
+SOURCES = ("all", "failures")
 RANDOM_MODES = ("uniform", "gaussian")
 EXPLORATORY_FRAMES = ("keep", "drop")
 SELECTIONS = ("critic", "random")
@@ -121,6 +123,12 @@ class AugmentConfig(PathFlags):
     deterministic_noise_std: float = 0.1
     # Source rollout i resets with seed + i.
     seed: int = 100_000
+    # Which initial states the source rollouts start from: `all` (rollout i resets with seed + i) or,
+    # beyond the paper, `failures`: only those where the base policy fails, found by a probe of
+    # --probe_episodes plain rollouts of the base on seeds seed, seed + 1, ... (docs/method.md).
+    source: str = "all"
+    # Plain rollouts of the base `--source=failures` probes; unset: 2 x --n_episodes.
+    probe_episodes: int | None = None
     # Torch device for the policy and the critic (cpu, cuda, mps).
     device: str = "cpu"
     # Continue an interrupted run into --output.root (finished rollouts are kept).
@@ -279,6 +287,7 @@ class AugmentConfig(PathFlags):
             raise Refusal(f"--n_episodes must be >= 1, got {self.n_episodes}.")
         if self.seed < 0:
             raise Refusal(f"--seed must be >= 0 (source rollout i resets with seed + i), got {self.seed}.")
+        self._validate_source()
         self._take_policy_device()
         for flag in ("deterministic_noise_std", "random_noise_std"):
             value = getattr(self, flag)
@@ -386,8 +395,25 @@ class AugmentConfig(PathFlags):
         trained = task_dir / LAST_CHECKPOINT
         return str(trained if trained.is_dir() else task_dir)
 
-    def exploration(self, policy_cfg) -> ExplorationSettings:
-        """The settings the exploration loop reads, for the base policy of config `policy_cfg`."""
+    def _validate_source(self) -> None:
+        if self.source not in SOURCES:
+            raise Refusal(f"--source must be one of {SOURCES}, got {self.source!r}.")
+        if self.probe_episodes is not None and self.probe_episodes < 1:
+            raise Refusal(f"--probe_episodes must be >= 1, got {self.probe_episodes}.")
+        if self.source == "failures" and (self.multi_task or self.ray.enabled):
+            raise Refusal(
+                "--source=failures probes one task's base rollouts in this process: run it with one "
+                "--env.task_ids entry and --ray.num_workers=0, or use --source=all."
+            )
+
+    @property
+    def n_probes(self) -> int:
+        """The plain rollouts of the base `--source=failures` probes."""
+        return self.probe_episodes or 2 * self.n_episodes
+
+    def exploration(self, policy_cfg, source_seeds: tuple[int, ...] | None = None) -> ExplorationSettings:
+        """The settings the exploration loop reads, for the base policy of config `policy_cfg` (and
+        the seeds of the source rollouts, where they are not seed + i)."""
         return ExplorationSettings(
             strategy=self.strategy,
             selection=self.selection,
@@ -406,6 +432,7 @@ class AugmentConfig(PathFlags):
             recovery_driver=self.recovery_driver,
             seed=self.seed,
             env=self.env,
+            source_seeds=source_seeds,
         )
 
     def episode_min_frames(self, policy_cfg) -> int:

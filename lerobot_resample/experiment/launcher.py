@@ -8,12 +8,12 @@ that starts a thread, a GL context or a simulator, then forks itself for each st
 runs in a process of its own (its own log, exit code, peak memory; nothing of one stage is left in
 the next), started from a copy of an interpreter whose imports are done, with the environment the
 launcher was started with (read at import time by torch's thread pool and the Hub client). Its
-LeRobotDatasets answer delta-frame queries from column views (`datasets/column_views.py`): the same
-tensors as LeRobot's own query, a training step 1.7x cheaper.
+LeRobotDatasets read through column views and kept items (`datasets/fast_reads.py`): the same
+tensors as LeRobot's own reads, at a fraction of their cost.
 
 Protocol, one stage at a time: a JSON line `{"argv": [...], "stdout": "<path>", "stderr": "<path>"}`
 (and optionally `"cwd"`) on stdin; the launcher forks, answers `{"pid": <stage pid>}`, waits for the stage and answers
-`{"code": <exit code>, "max_rss_mb": <peak memory>}`. The end of stdin ends it, after the stage
+`{"code": <exit code>, "max_rss_mb": <peak memory>, "cpu_s": <user + system seconds>}`. The end of stdin ends it, after the stage
 it runs.
 """
 
@@ -66,7 +66,8 @@ def serve(scripts: dict, replies) -> None:
         replies.flush()
         _, status, usage = os.wait4(pid, 0)
         code = os.waitstatus_to_exitcode(status)
-        replies.write(json.dumps({"code": code, "max_rss_mb": usage.ru_maxrss / 1024}) + "\n")
+        cpu_s = usage.ru_utime + usage.ru_stime
+        replies.write(json.dumps({"code": code, "max_rss_mb": usage.ru_maxrss / 1024, "cpu_s": cpu_s}) + "\n")
         replies.flush()
 
 
@@ -75,9 +76,9 @@ def main() -> None:
     replies = os.fdopen(os.dup(1), "w")
     os.dup2(2, 1)
     scripts = {name: console_script(name) for name in sys.argv[1:]}
-    from ..datasets.column_views import answer_delta_queries_from_column_views
+    from ..datasets.fast_reads import use_fast_dataset_reads
 
-    answer_delta_queries_from_column_views()
+    use_fast_dataset_reads()
     serve(scripts, replies)
 
 

@@ -202,13 +202,13 @@ def _critic_along_rollouts(critic_path: Path, eval_dir: Path) -> dict:
 
 
 def _stage_costs(runner, task: str, seed: int) -> dict:
-    """Wall time and peak memory of every finished stage of a run, and of the task's demos."""
+    """Wall time, peak memory and CPU seconds of every finished stage of a run, and of the task's demos."""
     markers = sorted(runner.markers.glob(f"{task}__seed{seed}__*.json"))
     costs = {}
     for marker in [json.loads(p.read_text()) for p in markers] + [runner.marker(f"{task}/demos")]:
         if marker:
             name = marker["name"].split("/")[-1]
-            costs[name] = {"seconds": marker["seconds"], "max_rss_mb": marker["max_rss_mb"]}
+            costs[name] = {k: marker[k] for k in ("seconds", "max_rss_mb", "cpu_s") if k in marker}
     return costs
 
 

@@ -144,7 +144,7 @@ class StageRunner:
         log = self.logs / f"{stage.name.replace('/', '__')}.log"
         argv = stage.resume_argv if resumed else stage.argv
         logging.info("stage %s: %s (log: %s)", stage.name, "resuming" if resumed else "running", log)
-        seconds, max_rss_mb, code = _run_measured(
+        seconds, max_rss_mb, cpu_s, code = _run_measured(
             [str(bin_dir() / argv[0]), *argv[1:], *stage.run_flags],
             log,
             self.env,
@@ -160,6 +160,7 @@ class StageRunner:
             "argv": stage.argv,
             "seconds": seconds,
             "max_rss_mb": max_rss_mb,
+            "cpu_s": cpu_s,  # user + system seconds of the stage's processes
             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S"),
             # Continued from its last checkpoint after an interruption (`seconds`: the last run only).
             **({"resumed": True, "resume_argv": stage.resume_argv} if resumed else {}),
@@ -207,8 +208,8 @@ class Launchers:
         stderr: Path,
         cwd: Path | None = None,
         timeout: float | None = None,
-    ) -> tuple[int, float]:
-        """Exit code and peak memory (MiB) of `argv` forked from an idle launcher, its output
+    ) -> tuple[int, float, float]:
+        """Exit code, peak memory (MiB) and CPU seconds of `argv` forked from an idle launcher, its output
         appended to `stdout` and `stderr`; killed (exit -9) after `timeout` seconds."""
         try:
             proc = self.idle.get_nowait()
@@ -232,7 +233,7 @@ class Launchers:
             if deadline:
                 deadline.cancel()
         self.idle.put(proc)
-        return done["code"], done["max_rss_mb"]
+        return done["code"], done["max_rss_mb"], done["cpu_s"]
 
     def _reply(self, proc: subprocess.Popen) -> dict:
         line = proc.stdout.readline()
@@ -249,15 +250,16 @@ class Launchers:
 
 def _run_measured(
     argv: list[str], log: Path, env: dict, launchers: Launchers, append: bool = False
-) -> tuple[float, float, int]:
-    """Wall time, peak resident memory (MiB, of the stage's largest process) and exit code; the log
+) -> tuple[float, float, float, int]:
+    """Wall time, peak resident memory (MiB, of the stage's largest process), CPU seconds (user +
+    system, of the stage's processes) and exit code; the log
     starts with the command line (after the interrupted run's log, with `append`)."""
     start = time.perf_counter()
     with open(log, "a" if append else "w") as out:
         out.write(" ".join(argv) + "\n\n")
     if Path(argv[0]).name in FORKED_SCRIPTS:
-        code, max_rss_mb = launchers.run(argv, log, log)
-        return time.perf_counter() - start, max_rss_mb, code
+        code, max_rss_mb, cpu_s = launchers.run(argv, log, log)
+        return time.perf_counter() - start, max_rss_mb, cpu_s, code
     with open(log, "a") as out:
         proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env)
         try:
@@ -265,7 +267,8 @@ def _run_measured(
         except BaseException:
             proc.kill()
             raise
-    return time.perf_counter() - start, usage.ru_maxrss / 1024, os.waitstatus_to_exitcode(status)
+    cpu_s = usage.ru_utime + usage.ru_stime
+    return time.perf_counter() - start, usage.ru_maxrss / 1024, cpu_s, os.waitstatus_to_exitcode(status)
 
 
 def _remove(path: Path) -> None:

@@ -7,7 +7,7 @@ import shutil
 import time
 from collections.abc import Iterator
 from contextlib import closing
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ from ..algorithm.exploration import AugmentContext, Explorer
 from ..algorithm.noise import DeterministicNoise
 from ..algorithm.policy_runner import PolicyRunner
 from ..algorithm.scoring import coverage_traces, selection_diagnostics
+from ..algorithm.sources import failure_sources, probe_seeds
 from ..algorithm.triggers import InteractionConfig, log_trigger_mode
 from ..branching import get_branching_backend
 from ..calibration.trigger_points import dataset_triggers, trigger_contact, wants_calibration
@@ -201,9 +202,10 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
 
 def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:
     start = time.perf_counter()
+    sources = _source_seeds(cfg, ctx)
     journal = _open_journal(cfg, root, recovery_features(ctx.meta.features))
     budget = cfg.frame_budget(ctx.meta.total_frames)
-    records = _run_rollouts(cfg, ctx, journal, budget)
+    records = _run_rollouts(cfg, ctx, journal, budget, sources)
     summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
     if summary.kept == 0:
         # A run that keeps nothing leaves nothing either: its journal would make the next try (another
@@ -220,7 +222,7 @@ def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSumm
             f"{summary.rejected_short} as too short): check the trigger cues (--trigger.*), {relax}. "
             "Nothing was written."
         )
-    _write_dataset(cfg, ctx, journal, records, summary)
+    _write_dataset(cfg, ctx, journal, records, summary, sources)
     journal.remove()
     logging.info("augment took %.1f s", time.perf_counter() - start)
     return summary
@@ -253,16 +255,48 @@ def _open_journal(cfg: AugmentConfig, root: Path, features: dict[str, dict]) -> 
     return journal
 
 
+def _source_seeds(cfg: AugmentConfig, ctx: AugmentContext) -> tuple[int, ...] | None:
+    """With `--source=failures`, the seeds of the source rollouts: where the base's probe failed
+    (`algorithm/sources.py`); else None (rollout i resets with seed + i)."""
+    if cfg.source == "all":
+        return None
+    probe = Explorer(replace(cfg.exploration(ctx.runner.cfg), strategy="naive"), ctx)
+    outcomes = []
+    seeds = probe_seeds(cfg.seed, cfg.n_probes)
+    for i in tqdm(range(len(seeds)), desc="probe (the base's own rollouts)", unit="rollout"):
+        record, _ = probe.rollout(i)
+        outcomes.append((record["seed"], record["rollout_success"]))
+    sources = failure_sources(outcomes, cfg.n_episodes)
+    logging.info(
+        "--source=failures: the base failed from %d of %d probed initial states; %d source rollouts "
+        "start from them.",
+        sum(not ok for _, ok in outcomes),
+        len(outcomes),
+        len(sources),
+    )
+    if not sources:
+        raise NothingKept(
+            f"--source=failures: the base succeeded from all {len(outcomes)} probed initial states "
+            f"(seeds {seeds[0]}..{seeds[-1]}): raise --probe_episodes, or use --source=all. Nothing was written."
+        )
+    return sources
+
+
 def _run_rollouts(
-    cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal, budget: int | None
+    cfg: AugmentConfig,
+    ctx: AugmentContext,
+    journal: RolloutJournal,
+    budget: int | None,
+    sources: tuple[int, ...] | None = None,
 ) -> list:
-    """Source rollouts 0, 1, ... until `--n_episodes` or the frame budget; returns their records
-    in order."""
+    """Source rollouts 0, 1, ... until `--n_episodes` (or the seeds in `sources`) or the frame
+    budget; returns their records in order."""
     log_trigger_mode(ctx.trigger, cfg.env.type)
     records, frames = [], 0
-    rollouts = _rollout_records(cfg, ctx, journal)
+    rollouts = _rollout_records(cfg, ctx, journal, sources)
+    n_rollouts = cfg.n_episodes if sources is None else len(sources)
     with closing(rollouts), tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
-        for i in range(cfg.n_episodes):
+        for i in range(n_rollouts):
             if budget is not None and frames >= budget:
                 break
             record = next(rollouts)
@@ -279,13 +313,15 @@ def _run_rollouts(
     return records
 
 
-def _rollout_records(cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal) -> Iterator[dict]:
+def _rollout_records(
+    cfg: AugmentConfig, ctx: AugmentContext, journal: RolloutJournal, sources: tuple[int, ...] | None
+) -> Iterator[dict]:
     """The record of source rollout 0, 1, ...: read back from the journal if it is on record, else
     run (here, or on the Ray workers, which run ahead of what is asked for) and journaled."""
     finished = set(journal.finished())
     if not cfg.ray.enabled:
-        explorer = TaskExplorers(cfg, ctx.trigger, {cfg.task_ids[0]: ctx})
-        for i in range(cfg.n_episodes):
+        explorer = TaskExplorers(cfg, ctx.trigger, {cfg.task_ids[0]: ctx}, sources)
+        for i in range(cfg.n_episodes if sources is None else len(sources)):
             if i in finished:
                 yield journal.record(i)
             else:
@@ -307,8 +343,14 @@ class TaskExplorers:
     and shared), and its kept episodes name the task in their provenance. A run of one task has
     one."""
 
-    def __init__(self, cfg: AugmentConfig, trigger: InteractionConfig, contexts: dict | None = None):
-        self.cfg, self.trigger = cfg, trigger
+    def __init__(
+        self,
+        cfg: AugmentConfig,
+        trigger: InteractionConfig,
+        contexts: dict | None = None,
+        source_seeds: tuple[int, ...] | None = None,
+    ):
+        self.cfg, self.trigger, self.source_seeds = cfg, trigger, source_seeds
         self.contexts: dict[int | None, AugmentContext] = dict(contexts or {})
         self.explorers: dict[int | None, Explorer] = {}
 
@@ -323,7 +365,7 @@ class TaskExplorers:
         task_id = self.cfg.task_of_rollout(index)
         if task_id not in self.explorers:
             ctx = self.context(task_id)
-            self.explorers[task_id] = Explorer(self.cfg.exploration(ctx.runner.cfg), ctx)
+            self.explorers[task_id] = Explorer(self.cfg.exploration(ctx.runner.cfg, self.source_seeds), ctx)
         record, episodes = self.explorers[task_id].rollout(index)
         for provenance in record["episodes"]:
             provenance["task"] = self.contexts[task_id].task
@@ -395,7 +437,14 @@ def recovery_features(demo_features: dict[str, dict]) -> dict[str, dict]:
     return {k: v for k, v in demo_features.items() if k not in (*DEFAULT_FEATURES, PROVENANCE)}
 
 
-def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summary: AugmentSummary) -> None:
+def _write_dataset(
+    cfg,
+    ctx,
+    journal: RolloutJournal,
+    records: list[dict],
+    summary: AugmentSummary,
+    sources: tuple[int, ...] | None = None,
+) -> None:
     """Build the recovery dataset from the journal in staging; move it into place when final."""
     root = cfg.output.path
     stage = outputs.prepare_staging(root)
@@ -436,6 +485,8 @@ def _write_dataset(cfg, ctx, journal: RolloutJournal, records: list[dict], summa
         "scored_triggers": [
             {"rollout": i, **t} for i, r in enumerate(records) for t in r.get("scored_triggers", [])
         ],
+        # With --source=failures: the seeds the source rollouts started from (where the base failed).
+        "source_seeds": None if sources is None else list(sources),
         "source": {
             "repo_id": cfg.dataset.repo_id,
             "root": outputs.relative_path(cfg.dataset.path, root),

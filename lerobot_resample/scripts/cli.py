@@ -84,12 +84,12 @@ def main() -> None:
     from lerobot.utils.utils import init_logging
 
     from ..configs.config_path import config_file_problem, with_shipped_config
-    from ..datasets.column_views import answer_delta_queries_from_column_views
+    from ..datasets.fast_reads import use_fast_dataset_reads
     from ..utils.paths import parsing_command_line, type_beside_path_problem
 
     init_logging()
     register_third_party_plugins()
-    answer_delta_queries_from_column_views()
+    use_fast_dataset_reads()
     if command == "experiment":
         sys.argv[1:] = with_shipped_config(sys.argv[1:])
     problem = config_file_problem(sys.argv[1:]) or type_beside_path_problem(sys.argv[1:])
