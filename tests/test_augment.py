@@ -31,10 +31,17 @@ from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot_resample.configs.augment import MixOptions, min_trainable_frames
 from lerobot_resample.configs.mix import MixConfig
 from lerobot_resample.datasets.hub import dataset_card, recovery_card_text
-from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR, DatasetRef, OutputRef
+from lerobot_resample.datasets.outputs import (
+    AUGMENT_PICTURE,
+    AUGMENT_SIDECAR as SIDECAR,
+    AUGMENT_TABLE,
+    DatasetRef,
+    OutputRef,
+)
 from lerobot_resample.datasets.provenance import PROVENANCE, episode_origins
 from lerobot_resample.envs import MetaworldStateEnv, MetaworldStateEnvConfig
 from lerobot_resample.envs.metaworld_state import join_obs, scripted_expert
+from lerobot_resample.evaluation.pictures import KEPT
 from lerobot_resample.pipeline.augment import work_dir
 from lerobot_resample.pipeline.mix import mix
 from lerobot_resample.policies.coverage_critic.sample_cache import SampleSpec, draw_policy_samples
@@ -48,6 +55,7 @@ from lerobot_resample.policies.normalizer_stats import (
 )
 
 from .conftest import FAST_AUGMENT, VENV_BIN, edited_checkpoint, lerobot_train, run_cli, save_untrained_policy
+from .test_pictures import assert_picture, pixels_of
 
 FAST = ["--env.type=metaworld_state", "--env.task=pick-place-v3", "--env.episode_length=60", *FAST_AUGMENT]
 
@@ -140,6 +148,11 @@ def test_augment_writes_recovery_episodes_like_the_source(recovery, demo_dataset
     assert sidecar["summary"]["selection"]["triggers"] == len(triggers)
     assert "top candidate not argmax recovery / deviation" in result.stdout
     assert not work_dir(out).exists()
+    # The picture of where branches were taken and kept, and the printed table, beside the sidecar.
+    assert_picture(out / "meta" / AUGMENT_PICTURE)
+    assert pixels_of(out / "meta" / AUGMENT_PICTURE, KEPT) > 0  # a dot per kept branch
+    assert (out / "meta" / AUGMENT_TABLE).read_text().strip() in result.stdout
+    assert [r["seed"] for r in sidecar["rollouts"]] == [100_000, 100_001, 100_002]
 
     # Each kept episode is one contiguous trajectory: Meta-World's observation repeats the
     # previous frame's hand and gripper (environment_state[14:18]) after the current ones.

@@ -19,7 +19,7 @@ from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
 from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant
 from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.datasets.provenance import episode_origins
-from lerobot_resample.evaluation.rollouts import INFO, load_rollouts
+from lerobot_resample.evaluation.rollouts import INFO, STRIP, load_rollouts
 from lerobot_resample.experiment.plan import Plan
 from lerobot_resample.experiment.report import (
     check_paired_starts,
@@ -30,6 +30,7 @@ from lerobot_resample.experiment.report import (
 from lerobot_resample.policies.normalizer_stats import normalized_features, normalizer_stats
 
 from .conftest import SMALL_DIFFUSION, VENV_BIN, run_cli
+from .test_pictures import assert_picture
 from .test_robustness import lock_held_elsewhere
 
 EXAMPLES = SHIPPED_CONFIGS
@@ -53,6 +54,7 @@ def test_eval_is_reproducible_on_fixed_seeds_and_records_the_visited_state_actio
         assert "95 % Wilson" in result.stdout
         runs.append((json.loads((out / INFO).read_text()), load_rollouts(out)))
     (info, rollouts), (info_b, rollouts_b) = runs
+    assert_picture(tmp_path / "a" / STRIP)  # one cell per episode, in seed order
     assert [e["seed"] for e in info["per_episode"]] == [1_000_000, 1_000_001]
     assert info["per_episode"] == info_b["per_episode"]
     steps = sum(e["steps"] for e in info["per_episode"])

@@ -29,6 +29,9 @@ from ..utils.names import check_folder, check_hub_repo_id, check_repo_id, check_
 COLLECT_SIDECAR = "resample_collect.json"
 AUGMENT_SIDECAR = "resample_augment.json"
 MIX_SIDECAR = "resample_mix.json"
+# `augment`'s picture of where branches were taken and kept, and the table it prints, beside its sidecar.
+AUGMENT_PICTURE = "resample_augment.png"
+AUGMENT_TABLE = "resample_augment.txt"
 
 
 @dataclass

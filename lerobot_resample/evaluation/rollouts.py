@@ -34,10 +34,13 @@ from ..distributed.pool import RayPool
 from ..envs import env_task_ids, make_single_env, single_task_env
 from ..policies.loading import load_policy
 from ..utils.files import atomic_path, atomic_write
+from .pictures import draw_success_strip
 from .stats import wilson_interval
 
 EVAL_SEED = 1_000_000
 INFO, ROLLOUTS = "eval_info.json", "rollouts.npz"
+# The picture of the outcomes: one cell per episode in seed order.
+STRIP = "success_per_seed.png"
 
 
 def evaluate_policy(
@@ -325,10 +328,13 @@ def _record(visited: dict, env_cfg: EnvConfig, raw_obs: dict, action: np.ndarray
 
 
 def _write(out: Path, info: dict, arrays: dict[str, np.ndarray]) -> None:
-    """Rollouts first, info last, each by rename: an `eval_info.json` means a finished run."""
+    """Rollouts and the picture first, info last, each by rename: an `eval_info.json` means a
+    finished run."""
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / ROLLOUTS) as tmp, tmp.open("wb") as f:
         np.savez_compressed(f, **arrays)
+    with atomic_path(out / STRIP) as tmp:
+        draw_success_strip(info, tmp)
     atomic_write(out / INFO, json.dumps(info, indent=2))
 
 

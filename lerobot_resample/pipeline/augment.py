@@ -29,11 +29,12 @@ from ..datasets import outputs
 from ..datasets.hub import CARD, dataset_card, push, recovery_card_text
 from ..datasets.journal import RolloutJournal
 from ..datasets.mixing import with_origin_column
-from ..datasets.outputs import AUGMENT_SIDECAR
+from ..datasets.outputs import AUGMENT_PICTURE, AUGMENT_SIDECAR, AUGMENT_TABLE
 from ..datasets.provenance import PROVENANCE, recovery_origin
 from ..distributed.pool import RayPool
 from ..envs import make_single_env
 from ..errors import NothingKept, Refusal
+from ..evaluation.pictures import draw_branches
 from ..policies.loading import load_base_policy
 from ..utils.locks import OutputLock
 from ..utils.timing import Timers
@@ -485,6 +486,10 @@ def _write_dataset(
         "scored_triggers": [
             {"rollout": i, **t} for i, r in enumerate(records) for t in r.get("scored_triggers", [])
         ],
+        # Each source rollout's seed, length and outcome (the picture draws them).
+        "rollouts": [
+            {"seed": r["seed"], "steps": r["rollout_steps"], "success": r["rollout_success"]} for r in records
+        ],
         # With --source=failures: the seeds the source rollouts started from (where the base failed).
         "source_seeds": None if sources is None else list(sources),
         "source": {
@@ -494,6 +499,8 @@ def _write_dataset(
         },
     }
     outputs.write_sidecar(stage, AUGMENT_SIDECAR, record)
+    draw_branches(record, stage / "meta" / AUGMENT_PICTURE)
+    (stage / "meta" / AUGMENT_TABLE).write_text(summary.table() + "\n")
     meta = LeRobotDatasetMetadata(cfg.output.repo_id, root=stage)
     dataset_card(meta, cfg.output.repo_id, recovery_card_text(record)).save(stage / CARD)
     outputs.commit_staged(stage, root)
