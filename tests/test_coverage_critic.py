@@ -14,7 +14,11 @@ from safetensors.torch import load_file, save_file
 
 from lerobot_resample.configs.train_critic import TrainCriticConfig
 from lerobot_resample.datasets.outputs import DatasetRef
-from lerobot_resample.policies.coverage_critic import CoverageCriticConfig, CoverageCriticPolicy
+from lerobot_resample.policies.coverage_critic import (
+    CoverageCriticConfig,
+    CoverageCriticPolicy,
+    sample_cache as sample_cache_module,
+)
 from lerobot_resample.policies.coverage_critic.sample_cache import (
     SAMPLES_KEY,
     SampleSpec,
@@ -249,6 +253,9 @@ def test_cache_is_reused_when_valid_and_rebuilt_when_corrupt_or_stale(sample_cac
     assert build_or_load_cache(cfg.dataset.repo_id, cfg.root, tiny_diffusion, spec, cache_dir) == path
     assert load_policy_samples(path).shape == load_file(str(path))[SAMPLES_KEY].shape
     assert path.stat().st_size == len(original)
+    save_file({"x": torch.zeros(2)}, str(path))  # another program's safetensors file at its name
+    assert build_or_load_cache(cfg.dataset.repo_id, cfg.root, tiny_diffusion, spec, cache_dir) == path
+    assert path.stat().st_size == len(original)
 
     # Another policy checkpoint (other weights) or other settings: another key, never the old samples.
     other_policy = tmp_path / "policy"
@@ -259,6 +266,21 @@ def test_cache_is_reused_when_valid_and_rebuilt_when_corrupt_or_stale(sample_cac
     save_file({k: v + 0.01 for k, v in weights.items()}, str(other_policy / "model.safetensors"))
     assert cache_key(cfg.root, other_policy, spec) != cache_key(cfg.root, tiny_diffusion, spec)
     assert cache_key(cfg.root, tiny_diffusion, SampleSpec(8, 1)) != cache_key(cfg.root, tiny_diffusion, spec)
+
+
+def test_a_bug_in_the_cache_check_keeps_its_traceback_not_a_silent_rebuild(
+    sample_cache, tiny_diffusion, monkeypatch
+):
+    cfg, spec, cache_dir, path = sample_cache
+    mtime = path.stat().st_mtime_ns
+
+    def broken(*args, **kwargs):
+        raise TypeError("a bug in the check")
+
+    monkeypatch.setattr(sample_cache_module, "safe_open", broken)
+    with pytest.raises(TypeError, match="a bug in the check"):
+        build_or_load_cache(cfg.dataset.repo_id, cfg.root, tiny_diffusion, spec, cache_dir)
+    assert path.stat().st_mtime_ns == mtime  # nothing rebuilt
 
 
 def test_lerobot_train_trains_the_critic_from_a_cache(sample_cache, tmp_path):

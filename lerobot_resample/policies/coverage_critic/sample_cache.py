@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.utils.constants import ACTION
-from safetensors import safe_open
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
@@ -196,7 +196,7 @@ def build_or_load_cache(
                 logging.info("Reusing base-policy samples %s", path)
                 return path
             logging.warning("Cache %s does not match this dataset/policy/settings: rebuilding it.", path)
-        except Exception as err:  # a truncated or foreign file
+        except (SafetensorError, OSError) as err:  # a truncated or foreign file; a bug keeps its traceback
             logging.warning("Cache %s is unreadable (%s): rebuilding it.", path, err)
     samples, columns = draw_policy_samples(repo_id, dataset_root, policy_path, spec, batch_size, device)
     cache_dir.mkdir(parents=True, exist_ok=True)
