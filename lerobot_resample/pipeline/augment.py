@@ -296,17 +296,18 @@ def _run_rollouts(
     records, frames = [], 0
     rollouts = _rollout_records(cfg, ctx, journal, sources)
     n_rollouts = cfg.n_episodes if sources is None else len(sources)
-    with closing(rollouts), tqdm(total=budget, desc=f"augment ({cfg.strategy})", unit="frame") as bar:
-        for i in range(n_rollouts):
+    # One tick per source rollout (each finished one shows, whether or not it kept frames); the
+    # frames kept against the budget, which may end the run before the last rollout, beside it.
+    with closing(rollouts), tqdm(total=n_rollouts, desc=f"augment ({cfg.strategy})", unit="rollout") as bar:
+        for _ in range(n_rollouts):
             if budget is not None and frames >= budget:
                 break
             record = next(rollouts)
             records.append(record)
-            new = sum(e["length"] for e in record["episodes"])
-            frames += new
-            bar.update(new)
+            frames += sum(e["length"] for e in record["episodes"])
+            bar.update(1)
             bar.set_postfix(
-                rollouts=i + 1,
+                frames=frames if budget is None else f"{frames}/{budget}",
                 triggers=sum(r["triggers"] for r in records),
                 candidates=sum(r["candidates"] for r in records),
                 kept=sum(len(r["episodes"]) for r in records),

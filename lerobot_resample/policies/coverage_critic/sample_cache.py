@@ -143,7 +143,8 @@ def draw_policy_samples(
         f"{policy_path} ({cfg.type})",
         flag="--deterministic_noise_std",
     )
-    for batch in tqdm(loader, desc="base-policy samples", unit="batch"):
+    bar = tqdm(total=len(dataset), desc=f"base-policy samples (x{spec.n_samples})", unit="frame")
+    for batch in loader:
         index = batch["index"].long()
         observation = {
             k: v.repeat_interleave(spec.n_samples, dim=0)
@@ -160,6 +161,8 @@ def draw_policy_samples(
         chunk = chunk[:, : spec.chunk_length].reshape(len(index), spec.n_samples, spec.chunk_length, -1)
         chunk = spread(chunk.numpy(), 1, lambda shape: torch.randn(shape, generator=generator).numpy())
         samples[index] = torch.from_numpy(chunk)
+        bar.update(len(index))
+    bar.close()
     return samples, demo_columns(dataset)
 
 
