@@ -1,4 +1,6 @@
-"""Env types registered with LeRobot and helpers to build single (branchable) envs from them."""
+"""Env types registered with LeRobot (`metaworld_state`) and the offline fixes of LIBERO's, helpers
+that build single (branchable) envs from any `EnvConfig`, the scripted experts that collect demos
+and label states, and the checks that a dataset or policy fits an env (features, fps, task)."""
 
 import copy
 import importlib.util

@@ -1,1 +1,4 @@
-"""Helpers every layer uses: atomic file writes, phase timers, checkpoint paths and path flags."""
+"""Helpers every layer uses: atomic file writes, output locks, phase timers, checkpoint paths and
+`--<name>.path` flags, names and folders checked before they become paths (repo ids, Hub ids,
+symlinks), and the trust checks of inputs (a checkpoint's config and processor files, a dataset's
+files, devices) that run before anything of them is loaded."""
