@@ -413,27 +413,12 @@ class AugmentConfig(PathFlags):
 
     def exploration(self, policy_cfg, source_seeds: tuple[int, ...] | None = None) -> ExplorationSettings:
         """The settings the exploration loop reads, for the base policy of config `policy_cfg` (and
-        the seeds of the source rollouts, where they are not seed + i)."""
-        return ExplorationSettings(
-            strategy=self.strategy,
-            selection=self.selection,
-            num_candidates=self.num_candidates,
-            exploratory_steps=self.exploratory_steps,
-            horizon=self.horizon,
-            score=self.score,
-            validity_checks=self.validity_checks,
-            require_success=self.require_success,
-            first_kept_step=self.first_kept_step,
-            min_frames=self.episode_min_frames(policy_cfg),
-            prefix_steps=self.prefix_steps,
-            random_mode=self.random_mode,
-            random_noise_std=self.random_noise_std,
-            relabel=self.relabel,
-            recovery_driver=self.recovery_driver,
-            seed=self.seed,
-            env=self.env,
-            source_seeds=source_seeds,
-        )
+        the seeds of the source rollouts, where they are not seed + i): each field of
+        `ExplorationSettings` is this config's own field or property of that name, but for those
+        derived here."""
+        derived = {"min_frames": self.episode_min_frames(policy_cfg), "source_seeds": source_seeds}
+        names = [f.name for f in dataclasses.fields(ExplorationSettings) if f.name not in derived]
+        return ExplorationSettings(**{name: getattr(self, name) for name in names}, **derived)
 
     def episode_min_frames(self, policy_cfg) -> int:
         """`--min_episode_frames`, or the policy's `min_trainable_frames` when unset."""
