@@ -146,7 +146,7 @@ def test_nearest_distances_match_brute_force_and_skip_the_own_group():
 
 
 def test_pooled_comparisons_keep_each_pair_inside_its_own_file_and_drop_unshared_conditions():
-    from lerobot_resample.experiment.pool import comparisons, outcomes, pool
+    from lerobot_resample.experiment.pooling import comparisons, outcomes, pool
 
     results = Path(__file__).parents[1] / "docs" / "results"
     headline = json.loads((results / "protocol_push10k.json").read_text())
@@ -164,6 +164,19 @@ def test_pooled_comparisons_keep_each_pair_inside_its_own_file_and_drop_unshared
     for run in reduced["runs"]:
         del run["conditions"]["naive"]
     assert "naive" not in pool([outcomes(headline, "a"), outcomes(reduced, "b")])
+
+
+def test_the_pool_command_prints_the_pooled_comparisons_and_refuses_a_condition_not_shared():
+    from .conftest import run_cli
+
+    headline = str(Path(__file__).parents[1] / "docs" / "results" / "protocol_push10k.json")
+    result = run_cli("lerobot-resample", "pool", f"--results=[{headline}]", "--first=resample")
+    assert result.returncode == 0, result.stderr
+    assert "resample vs refine: 15 / 5 of 400 pairs" in result.stdout
+    refused = run_cli("lerobot-resample", "pool", f"--results=[{headline}]", "--first=bogus")
+    assert refused.returncode == 2 and "--first=bogus is not a condition of every file" in refused.stderr
+    missing = run_cli("lerobot-resample", "pool", "--results=[nowhere.json]")
+    assert missing.returncode == 2 and "--results: no such file nowhere.json" in missing.stderr
 
 
 def test_covered_share_counts_the_targets_near_some_training_row():

@@ -380,13 +380,13 @@ class ExperimentConfig:
         env_class = EnvConfig.get_choice_class(self.env_type)
         known = {f.name for f in fields(env_class)}
         for arg in self.env_args:
-            name = arg.split("=", 1)[0].removeprefix("--env.").split(".")[0]
+            name = arg.split("=", 1)[0].split(".")[1]  # ENV_ARG: <dashes>env.<field>[.<sub>]=<value>
             if name not in known:
                 raise Refusal(
                     f"--env_args: {arg.split('=', 1)[0]} is not a field of --env_type={self.env_type} "
                     f"(its fields: {sorted(known - {'task', 'task_ids', 'episode_length', 'type'})})."
                 )
-        args = [f"--task={task}", *(arg.replace("--env.", "--", 1) for arg in self.env_args)]
+        args = ["--task", task, *(f"--{arg.split('.', 1)[1]}" for arg in self.env_args)]
         try:
             draccus.parse(config_class=env_class, args=args)
         except draccus.utils.DraccusException as err:

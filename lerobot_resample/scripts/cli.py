@@ -48,6 +48,11 @@ COMMANDS = {
         "experiment_main",
         "the ablation (base/refine/naive/random/resample) from a config file, results + plots",
     ),
+    "pool": (
+        "lerobot_resample.scripts.pool",
+        "pool_main",
+        "paired comparisons pooled over several experiments' results JSONs",
+    ),
     "eval": (
         "lerobot_resample.scripts.evaluate",
         "eval_main",

@@ -5,13 +5,8 @@ the run it confirms use different training and evaluation seeds, so their episod
 files; they can still be pooled, each pair staying inside its own file, task and training seed, over
 the conditions that every file holds. The test is the reports' exact McNemar test.
 
-    python -m lerobot_resample.experiment.pool docs/results/protocol_push10k.json \
-        docs/results/confirm_push10k.json --first=resample
+`lerobot-resample pool` (`scripts/pool.py`) prints it for the files it is given.
 """
-
-import argparse
-import json
-from pathlib import Path
 
 from ..evaluation.stats import mcnemar_exact, paired_outcomes, wilson_interval
 
@@ -61,19 +56,3 @@ def summary(pooled: dict[str, dict[tuple, bool]], first: str) -> str:
             f"McNemar exact p = {row['p']:.3g}"
         )
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("results", nargs="+", type=Path, help="results JSONs written by `experiment`")
-    parser.add_argument("--first", default="resample", help="the condition compared with every other")
-    args = parser.parse_args(argv)
-    files = [outcomes(json.loads(path.read_text()), path.stem) for path in args.results]
-    pooled = pool(files)
-    if args.first not in pooled:
-        parser.error(f"--first={args.first} is not a condition of every file (shared: {sorted(pooled)})")
-    print(summary(pooled, args.first))
-
-
-if __name__ == "__main__":
-    main()

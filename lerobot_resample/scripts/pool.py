@@ -1,0 +1,32 @@
+"""`lerobot-resample pool`: paired comparisons pooled over several experiments' results JSONs.
+
+    lerobot-resample pool --results='[docs/results/protocol_push10k.json,docs/results/confirm_push10k.json]' \
+        --first=resample
+
+Each pair stays inside its own file, task and training seed (`experiment/pooling.py`); the test is
+the reports' exact McNemar test.
+"""
+
+import json
+from pathlib import Path
+
+from lerobot.configs import parser
+
+from ..configs.pool import PoolConfig
+from ..errors import Refusal
+from ..experiment.pooling import outcomes, pool, summary
+from .common import refuse_or_exit, validate_or_exit
+
+
+def pooled_summary(cfg: PoolConfig) -> str:
+    files = [outcomes(json.loads(Path(path).read_text()), Path(path).stem) for path in cfg.results]
+    pooled = pool(files)
+    if cfg.first not in pooled:
+        raise Refusal(f"--first={cfg.first} is not a condition of every file (shared: {sorted(pooled)}).")
+    return summary(pooled, cfg.first)
+
+
+@parser.wrap()
+def pool_main(cfg: PoolConfig) -> None:
+    validate_or_exit(cfg)
+    print(refuse_or_exit(pooled_summary, cfg))
