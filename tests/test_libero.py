@@ -23,6 +23,7 @@ from lerobot_resample.branching.exactness import check_env
 from lerobot_resample.configs.check_env import CheckEnvConfig
 from lerobot_resample.datasets.frames import OUTCOME_FEATURES, dataset_features_for_env, make_frame
 from lerobot_resample.datasets.outputs import AUGMENT_SIDECAR as SIDECAR
+from lerobot_resample.datasets.provenance import PROVENANCE
 from lerobot_resample.envs import (
     LIBERO_ASSETS_REPO,
     libero_assets_dir,
@@ -446,7 +447,7 @@ def test_augment_on_libero_pixels_keeps_the_demos_layout_and_ends_at_the_episode
     _, demos, _, _, recovery, *_ = libero_chain
     source = LeRobotDataset("local/libero_demos", root=demos)
     rec = LeRobotDataset("local/libero_recovery", root=recovery)
-    assert rec.meta.features == source.meta.features
+    assert {k: v for k, v in rec.meta.features.items() if k != PROVENANCE} == source.meta.features
     assert not set(OUTCOME_FEATURES) & set(rec.meta.features)  # demos without them, recovery too
     episodes = json.loads((recovery / "meta" / SIDECAR).read_text())["episodes"]
     assert episodes and rec.meta.total_frames == sum(e["length"] for e in episodes)
