@@ -720,7 +720,7 @@ def test_an_eval_whose_disk_fills_up_while_writing_leaves_nothing_and_a_rerun_su
     assert files_in(small_disk) == ["filler"]  # no rollouts, no temporary file, no lock
     filler.unlink()
     assert evaluate(cfg, cfg.validate())["overall"]["n_episodes"] == 4
-    assert files_in(small_disk) == ["eval/eval_info.json", "eval/rollouts.npz"]
+    assert files_in(small_disk) == ["eval/eval_info.json", "eval/rollouts.npz", "eval/success_per_seed.png"]
 
 
 def test_a_critic_whose_disk_fills_up_while_training_leaves_nothing_and_a_rerun_succeeds(
