@@ -128,11 +128,12 @@ def main() -> None:
     shipped = REPO / "lerobot_resample" / "configs" / "experiments" / f"{args.config}.yaml"
     config = str(shipped if shipped.is_file() else Path(args.config).resolve())  # the same file for both
     runs = {side: start(tree, config, outs[side]) for side, tree in sides.items()}
-    for side, proc in runs.items():
-        if proc.wait() != 0:
-            raise SystemExit(
-                f"{side}: the experiment failed; its log: {outs[side].parent / outs[side].name}.log"
-            )
+    failed = [side for side, proc in runs.items() if proc.wait() != 0]
+    for side in failed:
+        log = outs[side].parent / f"{outs[side].name}.log"
+        print(f"{side}: the experiment failed; the end of {log}:\n{log.read_text()[-2000:]}")
+    if failed:
+        raise SystemExit(1)
     costs = {side: stage_costs(out) for side, out in outs.items()}
     by_kind = {side: defaultdict(float) for side in sides}
     for side, stages in costs.items():
