@@ -26,6 +26,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = ("demos", "base", "critic", "augment", "mix", "finetune", "eval", "collect")
@@ -52,13 +53,18 @@ def kind_of(stage: str) -> str:
     return next((k for k in KINDS if last.startswith(k)), last)
 
 
-def stage_costs(out: Path) -> dict[str, float]:
-    """Stage name -> CPU seconds (`cpu_s` of its record, else its wall seconds)."""
-    costs = {}
-    for marker in sorted((out / "stages").glob("*.json")):
-        record = json.loads(marker.read_text())
-        costs[record["name"]] = record.get("cpu_s", record["seconds"])
-    return costs
+def stage_records(out: Path) -> dict[str, dict]:
+    return {
+        (record := json.loads(marker.read_text()))["name"]: record
+        for marker in sorted((out / "stages").glob("*.json"))
+    }
+
+
+def measure(records: dict[str, dict[str, dict]]) -> str:
+    """`cpu_s` where every stage record of both commits holds it, else the wall `seconds` for both
+    (a commit before stage records held CPU time; one thread a stage, so close to CPU time alone)."""
+    every = [r for side in records.values() for r in side.values()]
+    return "cpu_s" if all("cpu_s" in r for r in every) else "seconds"
 
 
 def _files(root: Path, patterns: tuple[str, ...]) -> dict[str, str]:
@@ -82,6 +88,17 @@ def fingerprint(path: Path) -> dict:
         episodes = json.loads((path / "eval_info.json").read_text())["per_episode"]
         return {"episodes": [(e["seed"], e["start"], e["success"], e["steps"]) for e in episodes]}
     return {"files": _files(path, ("**/model.safetensors",))}
+
+
+def shared_columns_equal(a: Path, b: Path) -> str | None:
+    """For two datasets whose data files differ: None if their shared columns hold the same values
+    (then the columns only one has are named), else what differs."""
+    tables = [pq.read_table(sorted((root / "data").rglob("*.parquet"))) for root in (a, b)]
+    names = [set(t.column_names) for t in tables]
+    shared = sorted(names[0] & names[1])
+    if any(tables[0].column(c).to_pylist() != tables[1].column(c).to_pylist() for c in shared):
+        return "differs (values)"
+    return f"same values in the shared columns; only old: {sorted(names[0] - names[1])}, only new: {sorted(names[1] - names[0])}"
 
 
 def same(a: dict, b: dict) -> str:
@@ -134,12 +151,18 @@ def main() -> None:
         print(f"{side}: the experiment failed; the end of {log}:\n{log.read_text()[-2000:]}")
     if failed:
         raise SystemExit(1)
-    costs = {side: stage_costs(out) for side, out in outs.items()}
+    records = {side: stage_records(out) for side, out in outs.items()}
+    field = measure(records)
     by_kind = {side: defaultdict(float) for side in sides}
-    for side, stages in costs.items():
-        for name, seconds in stages.items():
-            by_kind[side][kind_of(name)] += seconds
-    print(f"{args.config}: old {args.old}, new {args.new}, CPU seconds per stage kind")
+    for side, stages in records.items():
+        for name, record in stages.items():
+            by_kind[side][kind_of(name)] += record[field]
+    what = (
+        "CPU seconds"
+        if field == "cpu_s"
+        else "wall seconds (one thread a stage; old records hold no CPU time)"
+    )
+    print(f"{args.config}: old {args.old}, new {args.new}, {what} per stage kind")
     print(f"{'kind':<10}{'old':>10}{'new':>10}{'new/old':>9}")
     for kind in [k for k in KINDS if k in by_kind["old"] or k in by_kind["new"]]:
         old, new = by_kind["old"][kind], by_kind["new"][kind]
@@ -150,7 +173,13 @@ def main() -> None:
     print("outputs, stage by stage:")
     for name in sorted(set(outputs["old"]) & set(outputs["new"])):
         pairs = zip(outputs["old"][name], outputs["new"][name], strict=True)
-        verdicts = [same(fingerprint(a), fingerprint(b)) for a, b in pairs] or ["no output compared"]
+        verdicts = []
+        for a, b in pairs:
+            verdict = same(fingerprint(a), fingerprint(b))
+            if verdict == "differs (bytes)" and (a / "meta" / "info.json").is_file():
+                verdict = shared_columns_equal(a, b) or verdict
+            verdicts.append(verdict)
+        verdicts = verdicts or ["no output compared"]
         print(f"  {name}: {', '.join(verdicts)}")
 
 
