@@ -203,8 +203,8 @@ def augment(cfg: AugmentConfig, ctx: AugmentContext | None = None) -> AugmentSum
 
 def _augment(cfg: AugmentConfig, ctx: AugmentContext, root: Path) -> AugmentSummary:
     start = time.perf_counter()
+    journal = _open_journal(cfg, root, recovery_features(ctx.meta.features))  # verified before any rollout
     sources = _source_seeds(cfg, ctx)
-    journal = _open_journal(cfg, root, recovery_features(ctx.meta.features))
     budget = cfg.frame_budget(ctx.meta.total_frames)
     records = _run_rollouts(cfg, ctx, journal, budget, sources)
     summary = _summarise(cfg, records, budget, root, cfg.episode_min_frames(ctx.runner.cfg))
@@ -283,6 +283,11 @@ def _source_seeds(cfg: AugmentConfig, ctx: AugmentContext) -> tuple[int, ...] | 
     return sources
 
 
+def _n_rollouts(cfg: AugmentConfig, sources: tuple[int, ...] | None) -> int:
+    """Source rollouts the run may make: `--n_episodes`, or as many as the targeted seeds."""
+    return cfg.n_episodes if sources is None else len(sources)
+
+
 def _run_rollouts(
     cfg: AugmentConfig,
     ctx: AugmentContext,
@@ -295,7 +300,7 @@ def _run_rollouts(
     log_trigger_mode(ctx.trigger, cfg.env.type)
     records, frames = [], 0
     rollouts = _rollout_records(cfg, ctx, journal, sources)
-    n_rollouts = cfg.n_episodes if sources is None else len(sources)
+    n_rollouts = _n_rollouts(cfg, sources)
     # One tick per source rollout (each finished one shows, whether or not it kept frames); the
     # frames kept against the budget, which may end the run before the last rollout, beside it.
     with closing(rollouts), tqdm(total=n_rollouts, desc=f"augment ({cfg.strategy})", unit="rollout") as bar:
@@ -323,7 +328,7 @@ def _rollout_records(
     finished = set(journal.finished())
     if not cfg.ray.enabled:
         explorer = TaskExplorers(cfg, ctx.trigger, {cfg.task_ids[0]: ctx}, sources)
-        for i in range(cfg.n_episodes if sources is None else len(sources)):
+        for i in range(_n_rollouts(cfg, sources)):
             if i in finished:
                 yield journal.record(i)
             else:
