@@ -34,6 +34,10 @@ from .test_augment import _config, augment_args
 ROLLOUTS = ["--n_episodes=5", "--max_frames=250"]
 RAY2 = ["--ray.num_workers=2"]
 
+# Not a speed check: a run that takes this long has hung (a slow machine only waits longer for
+# the events the tests wait on, which end each wait).
+HANG_GUARD_S = 1800
+
 
 @contextlib.contextmanager
 def one_torch_thread():
@@ -67,7 +71,7 @@ def in_process(demo_dataset, tiny_diffusion, tiny_critic, tmp_path_factory):
     out = tmp_path_factory.mktemp("ray") / "in_process"
     args = augment_args(cfg, tiny_diffusion, critic, out, *ROLLOUTS)
     with one_torch_thread():
-        result = run_cli("lerobot-resample", *args)
+        result = run_cli("lerobot-resample", *args, timeout=HANG_GUARD_S)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads((out / "meta" / AUGMENT_SIDECAR).read_text())["summary"]
     assert 2 <= summary["rollouts"] < 5  # the budget, not --n_episodes, ended the run
@@ -85,7 +89,9 @@ def in_process_unbudgeted(demo_dataset, tiny_diffusion, in_process, tmp_path_fac
     out = tmp_path_factory.mktemp("ray") / "in_process_all"
     with one_torch_thread():
         result = run_cli(
-            "lerobot-resample", *augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS)
+            "lerobot-resample",
+            *augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS),
+            timeout=HANG_GUARD_S,
         )
     assert result.returncode == 0, result.stderr[-3000:]
     return out
@@ -101,7 +107,10 @@ def test_ray_augment_writes_the_in_process_data_byte_for_byte(
 ):
     out = tmp_path / "ray"
     result = run_cli(
-        "lerobot-resample", *ray_augment_args(demo_dataset, tiny_diffusion, in_process, out), process=True
+        "lerobot-resample",
+        *ray_augment_args(demo_dataset, tiny_diffusion, in_process, out),
+        process=True,
+        timeout=HANG_GUARD_S,
     )
     assert result.returncode == 0, result.stderr[-3000:]
     assert_same_dataset(out, in_process[0])
@@ -126,10 +135,13 @@ def _popen(args):
     )
 
 
-def _wait_for(condition, what, timeout=300):
-    deadline = time.time() + timeout
+def _wait_for(condition, what, proc=None):
+    """Poll until `condition` holds; a run `proc` that ends first fails the test (what it waited for
+    never happened), so no wait depends on how fast the machine is."""
+    deadline = time.monotonic() + HANG_GUARD_S
     while not (found := condition()):
-        assert time.time() < deadline, f"timed out waiting for {what}"
+        assert proc is None or proc.poll() is None, f"the run ended before {what}"
+        assert time.monotonic() < deadline, f"hung: no {what} in {HANG_GUARD_S} s"
         time.sleep(0.05)
     return found
 
@@ -142,10 +154,10 @@ def test_a_worker_killed_mid_rollout_has_it_rerun_and_loses_or_duplicates_nothin
     cfg, _ = demo_dataset
     out = tmp_path / "ray_killed"
     proc = _popen(augment_args(cfg, tiny_diffusion, in_process[1], out, *ALL_ROLLOUTS, *RAY2))
-    _wait_for(lambda: list(work_dir(out).glob("rollout_*.npz")), "a first finished rollout")
-    victim = _wait_for(_pool_workers_running, "a worker in a rollout")[0]
+    _wait_for(lambda: list(work_dir(out).glob("rollout_*.npz")), "a first finished rollout", proc)
+    victim = _wait_for(_pool_workers_running, "a worker in a rollout", proc)[0]
     os.kill(victim, signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=600)
+    _, stderr = proc.communicate(timeout=HANG_GUARD_S)
     assert proc.returncode == 0, stderr[-3000:]
     assert f"Ray worker (pid {victim}) died during source rollout" in stderr
     assert_same_dataset(out, in_process_unbudgeted)
@@ -157,14 +169,14 @@ def test_kill_9_of_the_ray_driver_then_rerun_continues_from_the_journal(
     out = tmp_path / "ray_resumed"
     args = ray_augment_args(demo_dataset, tiny_diffusion, in_process, out)
     proc = _popen(args)
-    _wait_for(lambda: list(work_dir(out).glob("rollout_*.npz")), "a first finished rollout")
+    _wait_for(lambda: list(work_dir(out).glob("rollout_*.npz")), "a first finished rollout", proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not out.exists()  # nothing that looks like a finished dataset
     # The driver's local Ray instance goes with it: no worker is left running rollouts.
-    _wait_for(lambda: not _pool_workers_running(), "the orphaned workers to exit", timeout=60)
+    _wait_for(lambda: not _pool_workers_running(), "exit of the orphaned workers")
 
-    result = run_cli("lerobot-resample", *args, process=True)
+    result = run_cli("lerobot-resample", *args, process=True, timeout=HANG_GUARD_S)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Continuing an interrupted run" in result.stderr
     assert_same_dataset(out, in_process[0])
@@ -204,7 +216,14 @@ def test_ray_eval_gives_the_in_process_outcomes_and_rollouts(tiny_diffusion, tmp
     runs = {}
     for name, extra, threads in [("here", [], one_torch_thread()), ("ray", RAY2, contextlib.nullcontext())]:
         with threads:
-            result = run_cli("lerobot-resample", "eval", *flags, *extra, f"--output_dir={tmp_path / name}")
+            result = run_cli(
+                "lerobot-resample",
+                "eval",
+                *flags,
+                *extra,
+                f"--output_dir={tmp_path / name}",
+                timeout=HANG_GUARD_S,
+            )
         assert result.returncode == 0, result.stderr[-3000:]
         runs[name] = (json.loads((tmp_path / name / INFO).read_text()), load_rollouts(tmp_path / name))
     (info, rollouts), (ray_info, ray_rollouts) = runs["here"], runs["ray"]
@@ -234,6 +253,7 @@ def test_bad_ray_settings_are_refused_naming_the_flag(flags, message, tmp_path):
         f"--policy.path={tmp_path / 'no_policy'}",
         *flags,
         f"--output_dir={tmp_path / 'eval'}",
+        timeout=HANG_GUARD_S,
     )
     assert result.returncode == 2 and message in result.stderr, result.stderr[-2000:]
     assert not (tmp_path / "eval").exists()
@@ -289,6 +309,7 @@ def test_more_gpus_than_the_cluster_has_are_refused_before_any_episode(tiny_diff
         "--ray.gpus_per_worker=1",
         f"--output_dir={tmp_path / 'eval'}",
         process=True,  # it asks a real Ray cluster
+        timeout=HANG_GUARD_S,
     )
     assert result.returncode == 2, result.stderr[-2000:]
     assert "--ray.gpus_per_worker=1 needs 1 GPUs; the Ray cluster has 0" in result.stderr
