@@ -1,7 +1,10 @@
 """lerobot-resample: RESample recovery-data augmentation for LeRobot policies.
 
-Importing the package registers its LeRobot types (`--env.type=metaworld_state`,
-`--policy.type=coverage_critic`).
+`register_lerobot_types()` registers the package's LeRobot types (`--env.type=metaworld_state`,
+`--policy.type=coverage_critic`). LeRobot's commands do that through the discovery shim
+`lerobot_policy_resample`, this package's CLI before it parses a command, and the Python API's names
+on first use. `import lerobot_resample` alone imports neither torch nor LeRobot, so that
+`lerobot-resample --help` answers at once.
 """
 
 import os
@@ -11,12 +14,10 @@ import os
 # lerobot-eval comes after this plugin is imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from . import envs, policies  # noqa: E402,F401  (registration happens at import)
-
 __version__ = "0.1.0"
 
 # The Python API (docs/python-api.md): each command's work as a function and the configs it takes,
-# imported on first use so that `import lerobot_resample` stays the plugin registration it is.
+# imported on first use (the LeRobot types registered first) so that `import lerobot_resample` stays cheap.
 _API = {
     "augment": "pipeline.augment",
     "AugmentConfig": "configs.augment",
@@ -36,7 +37,13 @@ _API = {
     "MetaworldStateEnvConfig": "envs",
     "Refusal": "errors",
 }
-__all__ = ["__version__", *_API]
+__all__ = ["__version__", "register_lerobot_types", *_API]
+
+
+def register_lerobot_types() -> None:
+    """Register `metaworld_state` with LeRobot's `EnvConfig` and `coverage_critic` with its
+    `PreTrainedConfig` (their modules register at import; importing them again does nothing)."""
+    from . import envs, policies  # noqa: F401
 
 
 def __getattr__(name: str):
@@ -44,4 +51,5 @@ def __getattr__(name: str):
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     import importlib
 
+    register_lerobot_types()
     return getattr(importlib.import_module(f"{__name__}.{_API[name]}"), name)

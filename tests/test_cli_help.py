@@ -192,3 +192,45 @@ def test_mix_on_an_existing_output_suggests_only_flags_mix_takes(demo_dataset, t
     flags, prefixes = accepted_flags("mix")
     named = FLAG.findall(out.stderr)
     assert named and all(f in flags or f.startswith(prefixes) for f in named), out.stderr
+
+
+WHAT_IS_IMPORTED = (
+    "import sys, runpy\n"
+    "sys.argv = ['lerobot-resample', *sys.argv[1:]]\n"
+    "try:\n"
+    "    runpy.run_module('lerobot_resample.scripts.cli', run_name='__main__')\n"
+    "except SystemExit:\n"
+    "    pass\n"
+    "print('IMPORTED', 'torch' in sys.modules, 'lerobot' in sys.modules)\n"
+)
+
+
+@pytest.mark.parametrize(
+    ("args", "imports_lerobot"),
+    [(["--help"], False), ([], False), (["no-such-command"], False), (["mix", "--help"], True)],
+    ids=["help", "no-args", "unknown-command", "mix-help-negative-control"],
+)
+def test_the_top_level_usage_imports_neither_torch_nor_lerobot(args, imports_lerobot):
+    """`lerobot-resample --help` answers without LeRobot's start-up (it lists the commands; only a
+    command's own flags need its config); a command's `--help` does import them (negative control)."""
+    result = run_cli("python", "-c", WHAT_IS_IMPORTED, *args)
+    assert f"IMPORTED {imports_lerobot} {imports_lerobot}" in result.stdout, result.stderr[-2000:]
+    assert "usage: lerobot-resample" in result.stdout + result.stderr
+
+
+def test_registering_the_lerobot_types_makes_the_plugin_types_choices():
+    """In a fresh interpreter: `import lerobot_resample` registers nothing (negative control), then
+    `register_lerobot_types()` (what LeRobot's plugin discovery, the CLI and the Python API call)
+    makes `metaworld_state` an env type and `coverage_critic` a policy type."""
+    script = (
+        "from lerobot.configs.policies import PreTrainedConfig\n"
+        "from lerobot.envs.configs import EnvConfig\n"
+        "import lerobot_resample\n"
+        "known = lambda: ('metaworld_state' in EnvConfig.get_known_choices(),"
+        " 'coverage_critic' in PreTrainedConfig.get_known_choices())\n"
+        "print('BEFORE', *known())\n"
+        "lerobot_resample.register_lerobot_types()\n"
+        "print('AFTER', *known())\n"
+    )
+    result = run_cli("python", "-c", script)
+    assert "BEFORE False False" in result.stdout and "AFTER True True" in result.stdout, result.stderr[-2000:]
