@@ -16,7 +16,7 @@ from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
 from lerobot_resample.algorithm.labellers import noise_distance
 from lerobot_resample.configs.evaluate import EvalConfig, EvalEpisodes
-from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant
+from lerobot_resample.configs.experiment import SHIPPED_CONFIGS, ExperimentConfig, Variant, env_flag_problem
 from lerobot_resample.datasets.outputs import DatasetRef
 from lerobot_resample.datasets.provenance import episode_origins
 from lerobot_resample.evaluation.rollouts import INFO, STRIP, load_rollouts
@@ -435,6 +435,28 @@ def test_experiment_refuses_bad_settings(tmp_path, settings, message):
     with pytest.raises(ValueError, match=message):
         cfg.validate()
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "flag, fix",
+    [
+        ("--env.type=libero", "--env_type=<type>"),
+        ("--env.task=reach-v3", "--tasks="),
+        ("--env.episode_length=100", "--env_args='[--env.episode_length=100]'"),
+    ],
+)
+def test_lerobot_env_flags_given_to_the_experiment_are_refused_with_its_spelling(tmp_path, flag, fix):
+    """The experiment plans an env per task, so `--env.<field>` (LeRobot's spelling) is refused in one
+    line that names the experiment's flag, before any stage; negative control: without it, the
+    config parses and would run."""
+    out = tmp_path / "out"
+    args = ["experiment", "--config_path=quick", f"--output_dir={out}"]
+    result = run_cli("lerobot-resample", *args, flag)
+    assert result.returncode == 2 and fix in result.stderr, result.stderr[-2000:]
+    errors = [line for line in result.stderr.splitlines() if "ERROR" in line]
+    assert len(errors) == 1 and flag.split("=")[0] in errors[0] and "Traceback" not in result.stderr
+    assert not out.exists()
+    assert env_flag_problem(["--config_path=quick", f"--output_dir={out}"]) is None
 
 
 def test_a_suite_config_refuses_sources_outside_its_tasks_and_a_critic_after_the_mix(tmp_path, demo_dataset):

@@ -98,6 +98,10 @@ def main() -> None:
     if command == "experiment":
         sys.argv[1:] = with_shipped_config(sys.argv[1:])
     problem = config_file_problem(sys.argv[1:]) or type_beside_path_problem(sys.argv[1:])
+    if command == "experiment":
+        from ..configs.experiment import env_flag_problem
+
+        problem = problem or env_flag_problem(sys.argv[1:])
     if problem:
         logging.error(problem)
         sys.exit(2)
