@@ -61,22 +61,19 @@ SMALL_DIFFUSION = [
 
 
 def env_flag_problem(args: list[str]) -> str | None:
-    """`--env.<field>` given to the experiment, which plans an env per task from `--env_type`,
-    `--tasks` and `--env_args` (draccus would answer with the whole usage)."""
-    given = next((a for a in args if a.startswith("--env.")), None)
-    if given is None:
-        return None
-    flag = given.split("=", 1)[0]
-    if flag == "--env.type":
-        fix = "--env_type=<type>"
-    elif flag == "--env.task":
-        fix = "--tasks='[<task>, ...]'"
-    else:
-        fix = f"--env_args='[{given}]'"
-    return (
-        f"{flag}: the experiment makes each stage's env from --env_type, --tasks and --env_args; "
-        f"pass {fix} instead."
-    )
+    """LeRobot's `--env.<field>` given to the experiment, which plans an env per task from
+    `--env_type`, `--tasks` and `--env_args` (draccus would answer with the whole usage)."""
+    for arg in args:
+        flag = arg.split("=", 1)[0]
+        env_field = flag.removeprefix("-" * 2 + "env.")  # the dashes spelled out: a prefix, not a flag
+        if env_field == flag:
+            continue
+        fix = {"type": "--env_type=<type>", "task": "--tasks='[<task>, ...]'"}.get(env_field)
+        return (
+            f"{flag}: the experiment makes each stage's env from --env_type, --tasks and --env_args; "
+            f"pass {fix or f"--env_args='[{arg}]'"} instead."
+        )
+    return None
 
 
 @dataclass
