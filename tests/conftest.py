@@ -21,7 +21,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (pixel tests); 
 
 import pytest  # noqa: E402
 
-from lerobot_resample.experiment.stages import FORKED_SCRIPTS, Launchers, stage_env  # noqa: E402
+from lerobot_resample.experiment.stages import FAST_READS, FORKED_SCRIPTS, stage_env  # noqa: E402
+from lerobot_resample.utils.launcher import Launchers  # noqa: E402
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -68,7 +69,7 @@ def run_cli(
     the call with its traceback on stderr and exit code 1, as Python would. Where the process
     boundary is the behaviour (`process=True`) or for LeRobot's console scripts (`lerobot-train`,
     `lerobot-eval`, `lerobot-edit-dataset`), it runs in a process of its own forked from a launcher that has imported
-    them, as experiment stages are (`experiment/launcher.py`); with an `env` added to the environment
+    them, as experiment stages are (`utils/launcher.py`); with an `env` added to the environment
     (read at start-up: a `sitecustomize` on `PYTHONPATH`) or another program, as a fresh subprocess."""
     if args[0] == "lerobot-resample" and not process and env is None:
         return run_in_process(*args[1:], cwd=cwd)
@@ -89,7 +90,7 @@ def run_cli(
 def launchers() -> Launchers:
     """This test process's stage launchers (as many as calls at once), started on first use."""
     log = Path(tempfile.mkdtemp(prefix="launchers_")) / "launchers.log"
-    started = Launchers(stage_env(None), log)
+    started = Launchers(stage_env(None), log, FORKED_SCRIPTS, FAST_READS)
     atexit.register(started.close)
     return started
 

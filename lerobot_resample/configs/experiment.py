@@ -68,10 +68,11 @@ def env_flag_problem(args: list[str]) -> str | None:
         env_field = flag.removeprefix("-" * 2 + "env.")  # the dashes spelled out: a prefix, not a flag
         if env_field == flag:
             continue
-        fix = {"type": "--env_type=<type>", "task": "--tasks='[<task>, ...]'"}.get(env_field)
+        fixes = {"type": "--env_type=<type>", "task": "--tasks='[<task>, ...]'"}
+        fix = fixes.get(env_field, f"--env_args='[{arg}]'")
         return (
             f"{flag}: the experiment makes each stage's env from --env_type, --tasks and --env_args; "
-            f"pass {fix or f"--env_args='[{arg}]'"} instead."
+            f"pass {fix} instead."
         )
     return None
 

@@ -1,5 +1,5 @@
 """Cached, resumable experiment stages: each one a real CLI call in its own process (forked from a
-launcher that has already imported LeRobot, `launcher.py`, for the package's and LeRobot's commands).
+launcher that has already imported LeRobot, `utils/launcher.py`, for the package's and LeRobot's commands).
 
 A stage's key hashes its normalised record (the console script, its flags as a sorted mapping in
 which a repeated flag keeps its last value, as draccus reads them), the package version and the keys
@@ -15,18 +15,14 @@ they share the per-task stages (the demos). A stage is run under an exclusive lo
 so the second run to reach it waits for the first and then finds it current.
 """
 
-import contextlib
 import fcntl
 import hashlib
 import json
 import logging
 import os
-import queue
 import shutil
-import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,9 +31,12 @@ from pathlib import Path
 
 from .. import __version__
 from ..utils.files import atomic_write
+from ..utils.launcher import Launchers
 
-# Stage commands forked from a launcher that has imported them (`launcher.py`), not started afresh.
+# Stage commands forked from a launcher that has imported them (`utils/launcher.py`), not started
+# afresh, their LeRobotDatasets read through column views (`datasets/fast_reads.py`).
 FORKED_SCRIPTS = ("lerobot-resample", "lerobot-train", "lerobot-eval", "lerobot-edit-dataset")
+FAST_READS = "lerobot_resample.datasets.fast_reads:use_fast_dataset_reads"
 
 
 class StageFailed(RuntimeError):
@@ -81,7 +80,7 @@ class StageRunner:
         self.logs = root / "logs"
         self.markers.mkdir(parents=True, exist_ok=True)
         self.logs.mkdir(parents=True, exist_ok=True)
-        self.launchers = Launchers(self.env, self.logs / "launchers.log")
+        self.launchers = Launchers(self.env, self.logs / "launchers.log", FORKED_SCRIPTS, FAST_READS)
 
     def close(self) -> None:
         """End the stage launchers (each after the stage it runs)."""
@@ -177,75 +176,6 @@ def stage_env(threads: int | None) -> dict:
     if threads is not None:
         env.setdefault("OMP_NUM_THREADS", str(threads))
     return env
-
-
-class Launchers:
-    """Idle launcher processes (`launcher.py`): one per stage running at once, each started on its
-    first stage and kept for the next; a stage of another console script runs as a plain process."""
-
-    def __init__(self, env: dict, log: Path):
-        self.env, self.log = env, log
-        self.idle: queue.SimpleQueue[subprocess.Popen] = queue.SimpleQueue()
-        self.started: list[subprocess.Popen] = []
-
-    def _start(self) -> subprocess.Popen:
-        with open(self.log, "a") as log:  # -P: nothing of the working directory on sys.path
-            proc = subprocess.Popen(
-                [sys.executable, "-P", "-m", f"{__package__}.launcher", *FORKED_SCRIPTS],
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                stderr=log,
-                env=self.env,
-                text=True,
-            )
-        self.started.append(proc)
-        return proc
-
-    def run(
-        self,
-        argv: list[str],
-        stdout: Path,
-        stderr: Path,
-        cwd: Path | None = None,
-        timeout: float | None = None,
-    ) -> tuple[int, float, float]:
-        """Exit code, peak memory (MiB) and CPU seconds of `argv` forked from an idle launcher, its output
-        appended to `stdout` and `stderr`; killed (exit -9) after `timeout` seconds."""
-        try:
-            proc = self.idle.get_nowait()
-        except queue.Empty:
-            proc = self._start()
-        request = {"argv": argv, "stdout": str(stdout), "stderr": str(stderr), "cwd": cwd and str(cwd)}
-        proc.stdin.write(json.dumps(request) + "\n")
-        proc.stdin.flush()
-        pid = self._reply(proc)["pid"]
-        deadline = threading.Timer(timeout, os.kill, (pid, signal.SIGKILL)) if timeout else None
-        try:
-            if deadline:
-                deadline.start()
-            done = self._reply(proc)
-        except BaseException:
-            with contextlib.suppress(ProcessLookupError):  # as a plain stage process is killed
-                os.kill(pid, signal.SIGKILL)
-            proc.kill()
-            raise
-        finally:
-            if deadline:
-                deadline.cancel()
-        self.idle.put(proc)
-        return done["code"], done["max_rss_mb"], done["cpu_s"]
-
-    def _reply(self, proc: subprocess.Popen) -> dict:
-        line = proc.stdout.readline()
-        if not line:
-            raise RuntimeError(f"a stage launcher ended (exit {proc.wait()}); its output: {self.log}")
-        return json.loads(line)
-
-    def close(self) -> None:
-        for proc in self.started:
-            if proc.poll() is None:
-                proc.stdin.close()
-                proc.wait()
 
 
 def _run_measured(
