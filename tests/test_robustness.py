@@ -10,7 +10,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -614,31 +613,32 @@ def test_a_full_disk_is_refused_at_the_lock_and_leaves_no_lock_behind(small_disk
         assert lock_path(out).is_file()
 
 
-def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeeds(small_disk):
+def test_a_disk_that_fills_up_mid_run_leaves_no_partial_copy_and_a_rerun_succeeds(small_disk, monkeypatch):
+    """The disk fills (for real: a file takes all of it) right after the first episode is saved, so
+    the next write runs out of room at the same point on every machine, however fast it is."""
     root = small_disk / "demos"
     cfg = CollectConfig(
         env=MetaworldStateEnvConfig(task="reach-v3"),
         dataset=CollectDatasetConfig(repo_id="local/reach", root=str(root), num_episodes=5),
     )
-    filler = small_disk / "filler"
+    save_episode = LeRobotDataset.save_episode
+    saved = []
 
-    def fill_the_disk_once_staging_starts():
-        while not staging_root(root).exists():
-            time.sleep(0.005)
-        try:
-            with filler.open("wb", buffering=0) as f:
-                while True:
-                    f.write(bytes(1 << 16))
-        except OSError:
-            pass
+    def save_then_fill_the_disk(self, *args, **kwargs):
+        result = save_episode(self, *args, **kwargs)
+        if not saved:
+            assert staging_root(root).exists() and not root.exists()  # mid-run: only the staging copy
+            fill(small_disk)
+        saved.append(self.meta.total_episodes)
+        return result
 
-    thread = threading.Thread(target=fill_the_disk_once_staging_starts)
-    thread.start()
+    monkeypatch.setattr(LeRobotDataset, "save_episode", save_then_fill_the_disk)
     with pytest.raises(ValueError, match="the disk filled up while writing it; its partial copy was removed"):
         collect(cfg)
-    thread.join()
+    assert saved  # the disk filled after an episode was saved, not before the run started
     assert not staging_root(root).exists() and not root.exists() and not lock_path(root).exists()
-    filler.unlink()
+    (small_disk / "filler").unlink()
+    monkeypatch.setattr(LeRobotDataset, "save_episode", save_episode)
     assert collect(cfg).kept == 5
     assert LeRobotDataset("local/reach", root=root).meta.total_episodes == 5
 
