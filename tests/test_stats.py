@@ -1,6 +1,7 @@
 """Pure statistics of the experiment: Wilson intervals, MMD, equal budgets, claims, pooled comparisons."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,7 @@ from lerobot_resample.algorithm.labellers import label_agreement, noise_distance
 from lerobot_resample.datasets.mixing import stratified_split
 from lerobot_resample.evaluation.stats import (
     covered_share,
+    effect_fraction,
     mcnemar_exact,
     median_bandwidth,
     mmd2_unbiased,
@@ -208,3 +210,32 @@ def test_a_stratified_split_gives_every_split_its_share_of_demos_and_of_added_ep
     # One added episode goes to the largest split; a split with a share keeps one demo.
     one = stratified_split(3, 1, {"train": 0.9, "val": 0.1})
     assert one == {"train": [0, 1, 3], "val": [2]}
+
+
+def test_effect_fraction_is_one_for_the_control_itself_zero_for_the_reference_and_undefined_without_effect():
+    rng = np.random.default_rng(0)
+    keys = range(400)
+    reference = {k: bool(rng.random() < 0.5) for k in keys}
+    control = {k: reference[k] or bool(rng.random() < 0.3) for k in keys}  # helps: only wins
+    half = {k: control[k] if k % 2 else reference[k] for k in keys}  # about half the control's wins
+    itself = effect_fraction(control, reference, control)
+    assert itself["fraction"] == 1 and itself["interval"] == [1, 1]
+    assert effect_fraction(reference, reference, control)["fraction"] == 0
+    found = effect_fraction(half, reference, control, seed=3)
+    assert 0.3 < found["fraction"] < 0.7 and found["interval"][0] < found["fraction"] < found["interval"][1]
+    assert found == effect_fraction(half, reference, control, seed=3)  # deterministic per seed
+    assert found["pairs"] == 400 and found["control_effect"] > 0
+    # Negative control: a control no better than the reference leaves the fraction undefined.
+    assert effect_fraction(half, reference, reference) is None
+
+
+def test_the_pool_command_prints_the_fraction_of_the_control_and_refuses_half_of_the_pair():
+    from .conftest import run_cli
+
+    headline = str(Path(__file__).parents[1] / "docs" / "results" / "protocol_push10k.json")
+    args = ["lerobot-resample", "pool", f"--results=[{headline}]", "--first=resample"]
+    result = run_cli(*args, "--control=naive", "--reference=refine")
+    assert result.returncode == 0, result.stderr
+    assert re.search(r"resample as a fraction of naive over refine: -?\d+\.\d\d \[", result.stdout)
+    half = run_cli(*args, "--control=naive")
+    assert half.returncode == 2 and "--control and --reference go together" in half.stderr

@@ -44,6 +44,44 @@ def paired_outcomes(a: dict, b: dict) -> tuple[int, int, int]:
     return wins, losses, len(shared)
 
 
+def effect_fraction(
+    first: dict, reference: dict, control: dict, n_boot: int = 10_000, seed: int = 0
+) -> dict | None:
+    """`first`'s effect over `reference` as a fraction of `control`'s, (first - reference) /
+    (control - reference) in success rate, on the pairs all three share, with a 95 % percentile
+    interval from a paired bootstrap (the pairs resampled with replacement, each resample keeping
+    a pair's three outcomes together).
+
+    Args:
+        first, reference, control: {pair key: success} of each condition.
+
+    Returns:
+        fraction, its interval, both effects (points of success rate) and `undefined_share`, the share
+        of resamples in which the control's effect was 0 (left out of the interval); None when the
+        control's own effect is 0 on the pairs themselves.
+    """
+    keys = sorted(first.keys() & reference.keys() & control.keys())
+    outcomes = np.array([[first[k], reference[k], control[k]] for k in keys], dtype=float)
+    first_effect = outcomes[:, 0].mean() - outcomes[:, 1].mean()
+    control_effect = outcomes[:, 2].mean() - outcomes[:, 1].mean()
+    if control_effect == 0:
+        return None
+    rng = np.random.default_rng(seed)
+    means = outcomes[rng.integers(0, len(keys), size=(n_boot, len(keys)))].mean(axis=1)
+    denominators = means[:, 2] - means[:, 1]
+    defined = denominators != 0
+    fractions = (means[defined, 0] - means[defined, 1]) / denominators[defined]
+    return {
+        "fraction": float(first_effect / control_effect),
+        "interval": [float(q) for q in np.percentile(fractions, [2.5, 97.5])],
+        "first_effect": float(100 * first_effect),
+        "control_effect": float(100 * control_effect),
+        "control_effect_interval": [float(100 * q) for q in np.percentile(denominators, [2.5, 97.5])],
+        "pairs": len(keys),
+        "undefined_share": float(1 - defined.mean()),
+    }
+
+
 def subsample(x: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     return x if len(x) <= n else x[rng.choice(len(x), n, replace=False)]
 

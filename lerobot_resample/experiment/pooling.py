@@ -8,7 +8,7 @@ the conditions that every file holds. The test is the reports' exact McNemar tes
 `lerobot-resample pool` (`scripts/pool.py`) prints it for the files it is given.
 """
 
-from ..evaluation.stats import mcnemar_exact, paired_outcomes, wilson_interval
+from ..evaluation.stats import effect_fraction, mcnemar_exact, paired_outcomes, wilson_interval
 
 
 def outcomes(results: dict, name: str) -> dict[str, dict[tuple, bool]]:
@@ -56,3 +56,18 @@ def summary(pooled: dict[str, dict[tuple, bool]], first: str) -> str:
             f"McNemar exact p = {row['p']:.3g}"
         )
     return "\n".join(lines)
+
+
+def fraction_line(pooled: dict[str, dict[tuple, bool]], first: str, reference: str, control: str) -> str:
+    """`first`'s effect over `reference` as a fraction of `control`'s, in one line."""
+    found = effect_fraction(pooled[first], pooled[reference], pooled[control])
+    if found is None:
+        return f"{first} as a fraction of {control} over {reference}: undefined ({control} - {reference} = 0)"
+    low, high = found["interval"]
+    c_low, c_high = found["control_effect_interval"]
+    return (
+        f"{first} as a fraction of {control} over {reference}: {found['fraction']:.2f} [{low:.2f}, {high:.2f}] "
+        f"({first} {found['first_effect']:+.2f} points, {control} {found['control_effect']:+.2f} "
+        f"[{c_low:+.2f}, {c_high:+.2f}]; paired bootstrap over {found['pairs']} pairs, "
+        f"{100 * found['undefined_share']:.1f} % of resamples undefined)"
+    )

@@ -1,7 +1,7 @@
 """`lerobot-resample pool`: paired comparisons pooled over several experiments' results JSONs.
 
     lerobot-resample pool --results='[docs/results/protocol_push10k.json,docs/results/confirm_push10k.json]' \
-        --first=resample
+        --first=resample [--control=more_demos --reference=refine]
 
 Each pair stays inside its own file, task and training seed (`experiment/pooling.py`); the test is
 the reports' exact McNemar test.
@@ -14,16 +14,24 @@ from lerobot.configs import parser
 
 from ..configs.pool import PoolConfig
 from ..errors import Refusal
-from ..experiment.pooling import outcomes, pool, summary
+from ..experiment.pooling import fraction_line, outcomes, pool, summary
 from .common import refuse_or_exit, validate_or_exit
 
 
 def pooled_summary(cfg: PoolConfig) -> str:
     files = [outcomes(json.loads(Path(path).read_text()), Path(path).stem) for path in cfg.results]
     pooled = pool(files)
-    if cfg.first not in pooled:
-        raise Refusal(f"--first={cfg.first} is not a condition of every file (shared: {sorted(pooled)}).")
-    return summary(pooled, cfg.first)
+    for flag, condition in (
+        ("--first", cfg.first),
+        ("--control", cfg.control),
+        ("--reference", cfg.reference),
+    ):
+        if condition is not None and condition not in pooled:
+            raise Refusal(f"{flag}={condition} is not a condition of every file (shared: {sorted(pooled)}).")
+    lines = summary(pooled, cfg.first)
+    if cfg.control is not None:
+        lines += "\n" + fraction_line(pooled, cfg.first, cfg.reference, cfg.control)
+    return lines
 
 
 @parser.wrap()
