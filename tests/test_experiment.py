@@ -347,6 +347,61 @@ def test_the_scripted_expert_agrees_with_the_demos_it_made_within_their_noise(de
     assert other["on_demos"] > 2 * agreement["demo_noise"]
 
 
+def test_the_smoothed_expert_keeps_the_demos_labels_and_blends_across_a_threshold(demo_dataset):
+    """`expert_smooth` at the demos' own states stays near the demonstrator (within about its noise),
+    and along a line of hand positions through a state where the raw expert's labels jump (a
+    distance test flipping; the negative control), its labels move in small steps; the same state
+    gets the same label from two instances."""
+    from lerobot_resample.algorithm.labellers import make_labeller
+    from lerobot_resample.envs import MetaworldStateEnvConfig
+
+    cfg, _ = demo_dataset
+    smooth = expert_agreement_on_demos(
+        "metaworld_state", "pick-place-v3", cfg.dataset.repo_id, cfg.root, 0.1, labeller="expert_smooth"
+    )
+    assert smooth["labeller"] == "expert_smooth" and smooth["on_demos"] <= 1.5 * smooth["demo_noise"]
+
+    env_cfg = MetaworldStateEnvConfig(task="pick-place-v3")
+    low, high = -np.ones(4), np.ones(4)
+    expert, smoothed = (make_labeller(n, env_cfg, low, high) for n in ("expert", "expert_smooth"))
+    frame = LeRobotDataset(cfg.dataset.repo_id, root=cfg.root)[0]
+    obs = {
+        "agent_pos": frame["observation.state"].numpy(),
+        "environment_state": frame["observation.environment_state"].numpy(),
+    }
+    puck = obs["environment_state"][:3]
+
+    def along(labeller):  # hand positions from 6 cm to 0 cm above and beside the puck, 1 mm apart
+        labels = []
+        for t in np.linspace(0.06, 0.0, 61):
+            agent_pos = obs["agent_pos"].astype(np.float64)
+            agent_pos[:3] = puck + np.array([t, 0.0, t])
+            labels.append(labeller.label({**obs, "agent_pos": agent_pos}))
+        return np.linalg.norm(np.diff(np.stack(labels), axis=0), axis=1)
+
+    raw_steps, smooth_steps = along(expert), along(smoothed)
+    assert raw_steps.max() > 0.5  # the threshold machine jumps somewhere on the line
+    assert smooth_steps.max() < 0.5 * raw_steps.max()
+    again = make_labeller("expert_smooth", env_cfg, low, high)
+    assert np.array_equal(smoothed.label(obs), again.label(obs))
+
+
+def test_the_dagger_labeller_reaches_the_augment_and_the_default_keeps_the_stage_key(tmp_path):
+    default = ExperimentConfig(name="d", output_dir=str(tmp_path), conditions=["base", "dagger"])
+    argv = Plan(default).augment_stage("pick-place-v3", 0, "dagger").argv
+    assert argv[-3:] == ["--strategy=naive", "--relabel=expert", "--require_success=false"]
+    smooth = ExperimentConfig(
+        name="d", output_dir=str(tmp_path), conditions=["base", "dagger"], dagger_labeller="expert_smooth"
+    )
+    smooth.validate()
+    assert "--relabel=expert_smooth" in Plan(smooth).augment_stage("pick-place-v3", 0, "dagger").argv
+    bad = ExperimentConfig(
+        name="d", output_dir=str(tmp_path), conditions=["base", "dagger"], dagger_labeller="policy"
+    )
+    with pytest.raises(ValueError, match="--dagger_labeller=policy would keep the executed actions"):
+        bad.validate()
+
+
 def test_the_report_table_and_plots_are_written(micro_experiment):
     out, _, result = micro_experiment
     assert "resample_k2alpha0 > resample" in (out / "micro.md").read_text()

@@ -11,7 +11,11 @@ that source of actions, behind one interface:
   the labeller, not the policy, drives the branch to the episode's end).
 
 `policy` keeps today's behaviour (no relabelling, the policy drives). `expert` is the env's scripted
-expert (Meta-World's, as `collect` uses). A human labeller is the same two methods over a teleop
+expert (Meta-World's, as `collect` uses). Meta-World's experts are threshold machines: a waypoint
+chosen by distance tests, a saturated proportional step toward it and a gripper that is open or
+shut, so their labels jump where a test flips and a fine-tune imitates the jump. `expert_smooth` is
+that expert averaged over a fixed cloud of hand positions around the observed one (randomized
+smoothing): the same labels far from a threshold, a blend of the two sides near one. A human labeller is the same two methods over a teleop
 device: `label` shows the stored observation (or restores the simulator state, `Step` keeps it)
 and returns the operator's action; `act` reads the device once per env step. Register it with
 `register_labeller` and pass its name to `--relabel` / `--recovery_driver`.
@@ -53,10 +57,46 @@ class ExpertLabeller:
     act = label
 
 
+class SmoothedExpertLabeller(ExpertLabeller):
+    """The scripted expert's mean clipped action over `SMOOTHING_SAMPLES` hand positions around the
+    observed one, offset by fixed draws of N(0, SMOOTHING_STD^2 I_3) (the same offsets at every call:
+    a deterministic, continuous function of the state). Meta-World's raw observation starts with the
+    hand position (`agent_pos[:3]`)."""
+
+    name = "expert_smooth"
+
+    def __init__(self, env_cfg: EnvConfig, low: np.ndarray, high: np.ndarray):
+        super().__init__(env_cfg, low, high)
+        rng = np.random.default_rng(SMOOTHING_SEED)
+        self.offsets = rng.normal(0.0, SMOOTHING_STD, size=(SMOOTHING_SAMPLES, 3))
+
+    def label(self, raw_obs: dict) -> np.ndarray:
+        actions = []
+        for offset in self.offsets:
+            agent_pos = np.array(raw_obs["agent_pos"], dtype=np.float64)
+            agent_pos[:3] += offset
+            actions.append(super().label({**raw_obs, "agent_pos": agent_pos}))
+        return np.mean(actions, axis=0).astype(np.float32)
+
+    act = label
+
+
+# `expert_smooth`'s cloud: metres of hand offset (a fraction of Meta-World's distance tests,
+# 1-4 cm), samples per label, and the seed of its fixed offsets.
+SMOOTHING_STD = 0.005
+SMOOTHING_SAMPLES = 32
+SMOOTHING_SEED = 0
+
 POLICY = "policy"
-_FACTORIES: dict[str, Callable[[EnvConfig, np.ndarray, np.ndarray], Labeller]] = {"expert": ExpertLabeller}
+_FACTORIES: dict[str, Callable[[EnvConfig, np.ndarray, np.ndarray], Labeller]] = {
+    "expert": ExpertLabeller,
+    "expert_smooth": SmoothedExpertLabeller,
+}
 # Env types each labeller can serve; None: any.
-_ENV_CHECKS: dict[str, Callable[[str], bool]] = {"expert": has_scripted_expert}
+_ENV_CHECKS: dict[str, Callable[[str], bool]] = {
+    "expert": has_scripted_expert,
+    "expert_smooth": has_scripted_expert,
+}
 
 
 def register_labeller(

@@ -14,6 +14,7 @@ from pathlib import Path
 import draccus
 from lerobot.envs.configs import EnvConfig
 
+from ..algorithm.labellers import POLICY as POLICY_LABELS, check_labeller
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..distributed.config import RayConfig
@@ -132,6 +133,9 @@ class ExperimentConfig:
     demos_dataset: DatasetRef = field(default_factory=DatasetRef)
     # Std of the noise on the expert's actions (collect --noise_std).
     demo_noise_std: float = 0.1
+    # The `dagger` control's labeller: `expert` (Meta-World's scripted threshold machine) or
+    # `expert_smooth` (its mean over a fixed cloud of hand positions, continuous across thresholds).
+    dagger_labeller: str = "expert"
     # Each training seed collects its own demos, from seeds DEMO_SEED_STRIDE * seed on, so a seed
     # replicates demos, base, critic, augment and fine-tunes. Off: one demo set per task (collect
     # seeds from 0), which keeps the stage keys of earlier runs. On in every new config.
@@ -265,6 +269,13 @@ class ExperimentConfig:
             raise Refusal(
                 f"--critic_holdout_episodes must be in [0, --demos={self.demos}), got {self.critic_holdout_episodes}."
             )
+        if self.dagger_labeller == POLICY_LABELS:
+            raise Refusal(
+                f"--dagger_labeller={POLICY_LABELS} would keep the executed actions: dagger needs a labeller "
+                "(expert or expert_smooth)."
+            )
+        if "dagger" in self.conditions:
+            check_labeller(self.dagger_labeller, self.env_type, "--dagger_labeller")
         if not (math.isfinite(self.demo_noise_std) and self.demo_noise_std >= 0):
             raise Refusal(f"--demo_noise_std must be finite and >= 0, got {self.demo_noise_std}.")
         if self.env_type == "metaworld_state":

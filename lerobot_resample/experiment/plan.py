@@ -20,9 +20,11 @@ from .stages import Stage
 # The training config lerobot-train saves with each checkpoint, which `--resume=true` reads.
 LAST_TRAIN_CONFIG = LAST_CHECKPOINT / "train_config.json"
 
-# The `dagger` control's augment: the base's plain rollouts, failures kept, every frame labelled by
-# the scripted expert at its state.
-DAGGER_ARGS = ["--strategy=naive", "--relabel=expert", "--require_success=false"]
+
+def dagger_args(labeller: str) -> list[str]:
+    """The `dagger` control's augment: the base's plain rollouts, failures kept, every frame labelled
+    by `labeller` (the scripted expert, or its smoothed form) at its state."""
+    return ["--strategy=naive", f"--relabel={labeller}", "--require_success=false"]
 
 
 class Plan:
@@ -306,7 +308,7 @@ class Plan:
                 "--resume=true",
                 *cfg.augment_args,
                 *(variant.augment_args if variant is not None else []),
-                *(DAGGER_ARGS if dagger else []),
+                *(dagger_args(cfg.dagger_labeller) if dagger else []),
             ],
             [out],
             inputs,

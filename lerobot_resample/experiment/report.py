@@ -135,10 +135,12 @@ CRITIC_REPORT_FIELDS = (
 )
 
 
-def expert_agreement_on_demos(env_type: str, task: str, repo_id: str, root: Path, noise_std: float) -> dict:
-    """The scripted expert (the `dagger` control's labeller) at the demos' own states against the
-    demos' actions, next to what that distance is for the demonstrator itself (its action noise): a
-    labeller is trusted only where the two agree. Meta-World's raw observation is `agent_pos` and
+def expert_agreement_on_demos(
+    env_type: str, task: str, repo_id: str, root: Path, noise_std: float, labeller: str = "expert"
+) -> dict:
+    """A labeller (the `dagger` control's: the scripted expert or its smoothed form) at the demos' own
+    states against the demos' actions, next to what that distance is for the demonstrator itself
+    (its action noise): a labeller is trusted only where the two agree. Meta-World's raw observation is `agent_pos` and
     `environment_state`, stored as `observation.state` and `observation.environment_state`."""
     env_cfg = EnvConfig.get_choice_class(env_type)(task=task)
     env = make_single_env(env_cfg)
@@ -149,8 +151,9 @@ def expert_agreement_on_demos(env_type: str, task: str, repo_id: str, root: Path
         {"agent_pos": s, "environment_state": e}
         for s, e in zip(columns[OBS_STATE], columns[OBS_ENV_STATE], strict=True)
     ]
-    labels = relabelled(make_labeller("expert", env_cfg, low, high), states)
+    labels = relabelled(make_labeller(labeller, env_cfg, low, high), states)
     return {
+        "labeller": labeller,
         "on_demos": label_agreement(labels, columns[ACTION]),
         "demo_noise": noise_distance(noise_std, columns[ACTION].shape[1]),
         "frames": len(states),
@@ -326,7 +329,12 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
                 entry["mmd_data"] = probe.to_base_rollouts(demos)
         if condition == "dagger":
             entry["expert_agreement"] = expert_agreement_on_demos(
-                cfg.env_type, task, plan.demos_repo(task), plan.demos(task, seed), cfg.demo_noise_std
+                cfg.env_type,
+                task,
+                plan.demos_repo(task),
+                plan.demos(task, seed),
+                cfg.demo_noise_std,
+                cfg.dagger_labeller,
             )
         out["conditions"][condition] = entry
     check_paired_starts(out["conditions"])
