@@ -800,10 +800,20 @@ def test_a_base_stage_killed_mid_training_resumes_from_its_last_checkpoint(tmp_p
     first = (base / "checkpoints" / "000010" / "pretrained_model" / "model.safetensors").stat().st_mtime_ns
     assert not (base / "checkpoints" / "000060").exists()
 
+    # What the rerun will find, for the message if it trains afresh (the one failure seen so far).
+    found = {
+        "checkpoints": sorted(p.name for p in (base / "checkpoints").iterdir()),
+        "last": os.readlink(base / "checkpoints" / "last")
+        if (base / "checkpoints" / "last").is_symlink()
+        else None,
+        "started": (out / "stages" / "reach-v3__seed0__base.started").is_file(),
+    }
     result = run_cli("lerobot-resample", "experiment", f"--config_path={config}")
     assert result.returncode == 0, result.stderr[-3000:]
     marker = json.loads((out / "stages" / "reach-v3__seed0__base.json").read_text())
-    assert marker["resumed"] is True and marker["resume_argv"][-1] == "--resume=true"
+    assert marker.get("resumed") is True and marker["resume_argv"][-1] == "--resume=true", (
+        f"not resumed; after the kill: {found}; experiment log: {result.stderr[-2000:]}"
+    )
     assert (base / "checkpoints" / "000060" / "pretrained_model" / "model.safetensors").is_file()
     # The checkpoints before the kill are the first run's, not retrained.
     assert (
