@@ -592,7 +592,7 @@ FAST_SETTINGS = {"num_candidates": 3, "validity_checks": 3, "exploratory_steps":
             {"exploratory_frames": "drop", "prefix_steps": 2},
             "--prefix_steps > 0 with --exploratory_frames=drop would join",
         ),
-        ({"relabel": "teleop"}, "--relabel must be one of ('policy', 'expert')"),
+        ({"relabel": "teleop"}, "--relabel must be one of ('policy', 'expert', 'expert_smooth')"),
         ({"recovery_driver": "expert", "strategy": "naive"}, "--strategy=naive has none"),
         ({"selection": "best"}, "--selection must be one of ('critic', 'random')"),
         ({"seed": -1}, "--seed must be >= 0"),

@@ -57,6 +57,7 @@ ENUMS = {
     "exploratory_frames",
     "relabel",
     "recovery_driver",
+    "dagger_labeller",
     "random_mode",
     "source",
     "device",

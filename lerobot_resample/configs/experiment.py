@@ -14,7 +14,7 @@ from pathlib import Path
 import draccus
 from lerobot.envs.configs import EnvConfig
 
-from ..algorithm.labellers import POLICY as POLICY_LABELS, check_labeller
+from ..algorithm.labellers import POLICY as POLICY_LABELS, check_labeller, labeller_names
 from ..datasets import outputs
 from ..datasets.outputs import DatasetRef
 from ..distributed.config import RayConfig
@@ -274,6 +274,9 @@ class ExperimentConfig:
                 f"--dagger_labeller={POLICY_LABELS} would keep the executed actions: dagger needs a labeller "
                 "(expert or expert_smooth)."
             )
+        if self.dagger_labeller not in labeller_names():
+            labellers = [n for n in labeller_names() if n != POLICY_LABELS]
+            raise Refusal(f"--dagger_labeller must be one of {labellers}, got {self.dagger_labeller!r}.")
         if "dagger" in self.conditions:
             check_labeller(self.dagger_labeller, self.env_type, "--dagger_labeller")
         if not (math.isfinite(self.demo_noise_std) and self.demo_noise_std >= 0):
