@@ -205,32 +205,34 @@ WHAT_IS_IMPORTED = (
 )
 
 
-@pytest.mark.parametrize(
-    ("args", "imports_lerobot"),
-    [(["--help"], False), ([], False), (["no-such-command"], False), (["mix", "--help"], True)],
-    ids=["help", "no-args", "unknown-command", "mix-help-negative-control"],
-)
-def test_the_top_level_usage_imports_neither_torch_nor_lerobot(args, imports_lerobot):
-    """`lerobot-resample --help` answers without LeRobot's start-up (it lists the commands; only a
-    command's own flags need its config); a command's `--help` does import them (negative control)."""
+@pytest.mark.parametrize("args", [["--help"], [], ["no-such-command"]], ids=["help", "no-args", "unknown"])
+def test_the_top_level_usage_imports_neither_torch_nor_lerobot(args):
+    """`lerobot-resample --help` answers without LeRobot's start-up: it lists the commands; only a
+    command's own flags need its config (the negative control below imports them)."""
     result = run_cli("python", "-c", WHAT_IS_IMPORTED, *args)
-    assert f"IMPORTED {imports_lerobot} {imports_lerobot}" in result.stdout, result.stderr[-2000:]
+    assert "IMPORTED False False" in result.stdout, result.stderr[-2000:]
     assert "usage: lerobot-resample" in result.stdout + result.stderr
 
 
 def test_registering_the_lerobot_types_makes_the_plugin_types_choices():
-    """In a fresh interpreter: `import lerobot_resample` registers nothing (negative control), then
-    `register_lerobot_types()` (what LeRobot's plugin discovery, the CLI and the Python API call)
-    makes `metaworld_state` an env type and `coverage_critic` a policy type."""
+    """In a fresh interpreter: `import lerobot_resample` registers nothing, then
+    `register_lerobot_types()` (what LeRobot's plugin discovery, the CLI and the API call) makes
+    `metaworld_state` an env type and `coverage_critic` a policy type. The same probe sees torch and
+    LeRobot once they are imported (the negative control of the usage test above)."""
     script = (
+        "import sys\n"
+        "import lerobot_resample\n"
+        "print('BARE', 'torch' in sys.modules, 'lerobot' in sys.modules)\n"
         "from lerobot.configs.policies import PreTrainedConfig\n"
         "from lerobot.envs.configs import EnvConfig\n"
-        "import lerobot_resample\n"
         "known = lambda: ('metaworld_state' in EnvConfig.get_known_choices(),"
         " 'coverage_critic' in PreTrainedConfig.get_known_choices())\n"
-        "print('BEFORE', *known())\n"
+        "print('BEFORE', *known(), 'torch' in sys.modules, 'lerobot' in sys.modules)\n"
         "lerobot_resample.register_lerobot_types()\n"
         "print('AFTER', *known())\n"
     )
     result = run_cli("python", "-c", script)
-    assert "BEFORE False False" in result.stdout and "AFTER True True" in result.stdout, result.stderr[-2000:]
+    assert "BARE False False" in result.stdout, result.stderr[-2000:]
+    assert "BEFORE False False True True" in result.stdout and "AFTER True True" in result.stdout, (
+        result.stderr[-2000:]
+    )
