@@ -23,7 +23,7 @@ from pathlib import Path
 
 from lerobot_resample.evaluation.rollouts import INFO
 from lerobot_resample.evaluation.stats import mcnemar_exact, paired_outcomes, wilson_interval
-from lerobot_resample.experiment.stages import FAST_READS, FORKED_SCRIPTS, stage_env
+from lerobot_resample.experiment.stages import FORKED_SCRIPTS, STAGE_SETUP, stage_env
 from lerobot_resample.utils.launcher import Launchers
 from lerobot_resample.utils.paths import LAST_CHECKPOINT
 
@@ -92,7 +92,7 @@ def main() -> None:
     train_stage = json.loads(args.stage_marker.read_text())
     eval_argv = json.loads(args.eval_marker.read_text())["argv"]
     recorded_seed = int(next(a for a in train_stage["argv"] if a.startswith("--seed=")).split("=", 1)[1])
-    launchers = Launchers(stage_env(None), args.out / "launchers.log", FORKED_SCRIPTS, FAST_READS)
+    launchers = Launchers(stage_env(None), args.out / "launchers.log", FORKED_SCRIPTS, STAGE_SETUP)
     args.out.mkdir(parents=True, exist_ok=True)
     try:
         runs = {

@@ -21,7 +21,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (pixel tests); 
 
 import pytest  # noqa: E402
 
-from lerobot_resample.experiment.stages import FAST_READS, FORKED_SCRIPTS, stage_env  # noqa: E402
+from lerobot_resample.experiment.stages import FORKED_SCRIPTS, STAGE_SETUP, stage_env  # noqa: E402
 from lerobot_resample.utils.launcher import Launchers  # noqa: E402
 
 VENV_BIN = Path(sys.executable).parent
@@ -90,7 +90,7 @@ def run_cli(
 def launchers() -> Launchers:
     """This test process's stage launchers (as many as calls at once), started on first use."""
     log = Path(tempfile.mkdtemp(prefix="launchers_")) / "launchers.log"
-    started = Launchers(stage_env(None), log, FORKED_SCRIPTS, FAST_READS)
+    started = Launchers(stage_env(None), log, FORKED_SCRIPTS, STAGE_SETUP)
     atexit.register(started.close)
     return started
 

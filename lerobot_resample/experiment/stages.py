@@ -34,9 +34,20 @@ from ..utils.files import atomic_write
 from ..utils.launcher import Launchers
 
 # Stage commands forked from a launcher that has imported them (`utils/launcher.py`), not started
-# afresh, their LeRobotDatasets read through column views (`datasets/fast_reads.py`).
+# afresh, after the launcher's setup (`prepare_stage_launcher`).
 FORKED_SCRIPTS = ("lerobot-resample", "lerobot-train", "lerobot-eval", "lerobot-edit-dataset")
-FAST_READS = "lerobot_resample.datasets.fast_reads:use_fast_dataset_reads"
+STAGE_SETUP = f"{__name__}:prepare_stage_launcher"
+
+
+def prepare_stage_launcher() -> None:
+    """Done once in a launcher, before its first fork, so that no stage does it again: the plugin's
+    LeRobot types registered (their modules import Meta-World and the envs), and LeRobotDatasets
+    read through column views and kept items (`datasets/fast_reads.py`)."""
+    from .. import register_lerobot_types
+    from ..datasets.fast_reads import use_fast_dataset_reads
+
+    register_lerobot_types()
+    use_fast_dataset_reads()
 
 
 class StageFailed(RuntimeError):
@@ -80,7 +91,7 @@ class StageRunner:
         self.logs = root / "logs"
         self.markers.mkdir(parents=True, exist_ok=True)
         self.logs.mkdir(parents=True, exist_ok=True)
-        self.launchers = Launchers(self.env, self.logs / "launchers.log", FORKED_SCRIPTS, FAST_READS)
+        self.launchers = Launchers(self.env, self.logs / "launchers.log", FORKED_SCRIPTS, STAGE_SETUP)
 
     def close(self) -> None:
         """End the stage launchers (each after the stage it runs)."""

@@ -9,9 +9,9 @@ imports their entry points, and nothing that starts a thread, a GL context or a 
 forks itself for each command. A command still runs in a process of its own (its own log, exit
 code, peak memory; nothing of one is left in the next), started from a copy of an interpreter whose
 imports are done, with the environment the launcher was started with (read at import time by
-torch's thread pool and the Hub client). The experiment's setup makes its LeRobotDatasets read
-through column views and kept items (`datasets/fast_reads.py`): the same tensors as LeRobot's own
-reads, at a fraction of their cost.
+torch's thread pool and the Hub client). The experiment's setup (`experiment/stages.py`) registers
+the plugin's LeRobot types and makes LeRobotDatasets read through column views and kept items
+(`datasets/fast_reads.py`): the same tensors as LeRobot's own reads, at a fraction of their cost.
 
 Protocol, one command at a time: a JSON line `{"argv": [...], "stdout": "<path>", "stderr": "<path>"}`
 (and optionally `"cwd"`) on stdin; the launcher forks, answers `{"pid": <stage pid>}`, waits for the stage and answers
