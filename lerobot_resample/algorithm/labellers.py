@@ -15,10 +15,11 @@ expert (Meta-World's, as `collect` uses). Meta-World's experts are threshold mac
 chosen by distance tests, a saturated proportional step toward it and a gripper that is open or
 shut, so their labels jump where a test flips and a fine-tune imitates the jump. `expert_smooth` is
 that expert averaged over a fixed cloud of hand positions around the observed one (randomized
-smoothing): the same labels far from a threshold, a blend of the two sides near one. A human labeller is the same two methods over a teleop
-device: `label` shows the stored observation (or restores the simulator state, `Step` keeps it)
-and returns the operator's action; `act` reads the device once per env step. Register it with
-`register_labeller` and pass its name to `--relabel` / `--recovery_driver`.
+smoothing): the same labels far from a threshold, a blend of the two sides near one. A human
+labeller is the same two methods over a teleop device: `label` shows the stored observation (or
+restores the simulator state, `Step` keeps it) and returns the operator's action; `act` reads the
+device once per env step. Register it with `register_labeller` and pass its name to `--relabel` /
+`--recovery_driver`.
 """
 
 from __future__ import annotations

@@ -140,8 +140,9 @@ def expert_agreement_on_demos(
 ) -> dict:
     """A labeller (the `dagger` control's: the scripted expert or its smoothed form) at the demos' own
     states against the demos' actions, next to what that distance is for the demonstrator itself
-    (its action noise): a labeller is trusted only where the two agree. Meta-World's raw observation is `agent_pos` and
-    `environment_state`, stored as `observation.state` and `observation.environment_state`."""
+    (its action noise): a labeller is trusted only where the two agree. Meta-World's raw observation
+    is `agent_pos` and `environment_state`, stored as `observation.state` and
+    `observation.environment_state`."""
     env_cfg = EnvConfig.get_choice_class(env_type)(task=task)
     env = make_single_env(env_cfg)
     low, high = env.action_space.low, env.action_space.high

@@ -1,5 +1,6 @@
 """Cached, resumable experiment stages: each one a real CLI call in its own process (forked from a
-launcher that has already imported LeRobot, `utils/launcher.py`, for the package's and LeRobot's commands).
+launcher that has already imported LeRobot, `utils/launcher.py`, for the package's and LeRobot's
+commands).
 
 A stage's key hashes its normalised record (the console script, its flags as a sorted mapping in
 which a repeated flag keeps its last value, as draccus reads them), the package version and the keys

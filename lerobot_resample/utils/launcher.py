@@ -13,10 +13,11 @@ torch's thread pool and the Hub client). The experiment's setup (`experiment/sta
 the plugin's LeRobot types and makes LeRobotDatasets read through column views and kept items
 (`datasets/fast_reads.py`): the same tensors as LeRobot's own reads, at a fraction of their cost.
 
-Protocol, one command at a time: a JSON line `{"argv": [...], "stdout": "<path>", "stderr": "<path>"}`
-(and optionally `"cwd"`) on stdin; the launcher forks, answers `{"pid": <stage pid>}`, waits for the stage and answers
-`{"code": <exit code>, "max_rss_mb": <peak memory>, "cpu_s": <user + system seconds>}`. The end of stdin ends it, after the stage
-it runs.
+Protocol, one command at a time: a JSON line
+`{"argv": [...], "stdout": "<path>", "stderr": "<path>"}` (and optionally `"cwd"`) on stdin; the
+launcher forks, answers `{"pid": <pid>}`, waits for the command and answers
+`{"code": <exit code>, "max_rss_mb": <peak memory>, "cpu_s": <user + system seconds>}`. The end of
+stdin ends it, after the command it runs.
 """
 
 import contextlib
