@@ -28,6 +28,7 @@ from lerobot_resample.experiment.report import (
     variant_claims,
 )
 from lerobot_resample.policies.normalizer_stats import normalized_features, normalizer_stats
+from lerobot_resample.utils.paths import LAST_CHECKPOINT
 
 from .conftest import SMALL_DIFFUSION, VENV_BIN, run_cli
 from .test_pictures import assert_picture
@@ -422,6 +423,52 @@ def test_experiment_rerun_skips_every_finished_stage(micro_experiment):
     assert result.stderr.count("up to date, skipped") == len(before)
 
 
+def test_fine_tune_replicates_run_evaluate_and_give_the_replicated_claim(micro_experiment, tmp_path):
+    """`finetune_replicates: 2` on the micro experiment's demos and base: each fine-tuned condition
+    trains twice (seeds 0 and 100) and evaluates each; the results list both replicates, pool them,
+    and the control's claim against refine is tested over the replicates."""
+    out, config, _ = micro_experiment
+    settings = yaml.safe_load(config.read_text())
+    for resample_only in ("variants", "ratio_sweep", "ratio_sweep_from"):
+        settings.pop(resample_only)
+    settings |= {
+        "name": "micro_replicated",
+        "output_dir": str(tmp_path / "out"),
+        "conditions": ["base", "refine", "more_demos"],
+        "demos_dataset": {
+            "repo_id": "local/pick_place_v3_demos",
+            "root": str(out / "pick-place-v3" / "demos"),
+        },
+        "base_checkpoint": str(out / "pick-place-v3" / "seed0" / "base" / LAST_CHECKPOINT),
+        "finetune_replicates": 2,
+        "jobs": 1,
+    }
+    replicated = tmp_path / "replicated.yaml"
+    replicated.write_text(yaml.safe_dump(settings))
+    result = run_cli("lerobot-resample", "experiment", f"--config_path={replicated}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    stages = tmp_path / "out" / "stages"
+    for condition in ("refine", "more_demos"):
+        for name, seed in ((f"finetune_{condition}", 0), (f"finetune_{condition}_r1", 100)):
+            argv = json.loads((stages / f"pick-place-v3__seed0__{name}.json").read_text())["argv"]
+            assert f"--seed={seed}" in argv
+        assert (stages / f"pick-place-v3__seed0__eval_{condition}_r1.json").is_file()
+    results = json.loads((tmp_path / "out" / "micro_replicated.json").read_text())
+    (run,) = results["runs"]
+    for condition in ("refine", "more_demos"):
+        entry = run["conditions"][condition]
+        assert [(r["replicate"], r["finetune_seed"], r["n_episodes"]) for r in entry["replicates"]] == [
+            (0, 0, 2),
+            (1, 100, 2),
+        ]
+        assert entry["replicates"][0]["episodes"] == entry["episodes"]
+        assert results["tasks"]["pick-place-v3"]["pooled"][condition]["n_episodes"] == 4
+    assert "replicates" not in run["conditions"]["base"]  # one base: nothing to replicate
+    claim = results["tasks"]["pick-place-v3"]["claims"]["more_demos > refine"]
+    assert claim["replicated"]["units"] == 2 and claim["replicated"]["pairs"] == 4
+    assert "fine-tune replicates" in (tmp_path / "out" / "micro_replicated.md").read_text()
+
+
 def test_another_seed_runs_beside_a_running_one_sharing_its_demos(micro_experiment):
     """`--seeds=[1]` beside a run of seed 0 (its lock held by another process): not refused, the
     shared demos stage is skipped, seed 1 gets its own stages. Seed 0 itself is refused."""
@@ -739,6 +786,34 @@ def test_device_reaches_every_stage_off_the_cpu_and_no_stage_key_on_it(tmp_path)
         [],
         ["--policy.device=cpu"],
     ]
+
+
+def test_a_fine_tune_replicate_trains_with_its_own_seed_and_the_first_keeps_the_stage_keys(tmp_path):
+    """Replicate r of a condition: the same data and base, `--seed=<training seed> + 100 r`, its own
+    output and evaluation; replicate 0 is the stage that a config without replicates runs."""
+    task = "pick-place-v3"
+    single = Plan(ExperimentConfig(output_dir=str(tmp_path)))
+    plan = Plan(ExperimentConfig(output_dir=str(tmp_path), finetune_replicates=3))
+    for condition in ("refine", "resample"):
+        first = plan.finetune_stage(task, 4, condition, 0)
+        assert (first.name, first.argv) == (
+            single.finetune_stage(task, 4, condition).name,
+            single.finetune_stage(task, 4, condition).argv,
+        )
+        second = plan.finetune_stage(task, 4, condition, 2)
+        assert second.name == f"{task}/seed4/finetune_{condition}_r2" and "--seed=204" in second.argv
+        assert "--seed=4" in first.argv and second.outputs != first.outputs
+        # Negative control: nothing else of the command differs (same data, base, steps).
+        assert [a for a in second.argv if not a.startswith(("--seed", "--output_dir"))] == [
+            a for a in first.argv if not a.startswith(("--seed", "--output_dir"))
+        ]
+        evaluation = plan.eval_stage(task, 4, condition, [second.name], 2)
+        assert evaluation.name == f"{task}/seed4/eval_{condition}_r2" and evaluation.inputs == [second.name]
+        assert f"--policy.path={plan.checkpoint(task, 4, condition, 2)}" in evaluation.argv
+        assert plan.checkpoint(task, 4, condition, 2).is_relative_to(second.outputs[0])
+        assert (
+            plan.eval_stage(task, 4, condition, [], 0).argv == single.eval_stage(task, 4, condition, []).argv
+        )
 
 
 def test_a_given_base_checkpoint_replaces_the_base_stage_and_its_inputs(tmp_path):

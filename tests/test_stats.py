@@ -16,9 +16,11 @@ from lerobot_resample.evaluation.stats import (
     median_bandwidth,
     mmd2_unbiased,
     nearest_distances,
+    sign_flip_test,
+    t_interval,
     wilson_interval,
 )
-from lerobot_resample.experiment.report import claim_text, claims, pooled
+from lerobot_resample.experiment.report import claim_text, claims, pooled, replicated_comparison
 from lerobot_resample.experiment.runner import equal_budget_ratio
 
 
@@ -239,3 +241,75 @@ def test_the_pool_command_prints_the_fraction_of_the_control_and_refuses_half_of
     assert re.search(r"resample as a fraction of naive over refine: -?\d+\.\d\d \[", result.stdout)
     half = run_cli(*args, "--control=naive")
     assert half.returncode == 2 and "--control and --reference go together" in half.stderr
+
+
+def test_the_sign_flip_test_counts_the_sign_patterns_as_far_from_zero_by_hand():
+    # Six differences all +5 points: only the all-plus and all-minus patterns are as far, 2 / 64.
+    assert sign_flip_test([0.05] * 6) == pytest.approx(2 / 64)
+    # (+0.1, +0.02, +0.05, -0.01), mean 0.04: the patterns with |mean| >= 0.04 flip at most the
+    # smallest two (4 patterns) or their mirror images, 8 of 16.
+    assert sign_flip_test([0.1, 0.02, 0.05, -0.01]) == pytest.approx(4 / 16)
+    # Negative control: differences that cancel give no evidence at all.
+    assert sign_flip_test([0.05, -0.05] * 3) == 1.0
+    # Beyond the exact limit the patterns are sampled, the observed one counted: never 0.
+    assert 0 < sign_flip_test([0.01] * 20) < 1e-4
+    low, high = t_interval([0.1, 0.02, 0.05, -0.01])
+    # Mean 0.04, sample std 0.046904, t(0.975, 3) = 3.182446: half-width 3.182446 * 0.046904 / 2.
+    assert (low + high) / 2 == pytest.approx(0.04) and high - low == pytest.approx(3.182446 * 0.046904, 1e-4)
+    assert t_interval([0.1]) is None
+
+
+def _replicated_run(seed: int, outcomes: dict[str, list[list[int]]]) -> dict:
+    """A run as the report writes it, each condition with fine-tune replicates (lists of outcomes on
+    evaluation seeds 0, 1, ...), the first replicate's also the condition's own."""
+
+    def evaluation(flags: list[int]) -> dict:
+        episodes = [{"seed": i, "success": bool(s)} for i, s in enumerate(flags)]
+        return {
+            "episodes": episodes,
+            "successes": sum(flags),
+            "n_episodes": len(flags),
+            "success": np.mean(flags),
+        }
+
+    conditions = {}
+    for name, replicates in outcomes.items():
+        evaluations = [{"replicate": r, **evaluation(flags)} for r, flags in enumerate(replicates)]
+        conditions[name] = {**evaluation(replicates[0]), "replicates": evaluations}
+    return {"task": "t", "seed": seed, "conditions": conditions}
+
+
+def test_a_replicated_comparison_takes_one_difference_per_fine_tune_replicate():
+    # Two training seeds x two replicates; more_demos is 1 / 4 higher in three units and equal in one.
+    runs = [
+        _replicated_run(
+            0, {"more_demos": [[1, 1, 0, 0], [1, 1, 1, 0]], "refine": [[1, 0, 0, 0], [1, 1, 0, 0]]}
+        ),
+        _replicated_run(
+            1, {"more_demos": [[1, 0, 0, 0], [1, 1, 0, 0]], "refine": [[1, 0, 0, 0], [0, 1, 0, 0]]}
+        ),
+    ]
+    found = replicated_comparison(runs, "more_demos", "refine")
+    assert found["units"] == 4 and found["differences"] == [0.25, 0.25, 0.0, 0.25]
+    assert found["mean_difference"] == pytest.approx(0.1875)
+    assert found["p_sign_flip"] == pytest.approx(sign_flip_test([0.25, 0.25, 0.0, 0.25]))
+    assert (found["wins"], found["losses"], found["pairs"]) == (3, 0, 16)
+    # Negative control: a condition against itself differs by nothing in every unit.
+    same = replicated_comparison(runs, "refine", "refine")
+    assert same["differences"] == [0.0] * 4 and same["p_sign_flip"] == 1.0
+    # One replicate per run on one side: a single unit, no replicated test.
+    single = [_replicated_run(0, {"more_demos": [[1, 1]], "refine": [[0, 1], [1, 1]]})]
+    assert replicated_comparison(single, "more_demos", "refine") is None
+
+
+def test_pooled_counts_every_replicate_and_the_claim_decides_by_the_replicates_spread():
+    runs = [
+        _replicated_run(s, {"more_demos": [[1, 1, 0, 0]] * 3, "refine": [[1, 0, 0, 0]] * 3}) for s in (0, 1)
+    ]
+    table = {name: pooled(runs, name) for name in ("more_demos", "refine")}
+    assert (table["more_demos"]["successes"], table["more_demos"]["n_episodes"]) == (12, 24)
+    verdict = claims(table, runs=runs)["more_demos > refine"]
+    # Six units all +25 points: sign-flip p = 2 / 64, while the first replicates alone pair 2 / 0.
+    assert verdict["replicated"]["p_sign_flip"] == pytest.approx(2 / 64)
+    assert (verdict["wins"], verdict["losses"]) == (2, 0) and verdict["p_mcnemar"] == 0.5
+    assert claim_text(verdict).startswith("yes") and "6 fine-tune replicates" in claim_text(verdict)

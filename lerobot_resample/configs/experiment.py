@@ -42,6 +42,8 @@ ABLATION = ("base", "refine", *STRATEGIES)
 CONDITIONS = (*ABLATION, *CONTROLS)
 # Whose normaliser stats a fine-tune on a mix starts from (`finetune_stats`).
 FINETUNE_STATS = ("base", "dataset")
+# Fine-tune replicate r of training seed s trains with `--seed=s + FINETUNE_SEED_STRIDE * r`.
+FINETUNE_SEED_STRIDE = 100
 
 # The env flags every stage's command gets from the plan itself.
 PLAN_ENV_FLAGS = ["--env.type", "--env.task", "--env.task_ids", "--env.episode_length"]
@@ -183,6 +185,12 @@ class ExperimentConfig:
     variants: dict[str, Variant] = field(default_factory=dict)
     # Training steps of every fine-tune, refine included.
     finetune_steps: int = 1000
+    # Fine-tunes per condition and training seed, on the same data from the same base (replicate r
+    # with `--seed=<training seed> + FINETUNE_SEED_STRIDE * r`), each evaluated on the shared seeds.
+    # One fine-tune's seed moves its success as much as a small data effect does, so the replicates'
+    # spread is the error term of the replicated comparisons (`report.py`). 1 keeps the stage keys
+    # of earlier runs.
+    finetune_replicates: int = 1
     # Extra `lerobot-train` flags of every fine-tune, `refine` included (`--policy.path` restarts the
     # optimizer and its warmup and schedule, which can set back a converged base policy: e.g.
     # `--policy.optimizer_lr=1e-5`). Empty keeps the stage keys of earlier runs.
@@ -298,6 +306,7 @@ class ExperimentConfig:
             "critic_steps",
             "augment_episodes",
             "finetune_steps",
+            "finetune_replicates",
             "eval_episodes",
             "eval_batch_size",
             "jobs",

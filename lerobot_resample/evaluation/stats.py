@@ -82,6 +82,44 @@ def effect_fraction(
     }
 
 
+# Above this many paired units the sign-flip test samples its sign patterns instead of listing them.
+EXACT_SIGN_FLIP_UNITS = 16
+
+
+def sign_flip_test(differences: list[float], n_random: int = 100_000, seed: int = 0) -> float:
+    """Two-sided sign-flip (paired permutation) p-value of the mean of paired differences.
+
+    Each difference is one unit's (e.g. one fine-tune replicate's) success of the first condition
+    minus the second's. Under "no effect" each difference is as likely negated, so the p-value is
+    the share of sign patterns whose mean is at least as far from 0 as the observed one: exact (all
+    2^n patterns) up to EXACT_SIGN_FLIP_UNITS units, else from `n_random` random patterns (the
+    observed one counted among them). n units can give no p below 2 / 2^n (0.125 for 4, 0.031 for 6).
+    """
+    d = np.asarray(differences, dtype=float)
+    if len(d) == 0:
+        raise ValueError("sign_flip_test needs at least one difference.")
+    exact = len(d) <= EXACT_SIGN_FLIP_UNITS
+    if exact:
+        patterns = (np.arange(2 ** len(d))[:, None] >> np.arange(len(d))) & 1
+    else:
+        patterns = np.random.default_rng(seed).integers(0, 2, size=(n_random, len(d)))
+    means = ((1 - 2 * patterns) * d).mean(axis=1)
+    as_far = int(np.sum(np.abs(means) >= abs(d.mean()) - 1e-12))
+    # Sampled: the observed pattern counted among them, so that p is never 0.
+    return as_far / len(means) if exact else (as_far + 1) / (len(means) + 1)
+
+
+def t_interval(differences: list[float], level: float = 0.95) -> tuple[float, float] | None:
+    """The Student-t interval of the mean of paired differences; None with fewer than two."""
+    from scipy.stats import t
+
+    d = np.asarray(differences, dtype=float)
+    if len(d) < 2:
+        return None
+    half = t.ppf(0.5 + level / 2, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d))
+    return float(d.mean() - half), float(d.mean() + half)
+
+
 def subsample(x: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     return x if len(x) <= n else x[rng.choice(len(x), n, replace=False)]
 

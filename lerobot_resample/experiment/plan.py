@@ -9,6 +9,7 @@ from pathlib import Path
 from ..configs.experiment import (
     AUGMENT_SEED,
     DEMO_SEED_STRIDE,
+    FINETUNE_SEED_STRIDE,
     MORE_DEMOS_SEED_OFFSET,
     ExperimentConfig,
     variant_strategy,
@@ -25,6 +26,12 @@ def dagger_args(labeller: str) -> list[str]:
     """The `dagger` control's augment: the base's plain rollouts, failures kept, every frame labelled
     by `labeller` (the scripted expert, or its smoothed form) at its state."""
     return ["--strategy=naive", f"--relabel={labeller}", "--require_success=false"]
+
+
+def replicate_suffix(replicate: int) -> str:
+    """What names fine-tune replicate `replicate` of a condition: nothing for the first, which keeps the
+    stage names and keys of runs made with one fine-tune per condition."""
+    return f"_r{replicate}" if replicate else ""
 
 
 class Plan:
@@ -77,14 +84,18 @@ class Plan:
     def run_dir(self, task: str, seed: int) -> Path:
         return self.root / task / f"seed{seed}"
 
-    def checkpoint(self, task: str, seed: int, condition: str) -> Path:
+    def checkpoint(self, task: str, seed: int, condition: str, replicate: int = 0) -> Path:
         if condition == "base" and self.cfg.base_checkpoint is not None:
             return Path(self.cfg.base_checkpoint).absolute()
-        name = "base" if condition == "base" else f"finetune_{condition}"
+        name = "base" if condition == "base" else f"finetune_{condition}{replicate_suffix(replicate)}"
         return self.run_dir(task, seed) / name / LAST_CHECKPOINT
 
-    def eval_dir(self, task: str, seed: int, condition: str) -> Path:
-        return self.run_dir(task, seed) / "eval" / condition
+    def eval_dir(self, task: str, seed: int, condition: str, replicate: int = 0) -> Path:
+        return self.run_dir(task, seed) / "eval" / f"{condition}{replicate_suffix(replicate)}"
+
+    def finetune_seed(self, seed: int, replicate: int) -> int:
+        """`lerobot-train --seed` of a fine-tune replicate (the training seed's own for the first)."""
+        return seed + FINETUNE_SEED_STRIDE * replicate
 
     def recovery(self, task: str, seed: int, strategy: str) -> Path:
         return self.run_dir(task, seed) / f"recovery_{strategy}"
@@ -197,14 +208,16 @@ class Plan:
             self.demo_inputs(task, seed),
         )
 
-    def eval_stage(self, task: str, seed: int, condition: str, training_stages: list[str]) -> Stage:
-        out = self.eval_dir(task, seed, condition)
+    def eval_stage(
+        self, task: str, seed: int, condition: str, training_stages: list[str], replicate: int = 0
+    ) -> Stage:
+        out = self.eval_dir(task, seed, condition, replicate)
         return Stage(
-            f"{task}/seed{seed}/eval_{condition}",
+            f"{task}/seed{seed}/eval_{condition}{replicate_suffix(replicate)}",
             [
                 "lerobot-resample",
                 "eval",
-                f"--policy.path={self.checkpoint(task, seed, condition)}",
+                f"--policy.path={self.checkpoint(task, seed, condition, replicate)}",
                 *self.env_flags(task, self.cfg.eval_task_ids),
                 f"--eval.n_episodes={self.cfg.eval_episodes}",
                 f"--seed={self.cfg.eval_seed}",
@@ -376,23 +389,24 @@ class Plan:
             f"--policy.path={self.checkpoint(task, seed, 'base')}",
         ]
 
-    def finetune_stage(self, task: str, seed: int, condition: str) -> Stage:
-        """From the base checkpoint, same steps for every condition; `refine` trains on the demos."""
+    def finetune_stage(self, task: str, seed: int, condition: str, replicate: int = 0) -> Stage:
+        """From the base checkpoint, same steps for every condition; `refine` trains on the demos.
+        Replicate r of a condition trains on its data again with another seed (`finetune_seed`)."""
         if condition == "refine":
             repo, root = self.demos_repo(task), self.demos(task, seed)
             data_stages = self.demo_inputs(task, seed)
         else:
             repo, root = self.repo(task, "mix_" + condition), self.mix(task, seed, condition)
             data_stages = [f"{task}/seed{seed}/mix_{condition}"]
-        out = self.run_dir(task, seed) / f"finetune_{condition}"
+        name = f"finetune_{condition}{replicate_suffix(replicate)}"
         return self.train_stage(
-            f"{task}/seed{seed}/finetune_{condition}",
-            out,
+            f"{task}/seed{seed}/{name}",
+            self.run_dir(task, seed) / name,
             repo,
             root,
             [f"--policy.path={self.checkpoint(task, seed, 'base')}", *self.cfg.finetune_args],
             self.cfg.finetune_steps,
-            seed,
+            self.finetune_seed(seed, replicate),
             [*self.base_inputs(task, seed), *data_stages],
         )
 

@@ -43,7 +43,9 @@ from ..evaluation.stats import (
     mmd2_unbiased,
     nearest_distances,
     paired_outcomes,
+    sign_flip_test,
     subsample,
+    t_interval,
     wilson_interval,
 )
 from ..policies.coverage_critic import CoverageCriticPolicy
@@ -241,6 +243,25 @@ def _success_fields(episodes: list[dict]) -> dict:
     }
 
 
+def _replicates(plan, task: str, seed: int, condition: str, count: int) -> list[dict]:
+    """Each evaluated fine-tune replicate of a condition (the first is the condition's own entry),
+    with its `lerobot-train --seed`."""
+    replicates = []
+    for replicate in range(count):
+        info = plan.eval_dir(task, seed, condition, replicate) / INFO
+        if info.is_file():
+            episodes = _evaluation_entry(json.loads(info.read_text()))["episodes"]
+            replicates.append(
+                {
+                    "replicate": replicate,
+                    "finetune_seed": plan.finetune_seed(seed, replicate),
+                    "episodes": episodes,
+                    **_success_fields(episodes),
+                }
+            )
+    return replicates
+
+
 def split_by_task(run: dict, task_ids: list[int]) -> list[dict]:
     """A multi-task run as one run per evaluated task (`<suite>_task<id>`, `suite` naming the suite),
     each condition with that task's episodes alone, so that a run's episodes pair by (training seed,
@@ -252,6 +273,12 @@ def split_by_task(run: dict, task_ids: list[int]) -> list[dict]:
             episodes = [e for e in entry["episodes"] if e.get("task_id") == task_id]
             if episodes:  # an evaluation of other tasks (a config changed since) has none
                 conditions[name] = {**entry, "episodes": episodes, **_success_fields(episodes)}
+                if "replicates" in entry:
+                    conditions[name]["replicates"] = [
+                        {**r, "episodes": eps, **_success_fields(eps)}
+                        for r in entry["replicates"]
+                        if (eps := [e for e in r["episodes"] if e.get("task_id") == task_id])
+                    ]
         runs.append(
             {**run, "task": f"{run['task']}_task{task_id}", "suite": run["task"], "conditions": conditions}
         )
@@ -287,6 +314,8 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
         if not (eval_dir / INFO).is_file():
             continue
         entry = _evaluation_entry(json.loads((eval_dir / INFO).read_text()))
+        if cfg.finetune_replicates > 1 and condition != "base":
+            entry["replicates"] = _replicates(plan, task, seed, condition, cfg.finetune_replicates)
         selection = _selection_by_mode(plan.recovery(task, seed, condition))
         if selection:
             entry["selection"] = selection
@@ -350,8 +379,14 @@ def check_paired_starts(conditions: dict) -> None:
         RuntimeError: an evaluation seed started from different states in two conditions.
     """
     starts: dict[tuple, tuple[str, str]] = {}
-    for condition, entry in conditions.items():
-        for episode in entry["episodes"]:
+    evaluations = [(condition, entry["episodes"]) for condition, entry in conditions.items()]
+    evaluations += [
+        (f"{condition} replicate {r['replicate']}", r["episodes"])
+        for condition, entry in conditions.items()
+        for r in entry.get("replicates", [])
+    ]
+    for condition, episodes in evaluations:
+        for episode in episodes:
             if "start" not in episode:
                 continue
             first = starts.setdefault(
@@ -381,11 +416,13 @@ def _selection_by_mode(recovery_root: Path) -> dict | None:
 
 
 def pooled(runs: list[dict], condition: str) -> dict | None:
-    """Successes summed over training seeds, with the Wilson interval of the pooled rate."""
+    """Successes summed over training seeds (and fine-tune replicates, where there are), with the
+    Wilson interval of the pooled rate."""
     entries = [r["conditions"][condition] for r in runs if condition in r["conditions"]]
     if not entries:
         return None
-    k, n = sum(e["successes"] for e in entries), sum(e["n_episodes"] for e in entries)
+    evaluations = [r for e in entries for r in e.get("replicates") or [e]]
+    k, n = sum(e["successes"] for e in evaluations), sum(e["n_episodes"] for e in evaluations)
     lo, hi = wilson_interval(k, n)
     return {
         "successes": k,
@@ -407,11 +444,51 @@ def episode_outcomes(runs: list[dict], condition: str) -> dict:
     }
 
 
+def replicate_outcomes(runs: list[dict], condition: str) -> dict[tuple, dict]:
+    """{(training seed, replicate): {(task id, evaluation seed): success}} of a condition's fine-tune
+    replicates over a task's runs (or a suite's, whose tasks' runs share each fine-tune)."""
+    units: dict[tuple, dict] = {}
+    for run in runs:
+        for r in run["conditions"].get(condition, {}).get("replicates", []):
+            outcomes = units.setdefault((run["seed"], r["replicate"]), {})
+            outcomes.update({(e.get("task_id"), e["seed"]): e["success"] for e in r["episodes"]})
+    return units
+
+
+def replicated_comparison(runs: list[dict], a: str, b: str) -> dict | None:
+    """`a` against `b` over their fine-tune replicates. A unit is one (training seed, replicate)
+    both evaluated; its difference is a's success minus b's on the evaluation seeds they share. The
+    sign-flip test of the mean difference has the units' spread (fine-tune seed and training seed
+    together) as its error term, with a t interval; McNemar's exact test on every episode paired by
+    unit and evaluation seed is beside it. None with fewer than two units."""
+    first, second = replicate_outcomes(runs, a), replicate_outcomes(runs, b)
+    differences, wins, losses, pairs = [], 0, 0, 0
+    for unit in sorted(first.keys() & second.keys()):
+        w, lost, n = paired_outcomes(first[unit], second[unit])
+        if n:
+            differences.append((w - lost) / n)
+            wins, losses, pairs = wins + w, losses + lost, pairs + n
+    if len(differences) < 2:
+        return None
+    return {
+        "units": len(differences),
+        "differences": differences,
+        "mean_difference": float(np.mean(differences)),
+        "t_95": list(t_interval(differences)),
+        "p_sign_flip": sign_flip_test(differences),
+        "pairs": pairs,
+        "wins": wins,
+        "losses": losses,
+        "p_mcnemar": mcnemar_exact(wins, losses),
+    }
+
+
 def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict:
     """The ablation's claims, and each variant against its strategy's main setting, on pooled point
     estimates; `separated`: the 95 % intervals do not overlap. With the runs' per-episode outcomes,
     each claim also gets McNemar's exact test on the episodes paired by (training seed, evaluation
-    seed): `wins` / `losses` are the discordant pairs, `p_mcnemar` the two-sided p-value."""
+    seed): `wins` / `losses` are the discordant pairs, `p_mcnemar` the two-sided p-value (of the
+    first fine-tune replicate); with replicates on both sides, `replicated` (`replicated_comparison`)."""
 
     def compare(a, b):
         if a not in table or b not in table:
@@ -430,6 +507,9 @@ def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict
                 "losses": losses,
                 "p_mcnemar": mcnemar_exact(wins, losses),
             }
+        replicated = replicated_comparison(runs, a, b)
+        if replicated is not None:
+            verdict["replicated"] = replicated
         return verdict
 
     return {
@@ -441,6 +521,9 @@ def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict
             ("naive", "refine"),
             ("random", "refine"),
             ("refine", "base"),
+            # The positive controls: can added data help at all in this protocol?
+            ("more_demos", "refine"),
+            ("dagger", "refine"),
             *variant_claims(variants),
         ]
     }
@@ -462,15 +545,27 @@ def variant_claims(variants: list[str]) -> list[tuple[str, str]]:
 
 
 def claim_text(verdict: dict) -> str:
-    """`yes` only where the difference is outside the noise (paired p < 0.05, or with no pairs the
-    95 % intervals apart); a higher point estimate inside the noise says so."""
+    """`yes` only where the difference is outside the noise (with fine-tune replicates the sign-flip
+    p < 0.05, else the paired p < 0.05, or with no pairs the 95 % intervals apart); a higher point
+    estimate inside the noise says so."""
     significant = verdict["p_mcnemar"] < 0.05 if "p_mcnemar" in verdict else verdict["separated"]
+    if "replicated" in verdict:  # the fine-tunes' spread is the error term
+        significant = verdict["replicated"]["p_sign_flip"] < 0.05
     word = "no" if not verdict["holds"] else "yes" if significant else "not shown, inside the noise"
     text = f"{word} ({100 * verdict['difference']:+.0f} points"
     text += ", separated" if verdict["separated"] else ""
     if "p_mcnemar" in verdict:
         text += f"; paired {verdict['wins']}/{verdict['losses']} of {verdict['pairs']}, p = {verdict['p_mcnemar']:.3g}"
-    return text + ")"
+    text += ")"
+    replicated = verdict.get("replicated")
+    if replicated:
+        low, high = replicated["t_95"]
+        text += (
+            f"; over {replicated['units']} fine-tune replicates {100 * replicated['mean_difference']:+.1f} "
+            f"points [{100 * low:+.1f}, {100 * high:+.1f}], sign-flip p = {replicated['p_sign_flip']:.3g} "
+            f"(all replicates paired {replicated['wins']}/{replicated['losses']}, p = {replicated['p_mcnemar']:.3g})"
+        )
+    return text
 
 
 def _budget_sentence(cfg) -> str:
@@ -485,6 +580,14 @@ def _budget_sentence(cfg) -> str:
         "Every strategy's mix holds the same number of recovery frames: the fewest any strategy kept, at "
         f"most {cfg.ratio:.0%} of the fine-tuning frames (the share reached is in the runs' JSON)."
     )
+
+
+def _success_cell(entry: dict) -> str:
+    """The first fine-tune's successes, and every replicate's where there are more."""
+    cell = f"{entry['successes']}/{entry['n_episodes']}"
+    if len(entry.get("replicates") or []) > 1:
+        cell += " (replicates " + ", ".join(str(r["successes"]) for r in entry["replicates"]) + ")"
+    return cell
 
 
 def _recovery_cell(entry: dict) -> str:
@@ -503,6 +606,7 @@ def markdown(cfg, results: dict) -> str:
         f"# {cfg.name}",
         "",
         f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed"
+        f"{f' and fine-tune replicate ({cfg.finetune_replicates} per condition)' if cfg.finetune_replicates > 1 else ''}"
         f"{' and task (a suite: pooled over its tasks)' if cfg.task_ids else ''} "
         f"(seeds {cfg.seeds}, pooled). {_budget_sentence(cfg)}",
         "",
@@ -532,7 +636,7 @@ def markdown(cfg, results: dict) -> str:
     for run in results["runs"]:
         for name, e in run["conditions"].items():
             lines.append(
-                f"| {run['task']} | {run['seed']} | {name} | {e['successes']}/{e['n_episodes']} | "
+                f"| {run['task']} | {run['seed']} | {name} | {_success_cell(e)} | "
                 f"{_recovery_cell(e)} | {_fmt(e.get('recovery_demo_distance'), 2)} | "
                 f"{_fmt(e.get('label_disagreement'), 3)} | {_fmt(e.get('mmd_policy'))} | {_fmt(e.get('mmd_data'))} |"
             )

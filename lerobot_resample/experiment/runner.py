@@ -221,11 +221,15 @@ class Experiment:
     def finetune_and_eval(
         self, task: str, seed: int, condition: str, recovery: str | None = None, ratio: float | None = None
     ) -> None:
-        """Mix (unless the condition trains on the demos alone, `refine`), fine-tune, evaluate."""
+        """Mix (unless the condition trains on the demos alone, `refine`), then fine-tune and evaluate
+        each replicate (a failed one ends only itself)."""
         plan = self.plan
-        mixed = recovery is None or self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio))
-        if mixed and self.attempt(plan.finetune_stage(task, seed, condition)):
-            self.attempt(plan.eval_stage(task, seed, condition, [f"{task}/seed{seed}/finetune_{condition}"]))
+        if recovery is not None and not self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio)):
+            return
+        for replicate in range(self.cfg.finetune_replicates):
+            finetune = plan.finetune_stage(task, seed, condition, replicate)
+            if self.attempt(finetune):
+                self.attempt(plan.eval_stage(task, seed, condition, [finetune.name], replicate))
 
 
 def where_things_are(cfg: ExperimentConfig, plan: Plan) -> str:
