@@ -508,6 +508,12 @@ def test_eval_refuses_a_batch_size_below_one(tmp_path):
     [
         ({"ratio": 0.5, "augment_budget": 0.4}, "--augment_budget"),
         ({"eval_batch_size": 0}, "--eval_batch_size must be >= 1"),
+        ({"finetune_replicates": 0}, "--finetune_replicates must be >= 1"),
+        (
+            {"replicated_conditions": ["base"]},
+            r"--replicated_conditions must be fine-tuned conditions.*\['base'\]",
+        ),
+        ({"replicated_conditions": ["dagger"]}, r"--replicated_conditions .*got \['dagger'\]"),
         ({"variants": {"K-16": Variant()}}, "--variants.*K-16"),
         ({"ratio_sweep": [0.1], "ratio_sweep_from": ["resample_long"]}, "--ratio_sweep_from.*resample_long"),
         (
@@ -738,6 +744,38 @@ def test_the_preregistered_headroom_protocol_is_the_confirmation_on_another_task
     assert differs == {"name", "output_dir", "tasks", "seeds", "eval_seed"}
     assert headroom.tasks == ["pick-place-wall-v3"] and headroom.seeds == [1, 2]
     assert headroom.eval_seed == 4_000_000  # the screen chose the task on seeds from 3 000 000
+
+
+def test_the_replicated_extension_is_the_preregistered_run_plus_replicates_on_its_own_stages():
+    """The extension reads the pre-registered run's stages: same settings and output folder, so every
+    first fine-tune and evaluation is the same command (and stage key); only the replicates are new."""
+    run, extension = (
+        draccus.parse(ExperimentConfig, config_path=str(EXAMPLES / f"{name}.yaml"), args=[])
+        for name in ("prereg_pick_place_wall_d25", "prereg_pick_place_wall_d25_replicates")
+    )
+    differs = {k for k, v in vars(extension).items() if vars(run)[k] != v}
+    assert differs == {"name", "finetune_replicates", "replicated_conditions"}
+    assert extension.finetune_replicates == 4 and extension.replicated_conditions == [
+        "refine",
+        "resample",
+        "more_demos",
+    ]
+    assert [extension.replicates(c) for c in ("base", "refine", "naive", "more_demos", "dagger")] == [
+        1,
+        4,
+        1,
+        4,
+        1,
+    ]
+    task = "pick-place-wall-v3"
+    first, second = Plan(run), Plan(extension)
+    for seed in run.seeds:
+        for condition in ("refine", "resample", "naive", "more_demos"):
+            stages = [
+                (p.finetune_stage(task, seed, condition), p.eval_stage(task, seed, condition, []))
+                for p in (first, second)
+            ]
+            assert [(s.name, s.argv) for s in stages[0]] == [(s.name, s.argv) for s in stages[1]]
 
 
 def test_every_repo_id_the_plan_writes_is_one_the_commands_accept(tmp_path):

@@ -191,6 +191,9 @@ class ExperimentConfig:
     # spread is the error term of the replicated comparisons (`report.py`). 1 keeps the stage keys
     # of earlier runs.
     finetune_replicates: int = 1
+    # The conditions that get the replicates (each replicate costs a fine-tune and an evaluation);
+    # empty: every fine-tuned condition. The others keep one fine-tune.
+    replicated_conditions: list[str] = field(default_factory=list)
     # Extra `lerobot-train` flags of every fine-tune, `refine` included (`--policy.path` restarts the
     # optimizer and its warmup and schedule, which can set back a converged base policy: e.g.
     # `--policy.optimizer_lr=1e-5`). Empty keeps the stage keys of earlier runs.
@@ -267,6 +270,12 @@ class ExperimentConfig:
             raise Refusal(
                 f"--ratio_sweep_from entries must be strategies in --conditions or variants' conditions "
                 f"{sources}, got {unknown}."
+            )
+        fine_tuned = [c for c in condition_names(self) if c != "base"]
+        unknown = [c for c in self.replicated_conditions if c not in fine_tuned]
+        if unknown:
+            raise Refusal(
+                f"--replicated_conditions must be fine-tuned conditions of this config {fine_tuned}, got {unknown}."
             )
         if not self.tasks or not self.seeds:
             raise Refusal("--tasks and --seeds need at least one entry each.")
@@ -451,6 +460,15 @@ class ExperimentConfig:
     def recorded_demos(self) -> bool:
         """The demos are `demos_dataset`, not `collect`ed."""
         return bool(self.demos_dataset.repo_id)
+
+    def replicates(self, condition: str) -> int:
+        """The fine-tunes `condition` gets per training seed (`finetune_replicates`, or 1 for the
+        base and a condition outside `replicated_conditions`)."""
+        if condition == "base" or (
+            self.replicated_conditions and condition not in self.replicated_conditions
+        ):
+            return 1
+        return self.finetune_replicates
 
     @property
     def strategies(self) -> list[str]:

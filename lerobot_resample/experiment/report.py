@@ -314,8 +314,8 @@ def run_results(cfg, plan, runner, task: str, seed: int) -> dict:
         if not (eval_dir / INFO).is_file():
             continue
         entry = _evaluation_entry(json.loads((eval_dir / INFO).read_text()))
-        if cfg.finetune_replicates > 1 and condition != "base":
-            entry["replicates"] = _replicates(plan, task, seed, condition, cfg.finetune_replicates)
+        if cfg.replicates(condition) > 1:
+            entry["replicates"] = _replicates(plan, task, seed, condition, cfg.replicates(condition))
         selection = _selection_by_mode(plan.recovery(task, seed, condition))
         if selection:
             entry["selection"] = selection
@@ -582,6 +582,15 @@ def _budget_sentence(cfg) -> str:
     )
 
 
+def _replicates_sentence(cfg) -> str:
+    if cfg.finetune_replicates == 1:
+        return ""
+    which = (
+        ", ".join(cfg.replicated_conditions) if cfg.replicated_conditions else "every fine-tuned condition"
+    )
+    return f" and fine-tune replicate ({cfg.finetune_replicates} of {which})"
+
+
 def _success_cell(entry: dict) -> str:
     """The first fine-tune's successes, and every replicate's where there are more."""
     cell = f"{entry['successes']}/{entry['n_episodes']}"
@@ -606,7 +615,7 @@ def markdown(cfg, results: dict) -> str:
         f"# {cfg.name}",
         "",
         f"Success rate, % [95 % Wilson interval], {cfg.eval_episodes} evaluation episodes per seed"
-        f"{f' and fine-tune replicate ({cfg.finetune_replicates} per condition)' if cfg.finetune_replicates > 1 else ''}"
+        f"{_replicates_sentence(cfg)}"
         f"{' and task (a suite: pooled over its tasks)' if cfg.task_ids else ''} "
         f"(seeds {cfg.seeds}, pooled). {_budget_sentence(cfg)}",
         "",

@@ -226,7 +226,7 @@ class Experiment:
         plan = self.plan
         if recovery is not None and not self.attempt(plan.mix_stage(task, seed, condition, recovery, ratio)):
             return
-        for replicate in range(self.cfg.finetune_replicates):
+        for replicate in range(self.cfg.replicates(condition)):
             finetune = plan.finetune_stage(task, seed, condition, replicate)
             if self.attempt(finetune):
                 self.attempt(plan.eval_stage(task, seed, condition, [finetune.name], replicate))
