@@ -313,3 +313,21 @@ def test_pooled_counts_every_replicate_and_the_claim_decides_by_the_replicates_s
     assert verdict["replicated"]["p_sign_flip"] == pytest.approx(2 / 64)
     assert (verdict["wins"], verdict["losses"]) == (2, 0) and verdict["p_mcnemar"] == 0.5
     assert claim_text(verdict).startswith("yes") and "6 fine-tune replicates" in claim_text(verdict)
+
+
+def test_pool_compares_replicated_conditions_over_the_units_of_every_file_apart(tmp_path):
+    from lerobot_resample.configs.pool import PoolConfig
+    from lerobot_resample.scripts.pool import pooled_summary
+
+    # Two files, both of training seed 0: their units stay apart (4 units, not 2 merged ones).
+    paths = []
+    for name, flags in (("a", [[1, 1, 0, 0], [1, 0, 1, 0]]), ("b", [[1, 1, 1, 0], [1, 1, 0, 0]])):
+        run = _replicated_run(0, {"more_demos": flags, "refine": [[1, 0, 0, 0], [1, 0, 0, 0]]})
+        paths.append(tmp_path / f"{name}.json")
+        paths[-1].write_text(json.dumps({"runs": [run]}, default=float))
+    text = pooled_summary(PoolConfig(results=[str(p) for p in paths], first="more_demos"))
+    assert "more_demos vs refine: 3 / 0 of 8 pairs" in text  # the first replicates' McNemar line
+    line = next(x for x in text.splitlines() if "fine-tune replicates" in x)
+    # Units +0.25, +0.25, +0.5, +0.25: mean +31.25 points; all positive of 4: p = 2 / 16.
+    assert line.startswith("more_demos vs refine over 4 fine-tune replicates: +31.25 points")
+    assert "sign-flip p = 0.125" in line and "paired 5 / 0 of 16" in line

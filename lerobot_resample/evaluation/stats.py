@@ -120,6 +120,26 @@ def t_interval(differences: list[float], level: float = 0.95) -> tuple[float, fl
     return float(d.mean() - half), float(d.mean() + half)
 
 
+def replicated_test(differences: list[float], wins: int, losses: int, pairs: int) -> dict | None:
+    """A comparison over units (fine-tune replicates): the mean of their differences of success with
+    its t interval and the sign-flip test, whose error term is the units' spread (fine-tune and
+    training seed together); beside it McNemar's exact test on all their episode pairs (`wins`,
+    `losses` of `pairs`), which treats each fine-tune as fixed. None with fewer than two units."""
+    if len(differences) < 2:
+        return None
+    return {
+        "units": len(differences),
+        "differences": list(differences),
+        "mean_difference": float(np.mean(differences)),
+        "t_95": list(t_interval(differences)),
+        "p_sign_flip": sign_flip_test(differences),
+        "pairs": pairs,
+        "wins": wins,
+        "losses": losses,
+        "p_mcnemar": mcnemar_exact(wins, losses),
+    }
+
+
 def subsample(x: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     return x if len(x) <= n else x[rng.choice(len(x), n, replace=False)]
 

@@ -3,12 +3,20 @@
 One experiment pairs episodes by (training seed, evaluation seed). A pre-registered confirmation and
 the run it confirms use different training and evaluation seeds, so their episodes never pair across
 files; they can still be pooled, each pair staying inside its own file, task and training seed, over
-the conditions that every file holds. The test is the reports' exact McNemar test.
+the conditions that every file holds. The test is the reports' exact McNemar test. Conditions with
+fine-tune replicates are also compared over those units (a training seed's replicate r of each), the
+units of every file together, by the sign-flip test (`evaluation/stats.py:replicated_test`).
 
 `lerobot-resample pool` (`scripts/pool.py`) prints it for the files it is given.
 """
 
-from ..evaluation.stats import effect_fraction, mcnemar_exact, paired_outcomes, wilson_interval
+from ..evaluation.stats import (
+    effect_fraction,
+    mcnemar_exact,
+    paired_outcomes,
+    replicated_test,
+    wilson_interval,
+)
 
 
 def outcomes(results: dict, name: str) -> dict[str, dict[tuple, bool]]:
@@ -39,6 +47,58 @@ def comparisons(pooled: dict[str, dict[tuple, bool]], first: str) -> list[dict]:
             {"vs": other, "wins": wins, "losses": losses, "pairs": n, "p": mcnemar_exact(wins, losses)}
         )
     return rows
+
+
+def replicate_outcomes(runs: list[dict], condition: str) -> dict[tuple, dict]:
+    """{(task or suite, training seed, replicate): {(task id, evaluation seed): success}} of a
+    condition's fine-tune replicates over runs (a suite's tasks' runs share each fine-tune)."""
+    units: dict[tuple, dict] = {}
+    for run in runs:
+        for r in run["conditions"].get(condition, {}).get("replicates", []):
+            outcomes = units.setdefault((run.get("suite", run["task"]), run["seed"], r["replicate"]), {})
+            outcomes.update({(e.get("task_id"), e["seed"]): e["success"] for e in r["episodes"]})
+    return units
+
+
+def replicate_differences(runs: list[dict], a: str, b: str) -> tuple[list[float], int, int, int]:
+    """One difference per unit that both `a` and `b` evaluated (a training seed's replicate r of each):
+    a's success minus b's on the evaluation seeds they share; and the units' episode pairs summed
+    (wins, losses, pairs)."""
+    first, second = replicate_outcomes(runs, a), replicate_outcomes(runs, b)
+    differences, wins, losses, pairs = [], 0, 0, 0
+    for unit in sorted(first.keys() & second.keys()):
+        w, lost, n = paired_outcomes(first[unit], second[unit])
+        if n:
+            differences.append((w - lost) / n)
+            wins, losses, pairs = wins + w, losses + lost, pairs + n
+    return differences, wins, losses, pairs
+
+
+def replicated_rows(results: list[dict], first: str) -> list[dict]:
+    """`first` against every other condition with fine-tune replicates (`replicated_test`), the units
+    of all files together (a unit never pairs across files: each file's are its own)."""
+    replicated = {
+        c for r in results for run in r["runs"] for c, e in run["conditions"].items() if e.get("replicates")
+    }
+    rows = []
+    for other in sorted(replicated - {first}):
+        differences, wins, losses, pairs = [], 0, 0, 0
+        for r in results:
+            d, w, lost, n = replicate_differences(r["runs"], first, other)
+            differences, wins, losses, pairs = differences + d, wins + w, losses + lost, pairs + n
+        found = replicated_test(differences, wins, losses, pairs)
+        if found is not None:
+            rows.append({"vs": other, **found})
+    return rows
+
+
+def replicated_line(row: dict, first: str) -> str:
+    low, high = row["t_95"]
+    return (
+        f"{first} vs {row['vs']} over {row['units']} fine-tune replicates: {100 * row['mean_difference']:+.2f} "
+        f"points [{100 * low:+.2f}, {100 * high:+.2f}], sign-flip p = {row['p_sign_flip']:.3g} "
+        f"(all replicates paired {row['wins']} / {row['losses']} of {row['pairs']}, McNemar p = {row['p_mcnemar']:.3g})"
+    )
 
 
 def summary(pooled: dict[str, dict[tuple, bool]], first: str) -> str:

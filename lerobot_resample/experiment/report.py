@@ -43,15 +43,15 @@ from ..evaluation.stats import (
     mmd2_unbiased,
     nearest_distances,
     paired_outcomes,
-    sign_flip_test,
+    replicated_test,
     subsample,
-    t_interval,
     wilson_interval,
 )
 from ..policies.coverage_critic import CoverageCriticPolicy
 from ..policies.coverage_critic.report import coverage_along_rollouts
 from ..utils.files import atomic_write
 from ..utils.paths import LAST_CHECKPOINT
+from .pooling import replicate_differences
 
 MMD_SAMPLES = 1500
 
@@ -444,43 +444,9 @@ def episode_outcomes(runs: list[dict], condition: str) -> dict:
     }
 
 
-def replicate_outcomes(runs: list[dict], condition: str) -> dict[tuple, dict]:
-    """{(training seed, replicate): {(task id, evaluation seed): success}} of a condition's fine-tune
-    replicates over a task's runs (or a suite's, whose tasks' runs share each fine-tune)."""
-    units: dict[tuple, dict] = {}
-    for run in runs:
-        for r in run["conditions"].get(condition, {}).get("replicates", []):
-            outcomes = units.setdefault((run["seed"], r["replicate"]), {})
-            outcomes.update({(e.get("task_id"), e["seed"]): e["success"] for e in r["episodes"]})
-    return units
-
-
 def replicated_comparison(runs: list[dict], a: str, b: str) -> dict | None:
-    """`a` against `b` over their fine-tune replicates. A unit is one (training seed, replicate)
-    both evaluated; its difference is a's success minus b's on the evaluation seeds they share. The
-    sign-flip test of the mean difference has the units' spread (fine-tune seed and training seed
-    together) as its error term, with a t interval; McNemar's exact test on every episode paired by
-    unit and evaluation seed is beside it. None with fewer than two units."""
-    first, second = replicate_outcomes(runs, a), replicate_outcomes(runs, b)
-    differences, wins, losses, pairs = [], 0, 0, 0
-    for unit in sorted(first.keys() & second.keys()):
-        w, lost, n = paired_outcomes(first[unit], second[unit])
-        if n:
-            differences.append((w - lost) / n)
-            wins, losses, pairs = wins + w, losses + lost, pairs + n
-    if len(differences) < 2:
-        return None
-    return {
-        "units": len(differences),
-        "differences": differences,
-        "mean_difference": float(np.mean(differences)),
-        "t_95": list(t_interval(differences)),
-        "p_sign_flip": sign_flip_test(differences),
-        "pairs": pairs,
-        "wins": wins,
-        "losses": losses,
-        "p_mcnemar": mcnemar_exact(wins, losses),
-    }
+    """`a` against `b` over their fine-tune replicates (`replicate_differences`, `replicated_test`)."""
+    return replicated_test(*replicate_differences(runs, a, b))
 
 
 def claims(table: dict, variants: list[str] = (), runs: list[dict] = ()) -> dict:
