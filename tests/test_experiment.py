@@ -889,8 +889,9 @@ eval_episodes: 1
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=False,
-    reason="passed 4 of 4 runs on the development machine, failed once in a clean clone's suite (the "
-    "rerun trained afresh instead of resuming; cause not traced yet, see docs/experiments.md)",
+    reason="failed once in a clean clone's suite, passed every other run (the rerun trained afresh "
+    "instead of resuming). One way there is now handled, a kill between LeRobot's unlink and relink "
+    "of checkpoints/last (test_stages.py); whether it was that one is not known (docs/experiments.md)",
 )
 def test_a_base_stage_killed_mid_training_resumes_from_its_last_checkpoint(tmp_path):
     config = tmp_path / "resumable.yaml"

@@ -63,6 +63,35 @@ def test_a_resumable_stage_keeps_its_partial_output_only_for_the_same_command(tm
     assert json.loads((tmp_path / "exp" / "stages" / "t__r.json").read_text())["argv"] == other.argv
 
 
+@pytest.mark.parametrize("saved", [["000010", "000020"], ["000010"]])
+def test_a_training_killed_as_lerobot_moved_its_last_link_resumes_from_the_newest_checkpoint(tmp_path, saved):
+    """LeRobot unlinks `checkpoints/last` and links it again after each save; a kill in between
+    leaves whole checkpoints and no link. With two or more the newest is whole: the link is put
+    back and the stage resumes. With one (maybe a first save cut off): it trains afresh."""
+    runner = StageRunner(tmp_path / "exp")
+    out = tmp_path / "train"
+    for step in saved:
+        (out / "checkpoints" / step / "pretrained_model").mkdir(parents=True)
+        (out / "checkpoints" / step / "pretrained_model" / "train_config.json").write_text(step)
+    resume_from = out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    stage = Stage(
+        "t/train",
+        ["python", "-c", "pass"],
+        [out],
+        resumable=True,
+        resume_argv=["python", "-c", "pass"],
+        resume_from=resume_from,
+        checkpoints=out / "checkpoints",
+    )
+    (tmp_path / "exp" / "stages" / "t__train.started").write_text(runner.key(stage))
+    marker = runner.run(stage)
+    if len(saved) == 2:
+        assert marker.get("resumed") is True and resume_from.read_text() == "000020"
+        assert (out / "checkpoints" / "last").readlink().name == "000020"
+    else:  # negative control: nothing to trust, the partial output goes and the training restarts
+        assert "resumed" not in marker and not out.exists()
+
+
 def test_two_runners_reaching_one_stage_run_it_once(tmp_path, caplog):
     """Experiments on different seeds share the demos stage: the second waits, then skips it. The
     stage runs until the test lets it finish, and that happens only once the second runner has said

@@ -6,6 +6,8 @@ Every stage is a real CLI call (`collect`, `lerobot-train`, `train-critic`, `aug
 
 from pathlib import Path
 
+from lerobot.utils.constants import CHECKPOINTS_DIR
+
 from ..configs.experiment import (
     AUGMENT_SEED,
     DEMO_SEED_STRIDE,
@@ -193,6 +195,7 @@ class Plan:
             # An interrupted training continues from its last checkpoint, through LeRobot's own resume.
             resume_argv=["lerobot-train", f"--config_path={out / LAST_TRAIN_CONFIG}", "--resume=true"],
             resume_from=out / LAST_TRAIN_CONFIG,
+            checkpoints=out / CHECKPOINTS_DIR,
         )
 
     def base_stage(self, task: str, seed: int) -> Stage:

@@ -33,6 +33,7 @@ from pathlib import Path
 from .. import __version__
 from ..utils.files import atomic_write
 from ..utils.launcher import Launchers
+from ..utils.paths import relink_last_checkpoint
 
 # Stage commands forked from a launcher that has imported them (`utils/launcher.py`), not started
 # afresh, after the launcher's setup (`prepare_stage_launcher`).
@@ -68,6 +69,9 @@ class Stage:
     # on its last checkpoint's config), run when `resume_from` exists; not part of the key.
     resume_argv: list[str] | None = None
     resume_from: Path | None = None
+    # A training's `checkpoints/` folder, whose `last` link `resume_from` reads through (put back
+    # before a resume where a kill removed it, `utils/paths.py:relink_last_checkpoint`).
+    checkpoints: Path | None = None
 
 
 def stage_record(argv: list[str]) -> dict:
@@ -147,6 +151,10 @@ class StageRunner:
         self._marker_path(stage.name).unlink(missing_ok=True)
         started = self._marker_path(stage.name).with_suffix(".started")
         continuing = stage.resumable and started.is_file() and started.read_text() == key
+        if continuing and stage.checkpoints is not None and relink_last_checkpoint(stage.checkpoints):
+            logging.info(
+                "stage %s: %s/last put back (a kill fell as LeRobot moved it)", stage.name, stage.checkpoints
+            )
         resumed = continuing and stage.resume_from is not None and Path(stage.resume_from).is_file()
         if not continuing or (stage.resume_argv is not None and not resumed):
             for path in stage.outputs:

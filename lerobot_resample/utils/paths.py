@@ -24,6 +24,26 @@ from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETR
 LAST_CHECKPOINT = Path(CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR)
 
 
+def relink_last_checkpoint(checkpoints: Path) -> bool:
+    """Put back the `last` link of a training's `checkpoints/` folder that a kill left without one.
+
+    LeRobot moves `last` to a new checkpoint only after saving it whole, by unlinking the link and
+    linking it again (`update_last_checkpoint`). With two or more numbered checkpoints there and no
+    `last`, a kill fell between those two calls, so the newest checkpoint is whole: `last` is linked
+    to it again, as LeRobot was about to. With one (a first save may have been cut off) or with a
+    `last` there, nothing changes.
+
+    Returns:
+        Whether the link was put back.
+    """
+    link = checkpoints / LAST_CHECKPOINT_LINK
+    numbered = sorted(p.name for p in checkpoints.glob("*") if p.name.isdigit() and p.is_dir())
+    if link.is_symlink() or link.exists() or len(numbered) < 2:
+        return False
+    link.symlink_to(numbered[-1])
+    return True
+
+
 # Set while a `lerobot-resample` command parses its flags (`parsing_command_line`): only then does
 # a config read `--<name>.path` from `sys.argv`; a config a program builds keeps the fields it gets.
 _PARSING_COMMAND_LINE: ContextVar[bool] = ContextVar("parsing_command_line", default=False)
