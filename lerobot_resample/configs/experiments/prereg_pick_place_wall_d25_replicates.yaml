@@ -1,6 +1,9 @@
 # PRE-REGISTERED EXTENSION of prereg_pick_place_wall_d25 with fine-tune replicates, committed after
-# finetune_replicates existed and before any evaluation result of prereg_pick_place_wall_d25 was read
-# (its stages were still running) and before any replicate stage ran; nothing below changes after that.
+# finetune_replicates existed, before any replicate stage ran and before any result of a condition it
+# compares was read (prereg_pick_place_wall_d25 was still running; of its evaluations only the base's
+# success had been read, 152 / 200 for training seed 4 and 98 / 200 for seed 5). Nothing below changes
+# after that (the first commit said "before any evaluation result"; this comment was corrected before
+# any replicate stage ran, no setting or test changed).
 #
 # Why: a change of fine-tune seed alone moved refine by 5 points on 100 evaluation seeds
 # (docs/results/finetune_variance_d25_long.json), as much as the screen's more_demos effect, so one
