@@ -139,6 +139,7 @@ BAD_LISTS = {
     "conditions": [["bogus"], ["refine"]],
     "ratio_sweep": [[math.nan], [2.0]],
     "ratio_sweep_from": [["bogus"]],
+    "replicated_conditions": [["bogus"], ["base"]],
     "env.cameras": [["bogus"]],
     "trigger.ee_indices": [[99], [-1, 0, 1]],
     "critic.hidden_dims": [(), (256, 0)],
