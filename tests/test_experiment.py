@@ -28,7 +28,6 @@ from lerobot_resample.experiment.report import (
     variant_claims,
 )
 from lerobot_resample.policies.normalizer_stats import normalized_features, normalizer_stats
-from lerobot_resample.utils.paths import LAST_CHECKPOINT
 
 from .conftest import SMALL_DIFFUSION, VENV_BIN, run_cli
 from .test_pictures import assert_picture
@@ -149,6 +148,8 @@ variants:
     critic_args: ["--critic.alpha=0"]
 finetune_steps: 2
 finetune_args: ["--policy.optimizer_lr=5e-5"]
+finetune_replicates: 2
+replicated_conditions: [refine, more_demos]
 eval_episodes: 2
 jobs: 2  # the side-by-side path (stages that need nothing of each other at once)
 """
@@ -423,38 +424,19 @@ def test_experiment_rerun_skips_every_finished_stage(micro_experiment):
     assert result.stderr.count("up to date, skipped") == len(before)
 
 
-def test_fine_tune_replicates_run_evaluate_and_give_the_replicated_claim(micro_experiment, tmp_path):
-    """`finetune_replicates: 2` on the micro experiment's demos and base: each fine-tuned condition
-    trains twice (seeds 0 and 100) and evaluates each; the results list both replicates, pool them,
-    and the control's claim against refine is tested over the replicates."""
-    out, config, _ = micro_experiment
-    settings = yaml.safe_load(config.read_text())
-    for resample_only in ("variants", "ratio_sweep", "ratio_sweep_from"):
-        settings.pop(resample_only)
-    settings |= {
-        "name": "micro_replicated",
-        "output_dir": str(tmp_path / "out"),
-        "conditions": ["base", "refine", "more_demos"],
-        "demos_dataset": {
-            "repo_id": "local/pick_place_v3_demos",
-            "root": str(out / "pick-place-v3" / "demos"),
-        },
-        "base_checkpoint": str(out / "pick-place-v3" / "seed0" / "base" / LAST_CHECKPOINT),
-        "finetune_replicates": 2,
-        "jobs": 1,
-    }
-    replicated = tmp_path / "replicated.yaml"
-    replicated.write_text(yaml.safe_dump(settings))
-    result = run_cli("lerobot-resample", "experiment", f"--config_path={replicated}")
-    assert result.returncode == 0, result.stderr[-3000:]
-    stages = tmp_path / "out" / "stages"
+def test_fine_tune_replicates_run_evaluate_and_give_the_replicated_claim(micro_experiment):
+    """`finetune_replicates: 2` of refine and more_demos: each trains twice (seeds 0 and 100) and each
+    fine-tune is evaluated; the results list both replicates, pool them, and the control's claim
+    against refine is tested over the replicates. The other conditions keep one fine-tune."""
+    out, _, _ = micro_experiment
+    stages = out / "stages"
     for condition in ("refine", "more_demos"):
         for name, seed in ((f"finetune_{condition}", 0), (f"finetune_{condition}_r1", 100)):
             argv = json.loads((stages / f"pick-place-v3__seed0__{name}.json").read_text())["argv"]
             assert f"--seed={seed}" in argv
         assert (stages / f"pick-place-v3__seed0__eval_{condition}_r1.json").is_file()
-    results = json.loads((tmp_path / "out" / "micro_replicated.json").read_text())
-    (run,) = results["runs"]
+    assert not (stages / "pick-place-v3__seed0__finetune_resample_r1.json").exists()
+    results, run = micro_run(out)
     for condition in ("refine", "more_demos"):
         entry = run["conditions"][condition]
         assert [(r["replicate"], r["finetune_seed"], r["n_episodes"]) for r in entry["replicates"]] == [
@@ -463,10 +445,13 @@ def test_fine_tune_replicates_run_evaluate_and_give_the_replicated_claim(micro_e
         ]
         assert entry["replicates"][0]["episodes"] == entry["episodes"]
         assert results["tasks"]["pick-place-v3"]["pooled"][condition]["n_episodes"] == 4
-    assert "replicates" not in run["conditions"]["base"]  # one base: nothing to replicate
+    for condition in ("base", "resample"):  # one base; resample is not among the replicated
+        assert "replicates" not in run["conditions"][condition]
+        assert results["tasks"]["pick-place-v3"]["pooled"][condition]["n_episodes"] == 2
     claim = results["tasks"]["pick-place-v3"]["claims"]["more_demos > refine"]
     assert claim["replicated"]["units"] == 2 and claim["replicated"]["pairs"] == 4
-    assert "fine-tune replicates" in (tmp_path / "out" / "micro_replicated.md").read_text()
+    assert "replicated" not in results["tasks"]["pick-place-v3"]["claims"]["resample > refine"]
+    assert "fine-tune replicates" in (out / "micro.md").read_text()
 
 
 def test_another_seed_runs_beside_a_running_one_sharing_its_demos(micro_experiment):
@@ -474,7 +459,7 @@ def test_another_seed_runs_beside_a_running_one_sharing_its_demos(micro_experime
     shared demos stage is skipped, seed 1 gets its own stages. Seed 0 itself is refused."""
     out, config, _ = micro_experiment
     settings = yaml.safe_load(config.read_text())
-    for resample_only in ("variants", "ratio_sweep", "ratio_sweep_from"):
+    for resample_only in ("variants", "ratio_sweep", "ratio_sweep_from", "replicated_conditions"):
         settings.pop(resample_only)
     settings.update(name="micro_base", conditions=["base"], report_dir=str(out.parent / "base_only"))
     base_only = out.parent / "base_only.yaml"
