@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+from scipy.stats import t as student_t
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -111,12 +112,10 @@ def sign_flip_test(differences: list[float], n_random: int = 100_000, seed: int 
 
 def t_interval(differences: list[float], level: float = 0.95) -> tuple[float, float] | None:
     """The Student-t interval of the mean of paired differences; None with fewer than two."""
-    from scipy.stats import t
-
     d = np.asarray(differences, dtype=float)
     if len(d) < 2:
         return None
-    half = t.ppf(0.5 + level / 2, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d))
+    half = student_t.ppf(0.5 + level / 2, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d))
     return float(d.mean() - half), float(d.mean() + half)
 
 
