@@ -1,9 +1,11 @@
 import dataclasses
 import json
 import re
+import shutil
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -333,6 +335,63 @@ def test_train_critic_command_trains_and_reports(tiny_critic):
     cache_dir = str(out.parent / "cache")
     assert json.loads(saved)["sample_cache"] is None and cache_dir not in saved
     assert cache_dir in (out / "checkpoints" / "last" / "pretrained_model" / "train_config.json").read_text()
+
+
+def _critic_command(cfg, policy, out, *flags):
+    from .conftest import run_cli
+
+    return run_cli(
+        "lerobot-resample",
+        "train-critic",
+        f"--dataset.repo_id={cfg.dataset.repo_id}",
+        f"--dataset.root={cfg.root}",
+        f"--policy.path={policy}",
+        f"--output_dir={out}",
+        "--steps=4",
+        "--save_freq=2",
+        "--batch_size=32",
+        "--log_freq=1",
+        "--holdout_episodes=2",
+        "--critic.n_policy_samples=3",
+        f"--cache_dir={out.parent / 'cache'}",
+        *flags,
+    )
+
+
+def test_a_critic_cut_off_after_a_checkpoint_resumes_to_the_uninterrupted_critic(
+    demo_dataset, tiny_diffusion, tmp_path
+):
+    cfg, _ = demo_dataset
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    result = _critic_command(cfg, tiny_diffusion, whole)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert sorted(p.name for p in (whole / "checkpoints").iterdir()) == ["000002", "000004", "last"]
+    # A run cut off between its step-2 and step-4 saves: what it left is the step-2 checkpoint.
+    shutil.copytree(whole, cut, symlinks=True)
+    shutil.rmtree(cut / "checkpoints" / "000004")
+    (cut / "checkpoints" / "last").unlink()
+    (cut / "checkpoints" / "last").symlink_to("000002")
+    for name in ("critic_report.json", "coverage_separation.png"):
+        (cut / name).unlink()
+
+    again = _critic_command(cfg, tiny_diffusion, cut)
+    assert again.returncode == 2 and "--resume=true" in again.stderr  # never trained over
+    other_seed = _critic_command(cfg, tiny_diffusion, cut, "--resume=true", "--seed=7")
+    assert other_seed.returncode == 2 and "other --seed" in other_seed.stderr
+    resumed = _critic_command(cfg, tiny_diffusion, cut, "--resume=true")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    logged_steps = [re.findall(r"step:(\d+) ", run.stdout + run.stderr) for run in (result, resumed)]
+    assert logged_steps == [["1", "2", "3", "4"], ["3", "4"]]  # it continued, not trained afresh
+    # LeRobot restores weights, optimiser, scheduler, random state and the data order: bitwise.
+    weights = Path("checkpoints", "000004", "pretrained_model", "model.safetensors")
+    assert (cut / weights).read_bytes() == (whole / weights).read_bytes()
+    assert json.loads((cut / "critic_report.json").read_text()) == json.loads(
+        (whole / "critic_report.json").read_text()
+    )
+    # Nothing to continue: refused, nothing made.
+    fresh = _critic_command(cfg, tiny_diffusion, tmp_path / "never_ran", "--resume=true")
+    assert fresh.returncode == 2 and "holds no checkpoint to continue" in fresh.stderr
+    assert not (tmp_path / "never_ran").exists()
 
 
 @pytest.mark.parametrize(

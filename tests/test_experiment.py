@@ -811,6 +811,22 @@ def test_device_reaches_every_stage_off_the_cpu_and_no_stage_key_on_it(tmp_path)
     ]
 
 
+def test_a_critic_stage_saves_along_the_way_and_resumes_without_its_key_moving(tmp_path):
+    """The critic checkpoints every `checkpoint_every` steps and a cut-off one continues with
+    `train-critic --resume=true` (test_coverage_critic.py: bitwise the uninterrupted critic); how
+    often it saves is a run flag, so the stage's key is the one earlier runs had."""
+    task = "pick-place-v3"
+    often = Plan(ExperimentConfig(output_dir=str(tmp_path), critic_steps=10_000, checkpoint_every=1000))
+    rarely = Plan(ExperimentConfig(output_dir=str(tmp_path), critic_steps=10_000, checkpoint_every=20_000))
+    critic, other = often.critic_stage(task, 0), rarely.critic_stage(task, 0)
+    assert critic.run_flags == ["--save_freq=1000"] and other.run_flags == ["--save_freq=10000"]
+    assert critic.argv == other.argv and not any(a.startswith("--save_freq") for a in critic.argv)
+    assert critic.resumable and critic.resume_argv == [*critic.argv, "--resume=true"]
+    out = Path(critic.outputs[0])
+    assert critic.resume_from == out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    assert critic.checkpoints == out / "checkpoints"
+
+
 def test_a_fine_tune_replicate_trains_with_its_own_seed_and_the_first_keeps_the_stage_keys(tmp_path):
     """Replicate r of a condition: the same data and base, `--seed=<training seed> + 100 r`, its own
     output and evaluation; replicate 0 is the stage that a config without replicates runs."""

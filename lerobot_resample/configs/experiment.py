@@ -151,8 +151,8 @@ class ExperimentConfig:
     base_checkpoint: str | None = None
     # Batch size of the base policy and the fine-tunes.
     batch_size: int = 32
-    # Every training stage (base, fine-tunes) saves a checkpoint every this many steps, so that one
-    # interrupted (a cut-off, kill -9) resumes from its last through LeRobot's `--resume=true`.
+    # Every training stage (base, fine-tunes, critics) saves a checkpoint every this many steps, so that
+    # one interrupted (a cut-off, kill -9) resumes from its last through LeRobot's `--resume=true`.
     checkpoint_every: int = 1000
     # Training steps of the coverage critic.
     critic_steps: int = 10000

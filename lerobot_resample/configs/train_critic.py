@@ -1,12 +1,15 @@
 """`train-critic`'s settings, and the dataset features the critic reads."""
 
+import json
 import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
+import draccus
 from lerobot.configs import FeatureType
+from lerobot.configs.train import TRAIN_CONFIG_NAME
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME
 from lerobot.utils.feature_utils import dataset_to_policy_features
@@ -21,7 +24,7 @@ from ..policies.loading import check_base_policy
 from ..policies.support import check_rollout_support
 from ..utils.inputs import check_checkpoint, check_dataset_files, check_device
 from ..utils.names import check_folder
-from ..utils.paths import PathFlags
+from ..utils.paths import LAST_CHECKPOINT, PathFlags
 
 
 @dataclass
@@ -40,6 +43,12 @@ class TrainCriticConfig(PathFlags):
     seed: int = 1000
     # Log the losses every this many steps.
     log_freq: int = 200
+    # Save a checkpoint every this many steps (None: only the last), so that a run cut off can
+    # continue from its last with --resume=true.
+    save_freq: int | None = None
+    # Continue the run in --output_dir from its last checkpoint (LeRobot's own resume: weights,
+    # optimiser, scheduler, random state and the data order), with the same settings.
+    resume: bool = False
     # Demo episodes held out of training, for the report's AUROC (the last ones of --task's).
     holdout_episodes: int = 5
     # Train on the demos of this task only (one of the dataset's task strings): one critic per task
@@ -89,8 +98,13 @@ class TrainCriticConfig(PathFlags):
         check_dataset_files(self.root, "--dataset.root")
         check_rollout_support(self.base_policy_path, "--policy.path")
         check_checkpoint(self.base_policy_path, "--policy.path")
-        if Path(self.output_dir).exists():
-            raise Refusal(f"--output_dir={self.output_dir} exists: choose another folder or remove it.")
+        if self.resume:
+            self.check_resumable()
+        elif Path(self.output_dir).exists():
+            raise Refusal(
+                f"--output_dir={self.output_dir} exists: choose another folder, remove it, or continue "
+                "its run with --resume=true."
+            )
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
         if self.task is not None and self.task not in meta.tasks.index:
             raise Refusal(f"--task={self.task!r} is none of the dataset's tasks: {list(meta.tasks.index)}.")
@@ -103,6 +117,39 @@ class TrainCriticConfig(PathFlags):
         self._check_free_space(meta)
         check_base_policy(Path(self.base_policy_path), meta, self.device)
         return meta
+
+    @property
+    def resume_config(self) -> Path:
+        """The `train_config.json` of the last checkpoint in --output_dir, which a resume continues."""
+        return Path(self.output_dir) / LAST_CHECKPOINT / TRAIN_CONFIG_NAME
+
+    def check_resumable(self) -> None:
+        """--resume=true: --output_dir holds a checkpoint of a run with this command's settings."""
+        if not self.resume_config.is_file():
+            raise Refusal(
+                f"--resume=true: --output_dir={self.output_dir} holds no checkpoint to continue "
+                f"({LAST_CHECKPOINT / TRAIN_CONFIG_NAME}); train afresh without --resume."
+            )
+        saved = json.loads(self.resume_config.read_text())
+        differ = [
+            flag
+            for flag, ours, theirs in (
+                ("--dataset.repo_id", self.dataset.repo_id, saved["dataset"]["repo_id"]),
+                ("--dataset.root", str(self.root), saved["dataset"]["root"]),
+                ("--seed", self.seed, saved["seed"]),
+                ("--batch_size", self.batch_size, saved["batch_size"]),
+                *(
+                    (f"--critic.{name}", value, saved["policy"].get(name))
+                    for name, value in critic_settings(self.critic).items()
+                ),
+            )
+            if ours != theirs
+        ]
+        if differ:
+            raise Refusal(
+                f"--resume=true: the run in --output_dir={self.output_dir} was trained with other "
+                f"{', '.join(differ)}; resume with its settings or train afresh into another folder."
+            )
 
     def episodes(self, meta: LeRobotDatasetMetadata) -> list[int]:
         """The demo episodes the critic learns from and is reported on: those of --task, or all."""
@@ -142,6 +189,10 @@ class TrainCriticConfig(PathFlags):
         for flag in ("steps", "batch_size", "log_freq", "sample_batch_size"):
             if getattr(self, flag) < 1:
                 raise Refusal(f"--{flag} must be >= 1, got {getattr(self, flag)}.")
+        if self.save_freq is not None and self.save_freq < 1:
+            raise Refusal(
+                f"--save_freq must be >= 1 (or left out: save only the last), got {self.save_freq}."
+            )
         if self.seed < 0:
             raise Refusal(f"--seed must be >= 0, got {self.seed}.")
         if self.holdout_episodes < 0:
@@ -155,6 +206,14 @@ class TrainCriticConfig(PathFlags):
             raise Refusal(
                 f"--deterministic_noise_std must be finite and >= 0, got {self.deterministic_noise_std}."
             )
+
+
+def critic_settings(critic: CoverageCriticConfig) -> dict:
+    """The critic's hyperparameters as its saved config writes them (what a resume must keep); the
+    fields `train-critic` fills itself (the cache, the base policy, the features, the device) apart."""
+    filled = {"sample_cache", "base_policy", "input_features", "output_features", "device", "pretrained_path"}
+    encoded = json.loads(json.dumps(draccus.encode(critic)))
+    return {name: value for name, value in encoded.items() if name not in filled and name != "type"}
 
 
 def state_features(meta: LeRobotDatasetMetadata) -> dict:

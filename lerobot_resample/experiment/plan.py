@@ -266,27 +266,35 @@ class Plan:
             data_repo, data_root = self.demos_repo(task), self.demos(task, seed)
             # The base stage's key carries the demos'; with a given base, the demos stage's own.
             inputs = self.base_inputs(task, seed) or self.demo_inputs(task, seed)
+        argv = [
+            "lerobot-resample",
+            "train-critic",
+            f"--dataset.repo_id={data_repo}",
+            f"--dataset.root={data_root}",
+            f"--policy.path={base}",
+            f"--output_dir={out}",
+            f"--steps={self.cfg.critic_steps}",
+            f"--seed={1000 + seed}",
+            f"--holdout_episodes={self.cfg.critic_holdout_episodes}",
+            f"--log_freq={max(1, self.cfg.critic_steps // 10)}",
+            f"--cache_dir={self.run_dir(task, seed) / 'cache'}",
+            *task_flags,
+            *self.device_flags("--device"),
+            *self.cfg.critic_args,
+            *(variant.critic_args if variant is not None and not after else []),
+        ]
         return Stage(
             name,
-            [
-                "lerobot-resample",
-                "train-critic",
-                f"--dataset.repo_id={data_repo}",
-                f"--dataset.root={data_root}",
-                f"--policy.path={base}",
-                f"--output_dir={out}",
-                f"--steps={self.cfg.critic_steps}",
-                f"--seed={1000 + seed}",
-                f"--holdout_episodes={self.cfg.critic_holdout_episodes}",
-                f"--log_freq={max(1, self.cfg.critic_steps // 10)}",
-                f"--cache_dir={self.run_dir(task, seed) / 'cache'}",
-                *task_flags,
-                *self.device_flags("--device"),
-                *self.cfg.critic_args,
-                *(variant.critic_args if variant is not None and not after else []),
-            ],
+            argv,
             [out],
             inputs,
+            resumable=True,
+            resume_argv=[*argv, "--resume=true"],
+            resume_from=out / LAST_TRAIN_CONFIG,
+            checkpoints=out / CHECKPOINTS_DIR,
+            # Checkpoints along the way, so that a cut-off critic continues from its last through
+            # LeRobot's resume; saving changes no number, so the flag is not part of the key.
+            run_flags=[f"--save_freq={min(self.cfg.critic_steps, self.cfg.checkpoint_every)}"],
         )
 
     def augment_stage(self, task: str, seed: int, condition: str) -> Stage:

@@ -42,22 +42,30 @@ def train_pipeline_config(
         seed=cfg.seed,
         num_workers=0,
         log_freq=cfg.log_freq,
-        save_freq=cfg.steps,
+        save_freq=cfg.save_freq or cfg.steps,
         env_eval_freq=0,
         wandb=WandBConfig(enable=False),
+        resume=cfg.resume,
+        # A resume keeps the optimiser and scheduler LeRobot restores from the checkpoint's state;
+        # their configs are the policy's presets, as a fresh run's validate() sets them.
+        optimizer=cfg.critic.get_optimizer_preset() if cfg.resume else None,
+        scheduler=cfg.critic.get_scheduler_preset() if cfg.resume else None,
     )
 
 
 def train_pipeline(
     cfg: TrainCriticConfig, cache: Path, episodes: list[int], meta: LeRobotDatasetMetadata | None = None
 ) -> None:
-    """Train the critic with LeRobot's own `train()`."""
+    """Train the critic with LeRobot's own `train()`; with --resume=true, LeRobot's own resume from the
+    last checkpoint in --output_dir."""
     from lerobot.scripts.lerobot_train import train
 
     train_cfg = train_pipeline_config(cfg, cache, episodes, meta)
     # lerobot-train re-reads `--policy.path` from sys.argv inside `validate()`; here that flag
-    # names the *base* policy, so LeRobot must not see this command's arguments.
-    argv, sys.argv = sys.argv, sys.argv[:1]
+    # names the *base* policy, so LeRobot must not see this command's arguments. A resume finds its
+    # checkpoint through `--config_path`, as `lerobot-train --config_path=... --resume=true` does.
+    resume_argv = [f"--config_path={cfg.resume_config}"] if cfg.resume else []
+    argv, sys.argv = sys.argv, [*sys.argv[:1], *resume_argv]
     try:
         train(train_cfg)
     finally:
@@ -80,7 +88,10 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
     """
     meta = meta or cfg.validate()
     with OutputLock(cfg.output_dir, "--output_dir"):
-        if Path(cfg.output_dir).exists():  # again under the lock: another run may have made it since
+        # Again under the lock: another run may have made or moved it since.
+        if cfg.resume:
+            cfg.check_resumable()
+        elif Path(cfg.output_dir).exists():
             raise Refusal(f"--output_dir={cfg.output_dir} exists: choose another folder or remove it.")
         with outputs.removed_if_disk_fills(Path(cfg.output_dir), "--output_dir", Path(cfg.output_dir)):
             return _train_critic(cfg, meta)
