@@ -6,18 +6,24 @@
 Both runs evaluate the same episodes (seeds 1 000 000 + i) with `evaluation.rollouts`, the code
 behind `lerobot-resample eval`; the first is B = 1, the second B episodes in lockstep with one
 batched policy call per step. It prints episodes/s of each, the speed-up, how many episodes kept
-their outcome and length, and the largest difference of the actions taken.
+their outcome and length, and the largest difference of the actions taken. Then what bounds the
+speed-up: the policy's own action-chunk call (`predict_action_chunk`, no env, no processors) at
+1 and at B inputs, alternating for `--rounds` rounds; B x (time at 1) / (time at B) is the most
+lockstep batching can give while that call dominates the loop.
 """
 
 import argparse
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+import torch  # noqa: E402
 from lerobot.configs.policies import PreTrainedConfig  # noqa: E402
+from lerobot.policies.factory import get_policy_class  # noqa: E402
 
 from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
 from lerobot_resample.evaluation.rollouts import EVAL_SEED, evaluate_policy, load_rollouts  # noqa: E402
@@ -31,12 +37,31 @@ def timed_eval(policy: Path, task: str, episodes: int, batch_size: int, out: Pat
     return time.perf_counter() - start, info
 
 
+def policy_call_seconds(policy: Path, batch_sizes: tuple[int, ...], rounds: int) -> dict[int, float]:
+    """Median seconds of one `predict_action_chunk` on `b` random (normalised) observations, per b."""
+    cfg = PreTrainedConfig.from_pretrained(policy)
+    cfg.device = "cpu"
+    model = get_policy_class(cfg.type).from_pretrained(policy, config=cfg).eval()
+    n_obs = getattr(cfg, "n_obs_steps", 1)
+    times = {b: [] for b in batch_sizes}
+    for _ in range(rounds):
+        for b in batch_sizes:
+            batch = {key: torch.randn(b, n_obs, *f.shape) for key, f in cfg.input_features.items()}
+            model.reset()
+            start = time.perf_counter()
+            with torch.inference_mode():
+                model.predict_action_chunk(batch)
+            times[b].append(time.perf_counter() - start)
+    return {b: statistics.median(t) for b, t in times.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", type=Path, required=True)
     parser.add_argument("--task", default="pick-place-v3")
     parser.add_argument("--episodes", type=int, default=16)
     parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--rounds", type=int, default=7)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         single_s, single = timed_eval(args.policy, args.task, args.episodes, 1, Path(tmp, "b1"))
@@ -64,6 +89,27 @@ def main() -> None:
     )
     if a["action"].shape == b["action"].shape:
         print(f"  largest action difference: {abs(a['action'] - b['action']).max():.2e}")
+    calls = policy_call_seconds(args.policy, (1, args.batch_size), args.rounds)
+    one, many = calls[1], calls[args.batch_size]
+    print(
+        f"  one action-chunk call (median of {args.rounds}): {one * 1e3:.1f} ms at 1, {many * 1e3:.1f} ms "
+        f"at {args.batch_size}: the policy alone bounds the speed-up at {args.batch_size * one / many:.2f}x"
+    )
+    # The rest of each loop is per-episode-step work done env after env (the env step, encoding the
+    # observation, recording it), which lockstep batching cannot shrink.
+    n_action = PreTrainedConfig.from_pretrained(args.policy).n_action_steps
+    lengths = [e["steps"] for e in single["per_episode"]]
+    calls_one = sum(-(-n // n_action) for n in lengths)
+    groups = [lengths[i : i + args.batch_size] for i in range(0, len(lengths), args.batch_size)]
+    calls_many = sum(-(-max(g) // n_action) for g in groups)
+    per_step = (single["overall"]["eval_s"] - calls_one * one) / steps
+    loop_many = batched["overall"]["eval_s"]
+    print(
+        f"  B = {args.batch_size} loop: {calls_many} calls x {many:.3f} s = {calls_many * many:.1f} s of policy, "
+        f"{steps} env steps x {per_step * 1e3:.2f} ms (the B = 1 loop less its {calls_one} calls) = "
+        f"{steps * per_step:.1f} s of per-step work; model {calls_many * many + steps * per_step:.1f} s "
+        f"against {loop_many:.1f} s measured"
+    )
 
 
 if __name__ == "__main__":
