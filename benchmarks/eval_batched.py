@@ -9,7 +9,8 @@ batched policy call per step. It prints episodes/s of each, the speed-up, how ma
 their outcome and length, and the largest difference of the actions taken. Then what bounds the
 speed-up: the policy's own action-chunk call (`predict_action_chunk`, no env, no processors) at
 1 and at B inputs, alternating for `--rounds` rounds; B x (time at 1) / (time at B) is the most
-lockstep batching can give while that call dominates the loop.
+lockstep batching can give while that call dominates the loop; and one env step's time alone, the
+part of the loop that runs env after env at any B.
 """
 
 import argparse
@@ -21,11 +22,12 @@ from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from lerobot.configs.policies import PreTrainedConfig  # noqa: E402
 from lerobot.policies.factory import get_policy_class  # noqa: E402
 
-from lerobot_resample.envs import MetaworldStateEnvConfig  # noqa: E402
+from lerobot_resample.envs import MetaworldStateEnvConfig, make_single_env  # noqa: E402
 from lerobot_resample.evaluation.rollouts import EVAL_SEED, evaluate_policy, load_rollouts  # noqa: E402
 
 
@@ -95,21 +97,25 @@ def main() -> None:
         f"  one action-chunk call (median of {args.rounds}): {one * 1e3:.1f} ms at 1, {many * 1e3:.1f} ms "
         f"at {args.batch_size}: the policy alone bounds the speed-up at {args.batch_size * one / many:.2f}x"
     )
-    # The rest of each loop is per-episode-step work done env after env (the env step, encoding the
-    # observation, recording it), which lockstep batching cannot shrink.
-    n_action = PreTrainedConfig.from_pretrained(args.policy).n_action_steps
-    lengths = [e["steps"] for e in single["per_episode"]]
-    calls_one = sum(-(-n // n_action) for n in lengths)
-    groups = [lengths[i : i + args.batch_size] for i in range(0, len(lengths), args.batch_size)]
-    calls_many = sum(-(-max(g) // n_action) for g in groups)
-    per_step = (single["overall"]["eval_s"] - calls_one * one) / steps
-    loop_many = batched["overall"]["eval_s"]
+    step_s = env_step_seconds(args.task)
     print(
-        f"  B = {args.batch_size} loop: {calls_many} calls x {many:.3f} s = {calls_many * many:.1f} s of policy, "
-        f"{steps} env steps x {per_step * 1e3:.2f} ms (the B = 1 loop less its {calls_one} calls) = "
-        f"{steps * per_step:.1f} s of per-step work; model {calls_many * many + steps * per_step:.1f} s "
-        f"against {loop_many:.1f} s measured"
+        f"  env steps alone (no policy): {step_s * 1e3:.2f} ms each, {steps} of them {steps * step_s:.1f} s, "
+        f"one after another at any B; {batched['overall']['eval_s'] - steps * step_s:.1f} s of the B = "
+        f"{args.batch_size} loop is everything else"
     )
+
+
+def env_step_seconds(task: str, steps: int = 500) -> float:
+    """Seconds of one env step of `task` on random actions (the serial part of any lockstep loop)."""
+    env = make_single_env(MetaworldStateEnvConfig(task=task))
+    env.reset(seed=EVAL_SEED)
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, 4)).astype(np.float32)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset(seed=EVAL_SEED)
+    return (time.perf_counter() - start) / steps
 
 
 if __name__ == "__main__":

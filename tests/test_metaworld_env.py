@@ -31,6 +31,34 @@ def test_seeding_is_reproducible_on_one_instance_and_across_instances():
     assert not np.array_equal(first["environment_state"], different["environment_state"])
 
 
+def test_envs_of_a_task_share_one_benchmark_and_run_the_episodes_a_fresh_one_gives():
+    """MT1 is built once per task and process; an env on the shared one steps exactly as one on a
+    benchmark built afresh, as every env was built before the sharing (the negative control: another
+    seed's episode differs)."""
+    import metaworld
+
+    from lerobot_resample.envs.metaworld_state import MT1_SEED, task_benchmark
+
+    shared = [MetaworldStateEnv("pick-place-wall-v3").sim_env for _ in range(2)]
+    assert task_benchmark("pick-place-wall-v3") is task_benchmark("pick-place-wall-v3")
+    fresh_mt1 = metaworld.MT1("pick-place-wall-v3", seed=MT1_SEED)
+    fresh = fresh_mt1.train_classes["pick-place-wall-v3"]()
+    fresh.set_task(fresh_mt1.train_tasks[0])
+    fresh._freeze_rand_vec, fresh.seeded_rand_vec = False, True
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, 4)).astype(np.float32)
+
+    def episode(env, seed):
+        env.seed(seed)
+        observations = [env.reset()[0]]
+        observations += [env.step(a)[0] for a in actions]
+        return np.stack(observations)
+
+    reference = episode(fresh, 3)
+    for env in shared:
+        np.testing.assert_array_equal(episode(env, 3), reference)
+    assert not np.array_equal(episode(shared[0], 4), reference)
+
+
 def test_expert_reaches_success_reported_as_termination():
     cfg = MetaworldStateEnvConfig(task="pick-place-v3")
     env, expert = make_single_env(cfg), make_scripted_expert(cfg)

@@ -12,6 +12,7 @@ software rasteriser the 4096² shadow map dominates and these settings render se
 from __future__ import annotations
 
 import difflib
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -87,6 +88,20 @@ def join_obs(agent_pos: np.ndarray, environment_state: np.ndarray) -> np.ndarray
     return np.concatenate([agent_pos, environment_state], axis=-1)
 
 
+@functools.cache
+def task_benchmark(task: str):
+    """Meta-World's MT1 benchmark of `task` at `MT1_SEED`, built once per process.
+
+    Building it resets a scratch env 100 times to draw its 50 goals (about 1.5 s, 90 % of an env's
+    construction), and what it holds is a pure function of the task and the seed (it restores
+    NumPy's global random state after), so every env of the task in a process shares it: an
+    evaluation's B lockstep envs cost one build, not B, and are the same envs.
+    """
+    import metaworld
+
+    return metaworld.MT1(task, seed=MT1_SEED)
+
+
 class MetaworldStateEnv(gym.Env):
     """One Meta-World MT1 task, obs `{"agent_pos": (4,), "environment_state": (35,)}` plus, with
     `cameras`, `{"pixels": {camera: (image_size, image_size, 3) uint8}}`.
@@ -108,8 +123,6 @@ class MetaworldStateEnv(gym.Env):
         fast_render: bool = True,
         video_camera: str = "corner2",
     ):
-        import metaworld
-
         super().__init__()
         self.task = validate_metaworld_task(task)
         from lerobot.envs.metaworld import TASK_DESCRIPTIONS
@@ -118,7 +131,7 @@ class MetaworldStateEnv(gym.Env):
         self._max_episode_steps = episode_length
         self.render_mode = "rgb_array"
 
-        mt1 = metaworld.MT1(self.task, seed=MT1_SEED)
+        mt1 = task_benchmark(self.task)
         env = mt1.train_classes[self.task]()
         env.set_task(mt1.train_tasks[0])
         env._freeze_rand_vec = False
