@@ -156,7 +156,7 @@ def test_pooled_comparisons_keep_each_pair_inside_its_own_file_and_drop_unshared
     headline = json.loads((results / "protocol_push10k.json").read_text())
     alone = pool([outcomes(headline, "protocol_push10k")])
     row = next(r for r in comparisons(alone, "resample") if r["vs"] == "refine")
-    assert (row["wins"], row["losses"], row["pairs"]) == (15, 5, 400)  # the README's headline
+    assert (row["wins"], row["losses"], row["pairs"]) == (15, 5, 400)  # protocol_push10k's exploratory win
     # The same runs under another name: the same (training seed, evaluation seed) pairs must not meet
     # their twins, so every count doubles and nothing pairs across files.
     twice = pool([outcomes(headline, "a"), outcomes(headline, "b")])
