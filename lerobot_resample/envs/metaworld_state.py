@@ -92,7 +92,7 @@ def join_obs(agent_pos: np.ndarray, environment_state: np.ndarray) -> np.ndarray
 def task_benchmark(task: str):
     """Meta-World's MT1 benchmark of `task` at `MT1_SEED`, built once per process.
 
-    Building it resets a scratch env 100 times to draw its 50 goals (about 1.5 s, 90 % of an env's
+    Building it resets a scratch env 100 times to draw its 50 goals (1.24 s here, most of an env's
     construction), and what it holds is a pure function of the task and the seed (it restores
     NumPy's global random state after), so every env of the task in a process shares it: an
     evaluation's B lockstep envs cost one build, not B, and are the same envs.
