@@ -98,13 +98,7 @@ class TrainCriticConfig(PathFlags):
         check_dataset_files(self.root, "--dataset.root")
         check_rollout_support(self.base_policy_path, "--policy.path")
         check_checkpoint(self.base_policy_path, "--policy.path")
-        if self.resume:
-            self.check_resumable()
-        elif Path(self.output_dir).exists():
-            raise Refusal(
-                f"--output_dir={self.output_dir} exists: choose another folder, remove it, or continue "
-                "its run with --resume=true."
-            )
+        self.check_output_dir()
         meta = LeRobotDatasetMetadata(self.dataset.repo_id, root=self.root)
         if self.task is not None and self.task not in meta.tasks.index:
             raise Refusal(f"--task={self.task!r} is none of the dataset's tasks: {list(meta.tasks.index)}.")
@@ -122,6 +116,16 @@ class TrainCriticConfig(PathFlags):
     def resume_config(self) -> Path:
         """The `train_config.json` of the last checkpoint in --output_dir, which a resume continues."""
         return Path(self.output_dir) / LAST_CHECKPOINT / TRAIN_CONFIG_NAME
+
+    def check_output_dir(self) -> None:
+        """--output_dir is new, or with --resume=true holds a checkpoint of this command's run."""
+        if self.resume:
+            self.check_resumable()
+        elif Path(self.output_dir).exists():
+            raise Refusal(
+                f"--output_dir={self.output_dir} exists: choose another folder, remove it, or continue "
+                "its run with --resume=true."
+            )
 
     def check_resumable(self) -> None:
         """--resume=true: --output_dir holds a checkpoint of a run with this command's settings."""

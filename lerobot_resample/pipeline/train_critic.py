@@ -12,7 +12,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 
 from ..configs.train_critic import TrainCriticConfig, state_input_features
 from ..datasets import outputs
-from ..errors import NothingKept, Refusal
+from ..errors import NothingKept
 from ..policies.coverage_critic import CoverageCriticPolicy
 from ..policies.coverage_critic.report import critic_report, plot_coverage_separation
 from ..policies.coverage_critic.sample_cache import (
@@ -88,11 +88,7 @@ def train_critic(cfg: TrainCriticConfig, meta: LeRobotDatasetMetadata | None = N
     """
     meta = meta or cfg.validate()
     with OutputLock(cfg.output_dir, "--output_dir"):
-        # Again under the lock: another run may have made or moved it since.
-        if cfg.resume:
-            cfg.check_resumable()
-        elif Path(cfg.output_dir).exists():
-            raise Refusal(f"--output_dir={cfg.output_dir} exists: choose another folder or remove it.")
+        cfg.check_output_dir()  # again under the lock: another run may have made or moved it since
         with outputs.removed_if_disk_fills(Path(cfg.output_dir), "--output_dir", Path(cfg.output_dir)):
             return _train_critic(cfg, meta)
 
